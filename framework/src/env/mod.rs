@@ -1,0 +1,41 @@
+//! Environments: the [`Env`] trait and the native (pure Rust) environments.
+//!
+//! Native environments are the embedded default: the core and the main recipes need no Python.
+
+pub mod cartpole;
+
+pub use cartpole::CartPole;
+
+/// What one step of an environment returned (the observation is read with [`Env::observation`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    /// Reward of this step (recorded for reporting; no learner reads it, SPEC §1).
+    pub reward: f64,
+    /// The episode ended in a terminal state.
+    pub terminated: bool,
+    /// The episode was cut by the time limit.
+    pub truncated: bool,
+}
+
+impl StepOutcome {
+    /// The episode is over, for either reason.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// An episodic environment with a flat `f32` observation and a discrete action space.
+pub trait Env: Send {
+    /// The environment id, e.g. `CartPole-v1`.
+    fn id(&self) -> &str;
+    /// Length of the observation vector.
+    fn observation_dim(&self) -> usize;
+    /// Number of discrete actions.
+    fn num_actions(&self) -> usize;
+    /// Start a new episode; the initial state is a function of `seed` alone.
+    fn reset(&mut self, seed: u64) -> anyhow::Result<()>;
+    /// Apply `action` (in `0..num_actions()`).
+    fn step(&mut self, action: u32) -> anyhow::Result<StepOutcome>;
+    /// The current observation.
+    fn observation(&self) -> &[f32];
+}

@@ -1,0 +1,35 @@
+//! # usn-framework — the core of usn
+//!
+//! Imitation learning from demonstrations whose discrete action labels are noisy, and the
+//! USN method that makes a learner robust to that noise (`../shared/SPEC.md`).
+//!
+//! Where things live:
+//! - [`env`]: the [`env::Env`] trait and the native environments (CartPole-v1).
+//! - [`expert`]: the [`expert::Policy`] trait and heuristic experts.
+//! - [`demos`]: [`demos::Demonstrations`] (SPEC §1), collection, `.npy` storage, the cache.
+//! - [`noise`]: the [`noise::NoiseModel`] trait and the built-in noise models (SPEC §2).
+//! - [`uncertainty`]: the [`uncertainty::UncertaintyEstimator`] trait and ECE, entropy,
+//!   MaxProb, MC dropout (SPEC §3).
+//! - [`loss`]: CE, GCE and the USN loss (SPEC §4–§5).
+//! - [`nn`]: the only module that names the tensor backend (dfdx): MLP, Adam, save/load.
+//! - [`model`]: the [`model::TargetModel`] trait (the network USN inspects).
+//! - [`learner`]: the [`learner::Learner`] trait that learner plugins implement.
+//! - [`registry`]: where plugins register by name and recipes look names up.
+//! - [`recipe`]: TOML recipes, parsed and validated before any work.
+//! - [`runner`]: trials, parallel execution, `trials.jsonl`, resume, summaries.
+//! - [`rng`]: how every seed is derived from the recipe seed and trial coordinates.
+
+pub mod demos;
+pub mod env;
+pub mod eval;
+pub mod expert;
+pub mod learner;
+pub mod loss;
+pub mod model;
+pub mod nn;
+pub mod noise;
+pub mod recipe;
+pub mod registry;
+pub mod rng;
+pub mod runner;
+pub mod uncertainty;

@@ -1,0 +1,106 @@
+//! Action losses (SPEC §4–§5): CE, GCE and USN, as one [`ActionLoss`] a learner applies to
+//! its target model's logits without knowing how the loss is made.
+
+pub mod positive;
+pub mod usn;
+
+pub use crate::nn::PositiveKind;
+pub use usn::UsnConfig;
+
+use crate::model::TargetModel;
+use crate::nn::{Logits, Loss, LossGraph};
+use crate::rng::Rng;
+use crate::uncertainty::UncertaintyEstimator;
+use std::sync::Arc;
+
+/// The loss a learner trains its target model with.
+#[derive(Clone)]
+pub enum ActionLoss {
+    /// A plain positive loss (CE or GCE) on the noisy labels.
+    Positive(PositiveKind),
+    /// USN (SPEC §4): positive loss + soft negative learning on the `B·(1 − U)`
+    /// largest-loss samples, `U` from the estimator.
+    Usn {
+        /// λ_neg, α and the positive loss.
+        config: UsnConfig,
+        /// The uncertainty estimator giving `U`.
+        estimator: Arc<dyn UncertaintyEstimator>,
+    },
+}
+
+impl std::fmt::Debug for ActionLoss {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Positive(k) => write!(f, "Positive({k:?})"),
+            Self::Usn { config, estimator } => write!(f, "Usn({config:?}, {})", estimator.name()),
+        }
+    }
+}
+
+/// One mini-batch as the loss sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct LossBatch<'a> {
+    /// States, row-major `B × |S|` (for estimators that run the model again).
+    pub states: &'a [f32],
+    /// The (noisy) labels the model is trained on.
+    pub labels: &'a [u32],
+    /// The clean labels, when known (synthetic benchmarks), for USN's selection precision.
+    pub clean_labels: Option<&'a [u32]>,
+}
+
+/// What one step's loss reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepDiagnostics {
+    /// The loss value.
+    pub loss: f64,
+    /// Mean positive loss over the batch.
+    pub mean_l_pos: f64,
+    /// USN's extra diagnostics (absent for CE and GCE).
+    pub usn: Option<usn::UsnDiagnostics>,
+}
+
+impl ActionLoss {
+    /// The positive loss part.
+    pub fn positive(&self) -> PositiveKind {
+        match self {
+            Self::Positive(k) => *k,
+            Self::Usn { config, .. } => config.positive,
+        }
+    }
+
+    /// The estimator, for USN.
+    pub fn estimator(&self) -> Option<&dyn UncertaintyEstimator> {
+        match self {
+            Self::Positive(_) => None,
+            Self::Usn { estimator, .. } => Some(estimator.as_ref()),
+        }
+    }
+
+    /// The loss of one mini-batch from the target model's logits, and its diagnostics.
+    /// `rng` draws USN's complementary actions (fresh at every step, SPEC §4.6).
+    pub fn batch_loss(&self, logits: Logits, batch: &LossBatch<'_>, model: &dyn TargetModel, rng: &mut Rng) -> (Loss, StepDiagnostics) {
+        let graph = LossGraph::new(logits, batch.labels, self.positive());
+        let mean_l_pos = mean(graph.per_sample_positive());
+        match self {
+            Self::Positive(_) => {
+                let loss = graph.finish(None);
+                let diag = loss_with(&loss, mean_l_pos, None);
+                (loss, diag)
+            }
+            Self::Usn { config, estimator } => {
+                let (targets, diag) = usn::negative_targets(config, estimator.as_ref(), &graph, batch, model, rng);
+                let loss = graph.finish(Some((&targets, config.lambda_neg)));
+                let diag = loss_with(&loss, mean_l_pos, Some(diag));
+                (loss, diag)
+            }
+        }
+    }
+}
+
+fn loss_with(loss: &Loss, mean_l_pos: f64, usn: Option<usn::UsnDiagnostics>) -> StepDiagnostics {
+    StepDiagnostics { loss: f64::from(loss.value()), mean_l_pos, usn }
+}
+
+fn mean(v: &[f32]) -> f64 {
+    v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
+}

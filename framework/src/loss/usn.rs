@@ -1,0 +1,199 @@
+//! USN (SPEC §4, the paper's Algorithm 4) for one mini-batch of size `B`:
+//! `U = estimator(p, ã)`; `B_N = ⌊B·(1 − U)⌋`; the selected set `I_N` is the `B_N` samples
+//! with the largest positive loss; each gets a fresh complementary action `ā_i` uniform in
+//! `A \ {ã_i}` and the soft target `y_i = (1 − α)·onehot(ā_i) + (α/|A|)·1`;
+//! `L_neg,i = −Σ_k y_ik ln max(1 − p_ik, 1e-7)`;
+//! `L_USN = (Σ_{i∈M} L_pos,i + λ_neg·Σ_{i∈I_N} L_neg,i) / B`.
+
+use super::LossBatch;
+use crate::model::TargetModel;
+use crate::nn::{LossGraph, PositiveKind};
+use crate::rng::{uniform_other, Rng};
+use crate::uncertainty::{EstimatorBatch, UncertaintyEstimator};
+
+/// USN's hyper-parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UsnConfig {
+    /// The positive loss (CE by default; GCE may be plugged in).
+    pub positive: PositiveKind,
+    /// Weight of the negative term λ_neg (1.0 by default).
+    pub lambda_neg: f32,
+    /// Smooth rate α of the soft negative targets (0.01 by default).
+    pub alpha: f32,
+}
+
+impl Default for UsnConfig {
+    fn default() -> Self {
+        Self { positive: PositiveKind::Ce, lambda_neg: 1.0, alpha: 0.01 }
+    }
+}
+
+/// What USN did on one mini-batch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UsnDiagnostics {
+    /// The uncertainty estimate `U`.
+    pub u: f64,
+    /// `B_N`, the number of selected samples.
+    pub selected: usize,
+    /// `B`.
+    pub batch: usize,
+    /// Mean `L_neg` over the selected samples (0 when none).
+    pub mean_l_neg: f64,
+    /// Fraction of the selected samples whose label is really noisy (clean labels known
+    /// and at least one sample selected).
+    pub precision: Option<f64>,
+}
+
+/// `B_N = ⌊B·(1 − U)⌋`.
+pub fn selected_count(batch: usize, u: f64) -> usize {
+    ((batch as f64) * (1.0 - u)).floor() as usize
+}
+
+/// The indices of the `count` largest losses: the tail of the ascending (stable) argsort.
+pub fn select_largest(losses: &[f32], count: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..losses.len()).collect();
+    order.sort_by(|&a, &b| losses[a].total_cmp(&losses[b]));
+    order.split_off(losses.len() - count.min(losses.len()))
+}
+
+/// The soft negative target `y = (1 − α)·onehot(ā) + α/|A|` written into `row`.
+pub fn soft_target(row: &mut [f32], complementary: u32, alpha: f32) {
+    let k = row.len() as f32;
+    for (j, y) in row.iter_mut().enumerate() {
+        *y = alpha / k + if j == complementary as usize { 1.0 - alpha } else { 0.0 };
+    }
+}
+
+/// `L_neg = −Σ_k y_k ln max(1 − p_k, 1e-7)` for one sample (reference, in `f64`).
+pub fn negative_loss(probs: &[f32], complementary: u32, alpha: f32) -> f64 {
+    let mut y = vec![0.0; probs.len()];
+    soft_target(&mut y, complementary, alpha);
+    -probs.iter().zip(&y).map(|(&p, &yk)| f64::from(yk) * (1.0 - f64::from(p)).max(1e-7).ln()).sum::<f64>()
+}
+
+/// Decide USN's negative term for a batch: the row-major soft targets (zero rows for samples
+/// not selected) and the step's diagnostics.
+pub(crate) fn negative_targets(
+    config: &UsnConfig,
+    estimator: &dyn UncertaintyEstimator,
+    graph: &LossGraph,
+    batch: &LossBatch<'_>,
+    model: &dyn TargetModel,
+    rng: &mut Rng,
+) -> (Vec<f32>, UsnDiagnostics) {
+    let (b, k) = (graph.batch_size(), graph.num_actions());
+    let eb = EstimatorBatch { probs: graph.probs(), num_actions: k, labels: batch.labels, states: batch.states };
+    let u = estimator.estimate(&eb, model);
+    let selected = select_largest(graph.per_sample_positive(), selected_count(b, u));
+    let mut targets = vec![0.0f32; b * k];
+    let mut l_neg = 0.0;
+    for &i in &selected {
+        let bar = uniform_other(rng, batch.labels[i], k);
+        soft_target(&mut targets[i * k..(i + 1) * k], bar, config.alpha);
+        l_neg += negative_loss(eb.row(i), bar, config.alpha);
+    }
+    let precision = batch.clean_labels.filter(|_| !selected.is_empty()).map(|clean| {
+        selected.iter().filter(|&&i| clean[i] != batch.labels[i]).count() as f64 / selected.len() as f64
+    });
+    let diag = UsnDiagnostics {
+        u,
+        selected: selected.len(),
+        batch: b,
+        mean_l_neg: if selected.is_empty() { 0.0 } else { l_neg / selected.len() as f64 },
+        precision,
+    };
+    (targets, diag)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::loss::{ActionLoss, LossBatch};
+    use crate::nn::Mlp;
+    use crate::uncertainty::{MaxProb, UncertaintyEstimator};
+    use std::sync::Arc;
+
+    #[test]
+    fn selection_and_count_for_a_given_u() {
+        assert_eq!(selected_count(64, 0.25), 48);
+        assert_eq!(selected_count(10, 0.35), 6); // ⌊6.5⌋
+        assert_eq!(selected_count(10, 1e-6), 9); // ⌊9.99999⌋
+        let losses = [0.3, 2.0, 0.1, 1.5, 0.7, 2.0];
+        // Ascending stable order: 2, 0, 4, 3, 1, 5 → the 3 largest are 3, 1, 5.
+        assert_eq!(select_largest(&losses, 3), vec![3, 1, 5]);
+        assert_eq!(select_largest(&losses, 0), Vec::<usize>::new());
+        assert_eq!(select_largest(&losses, 6).len(), 6);
+    }
+
+    #[test]
+    fn negative_loss_known_answer() {
+        // p = [0.7, 0.2, 0.1], ā = 1, α = 0.01 → y = [0.00333…, 0.99333…, 0.00333…]
+        let (p, a) = ([0.7f32, 0.2, 0.1], 0.01f32);
+        let y = [a / 3.0, 1.0 - a + a / 3.0, a / 3.0];
+        let want = -(f64::from(y[0]) * 0.3f64.ln() + f64::from(y[1]) * 0.8f64.ln() + f64::from(y[2]) * 0.9f64.ln());
+        assert!((negative_loss(&p, 1, a) - want).abs() < 1e-6);
+        assert!((want - 0.226_03).abs() < 1e-4, "{want}");
+        // p_k = 1 is floored at 1e-7 inside the log.
+        assert!((negative_loss(&[1.0, 0.0], 0, 0.0) - 1e-7f64.ln().abs()).abs() < 1e-6);
+    }
+
+    /// The tensor loss equals the reference formula: (Σ L_pos + λ Σ_{I_N} L_neg) / B.
+    #[test]
+    fn tensor_loss_matches_the_reference_formula() {
+        let mlp = Mlp::new(&[3, 8, 4], 0.0, 5);
+        let states: Vec<f32> = (0..24).map(|i| (i as f32 * 0.37).sin()).collect();
+        let labels = [0u32, 1, 2, 3, 1, 1, 0, 2];
+        let clean = [0u32, 1, 2, 0, 1, 3, 0, 2];
+        let logits = mlp.logits(&states, 8, false);
+        let probs = crate::nn::softmax_rows(&logits, 4);
+        let estimator: Arc<dyn UncertaintyEstimator> = Arc::new(MaxProb);
+        let config = UsnConfig { positive: PositiveKind::Ce, lambda_neg: 2.0, alpha: 0.1 };
+        let loss = ActionLoss::Usn { config, estimator: estimator.clone() };
+        let batch = LossBatch { states: &states, labels: &labels, clean_labels: Some(&clean) };
+        let mut rng = crate::rng::rng_from(1);
+        let (value, diag) = loss.batch_loss(mlp.forward_taped(&states, 8, false), &batch, &mlp, &mut rng);
+        let d = diag.usn.unwrap();
+        let eb = EstimatorBatch { probs: &probs, num_actions: 4, labels: &labels, states: &states };
+        let u = estimator.estimate(&eb, &mlp);
+        assert!((d.u - u).abs() < 1e-6);
+        assert_eq!(d.selected, selected_count(8, u));
+        // Replay the complementary draws with the same generator.
+        let l_pos: Vec<f32> = (0..8).map(|i| super::super::positive::cross_entropy(&logits[i * 4..i * 4 + 4], labels[i]) as f32).collect();
+        let sel = select_largest(&l_pos, d.selected);
+        let mut rng = crate::rng::rng_from(1);
+        let neg: f64 = sel.iter().map(|&i| negative_loss(&probs[i * 4..i * 4 + 4], uniform_other(&mut rng, labels[i], 4), 0.1)).sum();
+        let want = (l_pos.iter().map(|&x| f64::from(x)).sum::<f64>() + 2.0 * neg) / 8.0;
+        assert!((diag.loss - want).abs() < 1e-5, "{} vs {want}", diag.loss);
+        let noisy_selected = sel.iter().filter(|&&i| clean[i] != labels[i]).count() as f64;
+        assert_eq!(d.precision, Some(noisy_selected / sel.len() as f64));
+        drop(value);
+    }
+
+    /// Back-propagation through both terms agrees with finite differences.
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let mlp = Mlp::new(&[2, 3, 3], 0.0, 9);
+        let states = [0.5f32, -1.0, 1.5, 0.25];
+        let labels = [2u32, 0];
+        let targets: Vec<f32> = vec![0.05, 0.9, 0.05, 0.0, 0.0, 0.0];
+        let loss_at = |m: &Mlp| {
+            LossGraph::new(m.forward_taped(&states, 2, false), &labels, PositiveKind::Gce { q: 0.7 })
+                .finish(Some((&targets, 1.5)))
+        };
+        let grads = loss_at(&mlp).backward();
+        let analytic = grads.0.get(&mlp.layers[0].w).as_vec();
+        let base = mlp.named_parameters();
+        let h = 1e-2f32;
+        for idx in 0..6 {
+            let value_with = |delta: f32| {
+                let mut m = mlp.clone();
+                let mut values: Vec<Vec<f32>> = base.iter().map(|(_, _, v)| v.clone()).collect();
+                values[0][idx] += delta;
+                m.set_parameters(values);
+                f64::from(loss_at(&m).value())
+            };
+            let numeric = (value_with(h) - value_with(-h)) / (2.0 * f64::from(h));
+            assert!((numeric - f64::from(analytic[idx])).abs() < 2e-3, "w[{idx}]: {numeric} vs {}", analytic[idx]);
+        }
+    }
+}

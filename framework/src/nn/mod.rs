@@ -1,0 +1,54 @@
+//! The neural-network layer: the only module that names the tensor backend (dfdx 0.13).
+//!
+//! dfdx's own `Linear`, optimisers and checkpoints take compile-time sizes; recipes need
+//! run-time widths and depths. So this module holds a thin layer of our own over dfdx tensors
+//! with run-time shapes: an [`Mlp`], an [`Adam`], the tensor side of the action losses
+//! ([`LossGraph`]), a plain-Rust greedy [`InferenceMlp`] for fast evaluation, and safetensors
+//! checkpoints. Nothing outside `nn` sees a dfdx type, so the backend can be swapped.
+
+mod adam;
+mod checkpoint;
+mod inference;
+mod loss_graph;
+mod mlp;
+
+pub use adam::{Adam, AdamConfig};
+pub use inference::InferenceMlp;
+pub use loss_graph::{Grads, Logits, Loss, LossGraph, PositiveKind};
+pub use mlp::{Activation, Mlp};
+
+use dfdx::tensor::{Cpu, OwnedTape, Tensor};
+
+pub(crate) type Device = Cpu;
+pub(crate) type Matrix = Tensor<(usize, usize), f32, Cpu>;
+pub(crate) type Vector = Tensor<(usize,), f32, Cpu>;
+pub(crate) type Tape = OwnedTape<f32, Cpu>;
+pub(crate) type TapedMatrix = Tensor<(usize, usize), f32, Cpu, Tape>;
+
+/// Row-wise softmax of a row-major `rows × cols` matrix of logits (numerically stable).
+pub fn softmax_rows(logits: &[f32], cols: usize) -> Vec<f32> {
+    let mut out = logits.to_vec();
+    for row in out.chunks_mut(cols) {
+        let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let mut z = 0.0;
+        for v in row.iter_mut() {
+            *v = (*v - max).exp();
+            z += *v;
+        }
+        for v in row.iter_mut() {
+            *v /= z;
+        }
+    }
+    out
+}
+
+/// Index of the largest value (the first one on ties).
+pub fn argmax(row: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, &v) in row.iter().enumerate() {
+        if v > row[best] {
+            best = i;
+        }
+    }
+    best
+}

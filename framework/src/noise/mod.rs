@@ -1,0 +1,213 @@
+//! Noise models: corrupt the action labels of a demonstration set, never its states (SPEC §2).
+//!
+//! A [`NoiseModel`] maps (states, expert actions, |A|, |S|, ε, seed) to one noisy action per
+//! sample, deterministically given its seed. [`corrupt`] runs one, checks every returned
+//! action is in range and reports the realised flip rate and the empirical transition matrix.
+
+pub mod pair_flip;
+pub mod state_dependent;
+pub mod symmetric;
+pub mod truncated_normal;
+
+pub use pair_flip::PairFlip;
+pub use state_dependent::StateDependent;
+pub use symmetric::Symmetric;
+
+use anyhow::{bail, ensure};
+
+/// What a noise model is given: a batch of samples and the noise instance's settings.
+#[derive(Debug, Clone, Copy)]
+pub struct NoiseInput<'a> {
+    /// States, row-major `n × state_dim`.
+    pub states: &'a [f32],
+    /// Length of one state vector (|S|).
+    pub state_dim: usize,
+    /// The expert's (clean) actions, one per sample.
+    pub actions: &'a [u32],
+    /// Number of discrete actions (|A|).
+    pub num_actions: usize,
+    /// The noise rate ε ∈ [0, 1).
+    pub epsilon: f64,
+    /// Seed of this noise instance.
+    pub seed: u64,
+}
+
+impl NoiseInput<'_> {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    /// The state of sample `i`.
+    pub fn state(&self, i: usize) -> &[f32] {
+        &self.states[i * self.state_dim..(i + 1) * self.state_dim]
+    }
+}
+
+/// A model of how annotators corrupt action labels.
+pub trait NoiseModel: Send + Sync {
+    /// The noise model's name (as in recipes).
+    fn name(&self) -> &str;
+    /// One noisy action per sample; deterministic given `input.seed`.
+    fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>>;
+    /// The transition matrix `M[p][q] = P(ã = q | a = p)` the model promises, where it is
+    /// state-independent; `None` otherwise.
+    fn expected_transition(&self, _num_actions: usize, _epsilon: f64) -> Option<Vec<Vec<f64>>> {
+        None
+    }
+}
+
+/// What a noise model did to a label set.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NoiseReport {
+    /// Fraction of samples with `ã != a`.
+    pub flip_rate: f64,
+    /// `counts[p][q]`: samples with clean action `p` and noisy action `q`.
+    pub counts: Vec<Vec<u64>>,
+    /// Row-normalised `counts` (a row with no samples is all zeros).
+    pub transition: Vec<Vec<f64>>,
+}
+
+impl NoiseReport {
+    /// The report of a (clean, noisy) label pair.
+    pub fn from_labels(clean: &[u32], noisy: &[u32], num_actions: usize) -> Self {
+        let mut counts = vec![vec![0u64; num_actions]; num_actions];
+        let mut flips = 0usize;
+        for (&a, &b) in clean.iter().zip(noisy) {
+            counts[a as usize][b as usize] += 1;
+            flips += usize::from(a != b);
+        }
+        let transition = counts
+            .iter()
+            .map(|row| {
+                let total: u64 = row.iter().sum();
+                row.iter()
+                    .map(|&c| if total == 0 { 0.0 } else { c as f64 / total as f64 })
+                    .collect()
+            })
+            .collect();
+        Self {
+            flip_rate: if clean.is_empty() { 0.0 } else { flips as f64 / clean.len() as f64 },
+            counts,
+            transition,
+        }
+    }
+}
+
+/// Run `model` on `input`, check its output, and report what it did.
+pub fn corrupt(model: &dyn NoiseModel, input: &NoiseInput<'_>) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
+    ensure!(
+        input.states.len() == input.len() * input.state_dim,
+        "noise input: {} state values for {} samples of dimension {}",
+        input.states.len(),
+        input.len(),
+        input.state_dim
+    );
+    ensure!(input.num_actions >= 2, "noise needs at least 2 actions, got {}", input.num_actions);
+    if let Some(bad) = input.actions.iter().find(|&&a| a as usize >= input.num_actions) {
+        bail!("expert action {bad} is out of range 0..{}", input.num_actions);
+    }
+    let noisy = model.corrupt(input)?;
+    ensure!(
+        noisy.len() == input.len(),
+        "noise model `{}` returned {} actions for {} samples",
+        model.name(),
+        noisy.len(),
+        input.len()
+    );
+    if let Some((i, bad)) = noisy.iter().enumerate().find(|(_, &a)| a as usize >= input.num_actions) {
+        bail!(
+            "noise model `{}` returned action {bad} for sample {i}, outside 0..{}",
+            model.name(),
+            input.num_actions
+        );
+    }
+    let report = NoiseReport::from_labels(input.actions, &noisy, input.num_actions);
+    Ok((noisy, report))
+}
+
+
+#[cfg(test)]
+pub(crate) mod test_support {
+    //! Shared fixtures for the noise models' statistical tests.
+    use super::*;
+    use rand::Rng;
+
+    /// `n` samples with uniform actions in `0..num_actions` and random states.
+    pub fn synthetic(n: usize, state_dim: usize, num_actions: usize, seed: u64) -> (Vec<f32>, Vec<u32>) {
+        let mut rng = crate::rng::rng_from(seed);
+        let states = (0..n * state_dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let actions = (0..n).map(|_| rng.gen_range(0..num_actions as u32)).collect();
+        (states, actions)
+    }
+
+    /// Assert the realised flip rate is within 3σ of ε (binomial σ).
+    pub fn assert_flip_rate(report: &NoiseReport, n: usize, epsilon: f64) {
+        let sigma = (epsilon * (1.0 - epsilon) / n as f64).sqrt();
+        assert!(
+            (report.flip_rate - epsilon).abs() <= 3.0 * sigma,
+            "flip rate {} vs ε = {epsilon} (3σ = {})",
+            report.flip_rate,
+            3.0 * sigma
+        );
+    }
+
+    /// Assert every entry of the empirical transition matrix is within 4σ of `expected`.
+    pub fn assert_transition(report: &NoiseReport, expected: &[Vec<f64>]) {
+        for (p, row) in expected.iter().enumerate() {
+            let n: u64 = report.counts[p].iter().sum();
+            for (q, &m) in row.iter().enumerate() {
+                let got = report.transition[p][q];
+                let sigma = (m * (1.0 - m) / n as f64).sqrt().max(1e-12);
+                assert!(
+                    (got - m).abs() <= 4.0 * sigma,
+                    "M[{p}][{q}] = {got}, expected {m} (n = {n})"
+                );
+            }
+        }
+    }
+
+    /// Same seed ⇒ same output; different seed ⇒ different output.
+    pub fn assert_seeded(model: &dyn NoiseModel, num_actions: usize) {
+        let (states, actions) = synthetic(2_000, 4, num_actions, 9);
+        let input = |seed| NoiseInput { states: &states, state_dim: 4, actions: &actions, num_actions, epsilon: 0.3, seed };
+        let a = model.corrupt(&input(1)).unwrap();
+        assert_eq!(a, model.corrupt(&input(1)).unwrap());
+        assert_ne!(a, model.corrupt(&input(2)).unwrap());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct OutOfRange;
+    impl NoiseModel for OutOfRange {
+        fn name(&self) -> &str {
+            "out-of-range"
+        }
+        fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
+            Ok(vec![input.num_actions as u32; input.len()])
+        }
+    }
+
+    #[test]
+    fn report_counts_flips_and_normalises_rows() {
+        let r = NoiseReport::from_labels(&[0, 0, 0, 1, 1, 2], &[0, 1, 1, 1, 0, 2], 3);
+        assert!((r.flip_rate - 3.0 / 6.0).abs() < 1e-12);
+        assert_eq!(r.counts, vec![vec![1, 2, 0], vec![1, 1, 0], vec![0, 0, 1]]);
+        assert!((r.transition[0][1] - 2.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn out_of_range_actions_from_a_model_are_rejected() {
+        let input = NoiseInput { states: &[0.0; 2], state_dim: 1, actions: &[0, 1], num_actions: 2, epsilon: 0.1, seed: 0 };
+        let err = corrupt(&OutOfRange, &input).unwrap_err().to_string();
+        assert!(err.contains("returned action 2 for sample 0"), "{err}");
+    }
+}

@@ -1,0 +1,150 @@
+//! State-dependent noise (SPEC §2; Algorithm 2 of the paper, after Xia et al. 2020).
+//!
+//! Per noise instance, in this order: per-sample flip rates `q_i ~ N(ε, 0.1²)` truncated to
+//! `[0, 1]`; then one weight matrix per true class `W_c ∈ R^{|S|×|A|}` with `N(0, 1)` entries
+//! (or a single shared `W`, the paper's Algorithm 2 box, with `shared_weights = true`). For
+//! sample `i` with action `a_i`: `p = s_i · W_{a_i}`, `p[a_i] = −∞`, `p = q_i · softmax(p)`,
+//! `p[a_i] = 1 − q_i`, `ã_i ~ Categorical(p)`. States are used as recorded.
+//!
+//! Note: by construction `P(ã_i ≠ a_i) = q_i`, whatever the state; the state decides *which*
+//! wrong action a flipped label lands on (with |A| = 2 there is only one, so on CartPole this
+//! model is symmetric noise with a random per-sample rate).
+
+use super::truncated_normal::TruncatedNormal;
+use super::{NoiseInput, NoiseModel};
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// State-dependent label noise.
+#[derive(Debug, Clone, Copy, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StateDependent {
+    /// Use one `W` for every class (the paper's Algorithm 2 box) instead of one per class.
+    #[serde(default)]
+    pub shared_weights: bool,
+}
+
+/// Standard deviation of the per-sample flip rates (SPEC §2).
+pub const FLIP_RATE_STD: f64 = 0.1;
+
+impl NoiseModel for StateDependent {
+    fn name(&self) -> &str {
+        "state-dependent"
+    }
+
+    fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
+        let (n, d, k) = (input.len(), input.state_dim, input.num_actions);
+        let mut rng = crate::rng::derived_rng(input.seed, &["noise", "state-dependent"]);
+        let rates = TruncatedNormal::new(input.epsilon, FLIP_RATE_STD, 0.0, 1.0)?;
+        let q: Vec<f64> = (0..n).map(|_| rates.sample(&mut rng)).collect();
+        let matrices = if self.shared_weights { 1 } else { k };
+        // w[c][j * k + m]: row j, column m of W_c.
+        let w: Vec<Vec<f64>> = (0..matrices)
+            .map(|_| (0..d * k).map(|_| StandardNormal.sample(&mut rng)).collect())
+            .collect();
+        let mut p = vec![0.0f64; k];
+        let mut noisy = Vec::with_capacity(n);
+        for i in 0..n {
+            let a = input.actions[i] as usize;
+            let wc = &w[if self.shared_weights { 0 } else { a }];
+            let s = input.state(i);
+            for (m, pm) in p.iter_mut().enumerate() {
+                *pm = s.iter().enumerate().map(|(j, &sj)| f64::from(sj) * wc[j * k + m]).sum();
+            }
+            let max = p.iter().enumerate().filter(|&(m, _)| m != a).map(|(_, &v)| v).fold(f64::NEG_INFINITY, f64::max);
+            let mut z = 0.0;
+            for (m, pm) in p.iter_mut().enumerate() {
+                *pm = if m == a { 0.0 } else { (*pm - max).exp() };
+                z += *pm;
+            }
+            for (m, pm) in p.iter_mut().enumerate() {
+                *pm = if m == a { 1.0 - q[i] } else { q[i] * *pm / z };
+            }
+            noisy.push(categorical(&p, rng.gen::<f64>()) as u32);
+        }
+        Ok(noisy)
+    }
+}
+
+/// Index drawn from the probabilities `p` (summing to 1) with the uniform `u ∈ [0, 1)`.
+fn categorical(p: &[f64], u: f64) -> usize {
+    let mut acc = 0.0;
+    for (i, &pi) in p.iter().enumerate() {
+        acc += pi;
+        if u < acc {
+            return i;
+        }
+    }
+    // Rounding left `acc` a hair below 1: the last class with mass.
+    p.iter().rposition(|&pi| pi > 0.0).unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::test_support::*;
+    use super::super::{corrupt, NoiseInput, NoiseReport};
+    use super::*;
+
+    #[test]
+    fn flip_rate_is_the_truncated_normal_mean() {
+        let n = 40_000;
+        for &(num_actions, epsilon) in &[(4, 0.3), (3, 0.4), (2, 0.5)] {
+            let (states, actions) = synthetic(n, 5, num_actions, 4);
+            let input = NoiseInput { states: &states, state_dim: 5, actions: &actions, num_actions, epsilon, seed: 8 };
+            let (_, report) = corrupt(&StateDependent::default(), &input).unwrap();
+            // For ε ≥ 0.3 the truncation moves the mean by < 5e-4, far inside 3σ.
+            assert_flip_rate(&report, n, epsilon);
+        }
+        // ε = 0.1: a true truncated normal has mean 0.12876 (a clamp would give 0.1083).
+        let (states, actions) = synthetic(n, 5, 4, 4);
+        let input = NoiseInput { states: &states, state_dim: 5, actions: &actions, num_actions: 4, epsilon: 0.1, seed: 8 };
+        let (_, report) = corrupt(&StateDependent::default(), &input).unwrap();
+        assert_flip_rate(&report, n, 0.128_759_997_093_917_83);
+    }
+
+    /// Two state clusters get measurably different flip rates towards each wrong action.
+    #[test]
+    fn where_a_label_flips_to_depends_on_the_state() {
+        let (n, d, k) = (20_000, 4, 4);
+        let centre = [2.0f32, -1.0, 0.5, 1.5];
+        let mut states = Vec::with_capacity(2 * n * d);
+        let mut rng = crate::rng::rng_from(3);
+        for cluster in [1.0f32, -1.0] {
+            for _ in 0..n {
+                states.extend(centre.iter().map(|c| cluster * c + rng.gen_range(-0.1..0.1)));
+            }
+        }
+        let actions = vec![0u32; 2 * n];
+        let input = NoiseInput { states: &states, state_dim: d, actions: &actions, num_actions: k, epsilon: 0.4, seed: 2 };
+        let noisy = StateDependent::default().corrupt(&input).unwrap();
+        let a = NoiseReport::from_labels(&actions[..n], &noisy[..n], k);
+        let b = NoiseReport::from_labels(&actions[n..], &noisy[n..], k);
+        // Per-destination flip rates: with 20K samples a rate's σ is < 0.0035; demand > 10σ.
+        let gap = (1..k).map(|q| (a.transition[0][q] - b.transition[0][q]).abs()).fold(0.0, f64::max);
+        assert!(gap > 0.035, "clusters flip alike: {:?} vs {:?}", a.transition[0], b.transition[0]);
+        // ...while the overall rate is q_i's mean in both (SPEC §2: P(ã ≠ a) = q_i).
+        assert_flip_rate(&a, n, 0.4);
+        assert_flip_rate(&b, n, 0.4);
+    }
+
+    #[test]
+    fn seeded_and_shared_option_differs() {
+        assert_seeded(&StateDependent::default(), 4);
+        let (states, actions) = synthetic(2_000, 4, 4, 1);
+        let input = NoiseInput { states: &states, state_dim: 4, actions: &actions, num_actions: 4, epsilon: 0.3, seed: 1 };
+        let per_class = StateDependent::default().corrupt(&input).unwrap();
+        let shared = StateDependent { shared_weights: true }.corrupt(&input).unwrap();
+        assert_ne!(per_class, shared);
+    }
+
+    #[test]
+    fn categorical_known_answers() {
+        let p = [0.2, 0.0, 0.5, 0.3];
+        assert_eq!(categorical(&p, 0.0), 0);
+        assert_eq!(categorical(&p, 0.19), 0);
+        assert_eq!(categorical(&p, 0.2), 2);
+        assert_eq!(categorical(&p, 0.69), 2);
+        assert_eq!(categorical(&p, 0.71), 3);
+        assert_eq!(categorical(&p, 1.0), 3);
+    }
+}

@@ -1,0 +1,105 @@
+//! Uncertainty estimators (SPEC §3): a batch of the target model's probabilities (and for
+//! MC dropout, stochastic forward passes) → one scalar `U`, clamped into `[1e-6, 1 − 1e-6]`.
+
+pub mod ece;
+pub mod entropy;
+pub mod max_prob;
+pub mod mc_dropout;
+
+pub use ece::Ece;
+pub use entropy::Entropy;
+pub use max_prob::MaxProb;
+pub use mc_dropout::McDropout;
+
+use crate::model::TargetModel;
+
+/// The lower and upper clamp of every estimate (SPEC §3).
+pub const U_MIN: f64 = 1e-6;
+/// See [`U_MIN`].
+pub const U_MAX: f64 = 1.0 - 1e-6;
+
+/// One mini-batch as an estimator sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct EstimatorBatch<'a> {
+    /// The target model's softmax output, row-major `B × |A|`.
+    pub probs: &'a [f32],
+    /// Number of actions |A|.
+    pub num_actions: usize,
+    /// The batch's (noisy) labels.
+    pub labels: &'a [u32],
+    /// The batch's states, row-major (for estimators that run the model again).
+    pub states: &'a [f32],
+}
+
+impl EstimatorBatch<'_> {
+    /// Batch size `B`.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    /// Row `i` of the probabilities.
+    pub fn row(&self, i: usize) -> &[f32] {
+        &self.probs[i * self.num_actions..(i + 1) * self.num_actions]
+    }
+}
+
+/// Estimates the target model's uncertainty on a batch.
+pub trait UncertaintyEstimator: Send + Sync {
+    /// The estimator's name (as in recipes).
+    fn name(&self) -> &str;
+    /// Whether it needs a model with dropout (MC dropout).
+    fn needs_dropout(&self) -> bool {
+        false
+    }
+    /// The estimate before clamping.
+    fn raw_estimate(&self, batch: &EstimatorBatch<'_>, model: &dyn TargetModel) -> f64;
+    /// `U`, clamped into `[U_MIN, U_MAX]`.
+    fn estimate(&self, batch: &EstimatorBatch<'_>, model: &dyn TargetModel) -> f64 {
+        let u = self.raw_estimate(batch, model);
+        if u.is_nan() {
+            U_MAX
+        } else {
+            u.clamp(U_MIN, U_MAX)
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod test_support {
+    //! A fixed "model" that returns given probabilities, for estimator tests.
+    use crate::model::TargetModel;
+
+    /// Returns `passes[t]` on the t-th stochastic call (cycling) and `mean` otherwise.
+    pub struct FixedModel {
+        pub num_actions: usize,
+        pub passes: Vec<Vec<f32>>,
+        pub calls: std::cell::Cell<usize>,
+    }
+
+    impl TargetModel for FixedModel {
+        fn num_actions(&self) -> usize {
+            self.num_actions
+        }
+        fn has_dropout(&self) -> bool {
+            true
+        }
+        fn probs(&self, _: &[f32], _: usize) -> Vec<f32> {
+            self.passes[0].clone()
+        }
+        fn stochastic_probs(&self, _: &[f32], _: usize) -> Vec<f32> {
+            let t = self.calls.get();
+            self.calls.set(t + 1);
+            self.passes[t % self.passes.len()].clone()
+        }
+    }
+
+    /// A model that must not be called.
+    pub fn unused(num_actions: usize) -> FixedModel {
+        FixedModel { num_actions, passes: vec![vec![]], calls: Default::default() }
+    }
+}

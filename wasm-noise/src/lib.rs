@@ -1,0 +1,1 @@
+//! Placeholder: the WebAssembly noise-model sandbox lands with its own issue (see README.md).
