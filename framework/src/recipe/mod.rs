@@ -1,1 +1,153 @@
-//! todo
+//! TOML recipes: environment × expert × demonstrations × noise models × rates × methods
+//! (learner, loss, estimator) × seeds, and the evaluation. A recipe is parsed
+//! ([`raw::RawRecipe`]) and then validated into a [`Recipe`] before any work starts; every
+//! problem is reported at once with the file, line and key ([`RecipeError`]). Every key is
+//! documented in `examples/recipes/README.md`.
+
+mod error;
+pub mod raw;
+mod validate;
+
+pub use error::{Issue, RecipeError};
+
+use crate::demos::Budget;
+use crate::learner::Learner;
+use crate::loss::ActionLoss;
+use crate::noise::NoiseModel;
+use crate::registry::{EnvFactory, ExpertFactory, Registry};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// A validated recipe: every name resolved, every value in range.
+#[derive(Clone)]
+pub struct Recipe {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// Its text (copied next to the results).
+    pub source: String,
+    /// `experiment.name`.
+    pub name: String,
+    /// The trial seeds (`experiment.seeds`).
+    pub seeds: Vec<u64>,
+    /// The master seed every generator is derived from (`experiment.seed`).
+    pub master_seed: u64,
+    /// Where results go.
+    pub output: PathBuf,
+    /// Worker threads (None: all cores).
+    pub threads: Option<usize>,
+    /// The demonstration cache.
+    pub cache_dir: PathBuf,
+    /// The environment.
+    pub env: EnvSpec,
+    /// The expert.
+    pub expert: ExpertSpec,
+    /// What demonstrations to collect.
+    pub demos: DemoSpec,
+    /// The noise models, each with its rates.
+    pub noise: Vec<NoiseSpec>,
+    /// The methods compared.
+    pub methods: Vec<MethodSpec>,
+    /// Seeds of the evaluation episodes (the same for every policy).
+    pub eval_seeds: Vec<u64>,
+}
+
+/// The environment of a recipe.
+#[derive(Clone)]
+pub struct EnvSpec {
+    /// Its id.
+    pub id: String,
+    /// Its parameters.
+    pub params: toml::Table,
+    /// Builds a fresh instance.
+    pub make: EnvFactory,
+    /// Observation length.
+    pub state_dim: usize,
+    /// Number of actions.
+    pub num_actions: usize,
+}
+
+impl EnvSpec {
+    /// A fresh instance of the environment.
+    pub fn build(&self) -> anyhow::Result<Box<dyn crate::env::Env>> {
+        (self.make)(&self.params)
+    }
+}
+
+/// The expert of a recipe.
+#[derive(Clone)]
+pub struct ExpertSpec {
+    /// Its registered name.
+    pub kind: String,
+    /// Its parameters.
+    pub params: toml::Table,
+    /// Builds it.
+    pub make: ExpertFactory,
+}
+
+/// The demonstrations of a recipe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DemoSpec {
+    /// How many.
+    pub budget: Budget,
+    /// The collection seed.
+    pub seed: u64,
+}
+
+/// One noise model of a recipe with its rates.
+#[derive(Clone)]
+pub struct NoiseSpec {
+    /// The label in reports (`name`, else `kind`).
+    pub label: String,
+    /// The registered kind.
+    pub kind: String,
+    /// Its parameters.
+    pub params: toml::Table,
+    /// The noise rates ε.
+    pub rates: Vec<f64>,
+    /// The model.
+    pub model: Arc<dyn NoiseModel>,
+}
+
+/// One method of a recipe: a learner with a loss.
+#[derive(Clone)]
+pub struct MethodSpec {
+    /// Its name in reports.
+    pub name: String,
+    /// The learner plugin's name.
+    pub learner_name: String,
+    /// The configured learner.
+    pub learner: Arc<dyn Learner>,
+    /// The action loss.
+    pub loss: ActionLoss,
+    /// A canonical description of everything that configures it (for trial keys).
+    pub description: serde_json::Value,
+}
+
+impl Recipe {
+    /// Read and validate the recipe at `path`; relative paths in it are taken from the
+    /// current directory.
+    pub fn load(path: &Path, registry: &Registry) -> anyhow::Result<Self> {
+        let source = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: cannot read the recipe: {e}", path.display()))?;
+        Ok(Self::parse(path, &source, registry)?)
+    }
+
+    /// Validate recipe text (`path` names it in errors).
+    pub fn parse(path: &Path, source: &str, registry: &Registry) -> Result<Self, RecipeError> {
+        let raw: raw::RawRecipe = toml::from_str(source).map_err(|e| error::Issues::from_toml(path, source, &e))?;
+        validate::validate(path, source, raw, registry)
+    }
+
+    /// A canonical description of the demonstrations (their cache key).
+    pub fn demos_description(&self) -> serde_json::Value {
+        serde_json::json!({
+            "env": self.env.id, "env_params": self.env.params,
+            "expert": self.expert.kind, "expert_params": self.expert.params,
+            "budget": self.demos.budget, "seed": self.demos.seed,
+        })
+    }
+
+    /// Number of trials the recipe expands to.
+    pub fn trial_count(&self) -> usize {
+        self.noise.iter().map(|n| n.rates.len()).sum::<usize>() * self.methods.len() * self.seeds.len()
+    }
+}

@@ -1,1 +1,128 @@
-//! todo
+//! The runner: expands a recipe into trials (noise × ε × method × seed), runs the missing
+//! ones in parallel, appends each finished trial to `<output>/trials.jsonl`, and writes
+//! `summary.md` and `summary.csv`. Re-running a recipe skips every trial already recorded.
+//!
+//! Determinism: each trial's generators derive from the master seed and its coordinates, and
+//! each trial runs on a one-thread pool (so the tensor backend never splits a matrix product
+//! differently), hence a parallel run gives bit-identical numbers to a serial one.
+
+pub mod journal;
+pub mod record;
+pub mod summary;
+pub mod trial;
+
+use crate::demos::{cache, Demonstrations};
+use crate::recipe::Recipe;
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use journal::Journal;
+use rayon::prelude::*;
+use record::{Status, TrialRecord};
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::sync::Mutex;
+
+/// How to run a recipe.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Worker threads; overrides the recipe's `threads` (None: the recipe's, else all cores).
+    pub threads: Option<usize>,
+    /// Run at most this many of the missing trials, then stop (the rest stay missing).
+    pub max_trials: Option<usize>,
+    /// Show a progress bar on the terminal.
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// Trials run now.
+    pub executed: usize,
+    /// Trials found already recorded.
+    pub skipped: usize,
+    /// Trials run now that failed.
+    pub failed: usize,
+    /// Trials still missing (not run because of `max_trials`).
+    pub remaining: usize,
+    /// Whether the demonstrations came from the cache.
+    pub demos_cached: bool,
+    /// The Markdown summary.
+    pub summary: String,
+    /// The output directory.
+    pub output: PathBuf,
+}
+
+/// Load (or collect and cache) the recipe's demonstrations.
+pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache::Source)> {
+    let description = recipe.demos_description();
+    let (demos, source, _) = cache::load_or_collect(&recipe.cache_dir, &description, || {
+        let mut env = recipe.env.build()?;
+        let mut expert = (recipe.expert.make)(&recipe.env.id, &recipe.expert.params).map_err(anyhow::Error::msg)?;
+        Demonstrations::collect(env.as_mut(), expert.as_mut(), &recipe.expert.kind, recipe.demos.budget, recipe.demos.seed)
+    })?;
+    Ok((demos, source))
+}
+
+/// Run `recipe`: every trial not yet in `<output>/trials.jsonl`.
+pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
+    let out = &recipe.output;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(out.join("recipe.toml"), &recipe.source)?;
+    let (demos, source) = demonstrations(recipe)?;
+    std::fs::write(out.join("demonstrations.json"), serde_json::to_string_pretty(&demos.meta)? + "\n")?;
+
+    let (journal, mut records) = Journal::open(&out.join("trials.jsonl"))?;
+    let done: BTreeSet<String> = records.iter().filter(|r| r.status == Status::Ok).map(|r| r.key.clone()).collect();
+    let trials = trial::expand(recipe);
+    let missing: Vec<&trial::Trial> = trials.iter().filter(|t| !done.contains(&t.key)).collect();
+    let skipped = trials.len() - missing.len();
+    let todo = &missing[..opts.max_trials.unwrap_or(usize::MAX).min(missing.len())];
+
+    let bar = if opts.progress { ProgressBar::new(todo.len() as u64) } else { ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden()) };
+    bar.set_style(ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} trials (eta {eta}) {msg}").expect("valid template"));
+    if skipped > 0 {
+        bar.println(format!("resuming: {skipped} of {} trials already in {}", trials.len(), out.join("trials.jsonl").display()));
+    }
+    let threads = opts.threads.or(recipe.threads).unwrap_or(0);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let journal = Mutex::new(journal);
+    let finished = Mutex::new(Vec::new());
+    let write_error = Mutex::new(None);
+    pool.install(|| {
+        todo.par_iter().for_each(|t| {
+            let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a one-thread pool");
+            let record = one.install(|| trial::run(recipe, &demos, t));
+            if let Err(e) = journal.lock().expect("journal lock").append(&record) {
+                write_error.lock().expect("lock").get_or_insert(e);
+            }
+            bar.set_message(format!("{} ε={} {} seed {}: {:.1}", record.noise, record.epsilon, record.method, record.seed, record.return_mean));
+            if let Some(err) = &record.error {
+                bar.println(format!("trial {} ε={} {} seed {} failed: {err}", record.noise, record.epsilon, record.method, record.seed));
+            }
+            bar.inc(1);
+            finished.lock().expect("lock").push(record);
+        })
+    });
+    bar.finish_and_clear();
+    if let Some(e) = write_error.into_inner().expect("lock") {
+        return Err(e);
+    }
+    let finished: Vec<TrialRecord> = finished.into_inner().expect("lock");
+    let failed = finished.iter().filter(|r| r.status == Status::Failed).count();
+    let executed = finished.len();
+    records.extend(finished);
+
+    let cells = summary::cells(recipe, &records);
+    let md = summary::markdown(recipe, &cells, demos.meta.expert_return_mean);
+    std::fs::write(out.join("summary.md"), &md)?;
+    std::fs::write(out.join("summary.csv"), summary::csv(&cells))?;
+    Ok(RunReport {
+        executed,
+        skipped,
+        failed,
+        remaining: missing.len() - todo.len(),
+        demos_cached: source == cache::Source::Cached,
+        summary: md,
+        output: out.clone(),
+    })
+}

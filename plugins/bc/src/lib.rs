@@ -1,1 +1,179 @@
+//! # usn-bc — behavioural cloning as a usn learner plugin
+//!
+//! BC's target model is the policy itself (SPEC §6): an MLP over the state trained with the
+//! recipe's action loss (CE, GCE or USN) by Adam, on shuffled mini-batches, and evaluated
+//! greedily. The paper's setting is the default: 3 hidden layers of 32 units, Adam, 20
+//! epochs. Hyper-parameters come from a method's `params` table (see [`BcParams`]).
 
+use rand::seq::SliceRandom;
+use serde::Deserialize;
+use usn_framework::learner::{EpochAccumulator, Learner, LearnerPlugin, Trained, TrainingSet};
+use usn_framework::loss::{ActionLoss, LossBatch};
+use usn_framework::nn::{Adam, AdamConfig, Mlp};
+use usn_framework::registry::params_from_table;
+use usn_framework::rng::{derive_seed, derived_rng};
+
+/// BC's hyper-parameters (a method's `params` table; every key optional).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BcParams {
+    /// Hidden layer widths (default `[32, 32, 32]`, the paper's MLP).
+    #[serde(default = "default_hidden")]
+    pub hidden: Vec<usize>,
+    /// Dropout probability after each hidden layer, in `[0, 1)` (default 0; MC dropout needs > 0).
+    #[serde(default)]
+    pub dropout: f32,
+    /// Passes over the demonstrations (default 20).
+    #[serde(default = "default_epochs")]
+    pub epochs: usize,
+    /// Mini-batch size (default 64).
+    #[serde(default = "default_batch")]
+    pub batch_size: usize,
+    /// Adam's learning rate (default 1e-3).
+    #[serde(default = "default_lr")]
+    pub lr: f64,
+}
+
+fn default_hidden() -> Vec<usize> {
+    vec![32, 32, 32]
+}
+fn default_epochs() -> usize {
+    20
+}
+fn default_batch() -> usize {
+    64
+}
+fn default_lr() -> f64 {
+    1e-3
+}
+
+impl Default for BcParams {
+    fn default() -> Self {
+        Self { hidden: default_hidden(), dropout: 0.0, epochs: default_epochs(), batch_size: default_batch(), lr: default_lr() }
+    }
+}
+
+impl BcParams {
+    /// Check every value is in range; the message names the key.
+    pub fn check(self) -> Result<BcLearner, String> {
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err(format!("`hidden` must list at least one layer width, each ≥ 1, got {:?}", self.hidden));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(format!("`dropout` must be in [0, 1), got {}", self.dropout));
+        }
+        if self.epochs == 0 {
+            return Err("`epochs` must be at least 1".into());
+        }
+        if self.batch_size == 0 {
+            return Err("`batch_size` must be at least 1".into());
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(format!("`lr` must be > 0, got {}", self.lr));
+        }
+        Ok(BcLearner { params: self })
+    }
+}
+
+/// The registered plugin (`learner = "bc"`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BcPlugin;
+
+impl LearnerPlugin for BcPlugin {
+    fn name(&self) -> &str {
+        "bc"
+    }
+
+    fn summary(&self) -> &str {
+        "behavioural cloning: MLP policy (hidden, dropout), Adam (lr), epochs, batch_size; target model = the policy"
+    }
+
+    fn build(&self, params: &toml::Table) -> Result<Box<dyn Learner>, String> {
+        Ok(Box::new(params_from_table::<BcParams>(params)?.check()?))
+    }
+}
+
+/// A configured BC learner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BcLearner {
+    params: BcParams,
+}
+
+impl BcLearner {
+    /// The checked hyper-parameters.
+    pub fn params(&self) -> &BcParams {
+        &self.params
+    }
+
+    /// Train the MLP itself (the target model), returning it with the per-epoch metrics.
+    pub fn train_mlp(&self, data: &TrainingSet<'_>, loss: &ActionLoss, seed: u64) -> anyhow::Result<(Mlp, Vec<usn_framework::learner::EpochMetrics>)> {
+        anyhow::ensure!(!data.is_empty(), "BC: no demonstrations to train on");
+        let p = &self.params;
+        let mut sizes = vec![data.state_dim];
+        sizes.extend(&p.hidden);
+        sizes.push(data.num_actions);
+        let mut model = Mlp::new(&sizes, p.dropout, derive_seed(seed, &["bc", "model"]));
+        let mut adam = Adam::new(&model, AdamConfig { lr: p.lr as f32, ..AdamConfig::default() });
+        let mut shuffle = derived_rng(seed, &["bc", "shuffle"]);
+        let mut loss_rng = derived_rng(seed, &["bc", "loss"]);
+        let d = data.state_dim;
+        let mut order: Vec<usize> = (0..data.len()).collect();
+        let (mut states, mut labels, mut clean) = (Vec::new(), Vec::new(), Vec::new());
+        let mut epochs = Vec::with_capacity(p.epochs);
+        for epoch in 1..=p.epochs {
+            order.shuffle(&mut shuffle);
+            let mut acc = EpochAccumulator::default();
+            for chunk in order.chunks(p.batch_size) {
+                states.clear();
+                labels.clear();
+                clean.clear();
+                for &i in chunk {
+                    states.extend_from_slice(&data.states[i * d..(i + 1) * d]);
+                    labels.push(data.labels[i]);
+                    if let Some(c) = data.clean_labels {
+                        clean.push(c[i]);
+                    }
+                }
+                let logits = model.forward_taped(&states, chunk.len(), true);
+                let batch = LossBatch { states: &states, labels: &labels, clean_labels: data.clean_labels.map(|_| clean.as_slice()) };
+                let (value, diag) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);
+                anyhow::ensure!(diag.loss.is_finite(), "BC: the loss became {} in epoch {epoch}", diag.loss);
+                let grads = value.backward();
+                adam.step(&mut model, &grads);
+                acc.add(&diag);
+            }
+            epochs.push(acc.finish(epoch));
+        }
+        Ok((model, epochs))
+    }
+}
+
+impl Learner for BcLearner {
+    fn target_has_dropout(&self) -> bool {
+        self.params.dropout > 0.0
+    }
+
+    fn train(&self, data: &TrainingSet<'_>, loss: &ActionLoss, seed: u64) -> anyhow::Result<Trained> {
+        let (model, epochs) = self.train_mlp(data, loss, seed)?;
+        Ok(Trained { policy: Box::new(model.to_inference()), epochs })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn params_are_checked_with_the_key_named() {
+        let table = |s: &str| s.parse::<toml::Table>().unwrap();
+        assert!(BcPlugin.build(&table("")).is_ok());
+        let err = BcPlugin.build(&table("hiden = [8]")).err().unwrap();
+        assert!(err.contains("unknown field `hiden`"), "{err}");
+        let err = BcPlugin.build(&table("epochs = \"many\"")).err().unwrap();
+        assert!(err.contains("invalid type"), "{err}");
+        let err = BcPlugin.build(&table("dropout = 1.0")).err().unwrap();
+        assert!(err.contains("`dropout` must be in [0, 1)"), "{err}");
+        assert!(BcPlugin.build(&table("hidden = []")).is_err());
+        assert!(BcPlugin.build(&table("lr = 0.0")).is_err());
+    }
+}

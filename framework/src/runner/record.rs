@@ -1,0 +1,52 @@
+//! What is recorded about one trial (one line of `trials.jsonl`).
+
+use crate::learner::EpochMetrics;
+use serde::{Deserialize, Serialize};
+
+/// Whether a trial finished.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Trained and evaluated.
+    Ok,
+    /// Failed with `error`; it is run again when the recipe is re-run.
+    Failed,
+}
+
+/// One trial: a (noise, ε, method, seed) cell of the recipe and its outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Hash of everything that determines the trial's result (resume matches on it).
+    pub key: String,
+    /// The noise entry's label.
+    pub noise: String,
+    /// The noise rate ε.
+    pub epsilon: f64,
+    /// The method's name.
+    pub method: String,
+    /// The trial seed.
+    pub seed: u64,
+    /// Outcome.
+    pub status: Status,
+    /// The error of a failed trial.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub error: Option<String>,
+    /// Realised flip rate of the noisy labels.
+    #[serde(default)]
+    pub flip_rate: f64,
+    /// Mean evaluation return.
+    #[serde(default)]
+    pub return_mean: f64,
+    /// Standard deviation (n − 1) of the evaluation returns.
+    #[serde(default)]
+    pub return_std: f64,
+    /// Return of each evaluation episode.
+    #[serde(default)]
+    pub returns: Vec<f64>,
+    /// Per-epoch training metrics.
+    #[serde(default)]
+    pub epochs: Vec<EpochMetrics>,
+    /// Wall-clock seconds the trial took (the only field that varies between identical runs).
+    #[serde(default)]
+    pub seconds: f64,
+}

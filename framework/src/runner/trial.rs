@@ -1,0 +1,131 @@
+//! One trial: corrupt the demonstrations with (noise, ε), train one method with one seed,
+//! evaluate the policy. Every generator is derived from the recipe's master seed and the
+//! trial's coordinates, so a trial's result does not depend on when or where it runs.
+
+use super::record::{Status, TrialRecord};
+use crate::demos::Demonstrations;
+use crate::eval::{evaluate, mean_std};
+use crate::learner::TrainingSet;
+use crate::noise::{corrupt, NoiseInput};
+use crate::recipe::Recipe;
+use crate::rng::derive_seed;
+use sha2::{Digest, Sha256};
+
+/// Bump when a change makes old records incomparable with new ones.
+const TRIAL_FORMAT: u32 = 1;
+
+/// The coordinates of one trial in a recipe.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trial {
+    /// Index into `recipe.noise`.
+    pub noise: usize,
+    /// The noise rate.
+    pub epsilon: f64,
+    /// Index into `recipe.methods`.
+    pub method: usize,
+    /// The trial seed.
+    pub seed: u64,
+    /// Hash of everything that determines the result.
+    pub key: String,
+}
+
+/// Every trial of a recipe, in recipe order (noise × ε × method × seed).
+pub fn expand(recipe: &Recipe) -> Vec<Trial> {
+    let mut out = Vec::with_capacity(recipe.trial_count());
+    for (ni, noise) in recipe.noise.iter().enumerate() {
+        for &epsilon in &noise.rates {
+            for mi in 0..recipe.methods.len() {
+                for &seed in &recipe.seeds {
+                    let mut t = Trial { noise: ni, epsilon, method: mi, seed, key: String::new() };
+                    t.key = key(recipe, &t);
+                    out.push(t);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn key(recipe: &Recipe, t: &Trial) -> String {
+    let noise = &recipe.noise[t.noise];
+    let description = serde_json::json!({
+        "format": TRIAL_FORMAT,
+        "master_seed": recipe.master_seed,
+        "demos": recipe.demos_description(),
+        "noise": { "label": noise.label, "kind": noise.kind, "params": noise.params },
+        "epsilon": t.epsilon,
+        "method": { "name": recipe.methods[t.method].name, "config": recipe.methods[t.method].description },
+        "eval_seeds": recipe.eval_seeds,
+        "seed": t.seed,
+    });
+    let digest = Sha256::digest(description.to_string().as_bytes());
+    digest.iter().take(12).map(|b| format!("{b:02x}")).collect()
+}
+
+/// The seed of the noise instance of a trial: shared by every method at the same
+/// (noise, ε, seed), so methods are compared on the same noisy labels.
+pub fn noise_seed(recipe: &Recipe, t: &Trial) -> u64 {
+    derive_seed(recipe.master_seed, &["noise", &recipe.noise[t.noise].label, &t.epsilon.to_string(), &t.seed.to_string()])
+}
+
+/// The seed of the learner in a trial.
+pub fn train_seed(recipe: &Recipe, t: &Trial) -> u64 {
+    let method = &recipe.methods[t.method].name;
+    derive_seed(recipe.master_seed, &["train", &recipe.noise[t.noise].label, &t.epsilon.to_string(), method, &t.seed.to_string()])
+}
+
+/// Run one trial to a record (a failure becomes a `failed` record, not an error).
+pub fn run(recipe: &Recipe, demos: &Demonstrations, t: &Trial) -> TrialRecord {
+    let start = std::time::Instant::now();
+    let mut record = TrialRecord {
+        key: t.key.clone(),
+        noise: recipe.noise[t.noise].label.clone(),
+        epsilon: t.epsilon,
+        method: recipe.methods[t.method].name.clone(),
+        seed: t.seed,
+        status: Status::Ok,
+        error: None,
+        flip_rate: 0.0,
+        return_mean: 0.0,
+        return_std: 0.0,
+        returns: Vec::new(),
+        epochs: Vec::new(),
+        seconds: 0.0,
+    };
+    if let Err(e) = fill(recipe, demos, t, &mut record) {
+        record.status = Status::Failed;
+        record.error = Some(format!("{e:#}"));
+    }
+    record.seconds = start.elapsed().as_secs_f64();
+    record
+}
+
+fn fill(recipe: &Recipe, demos: &Demonstrations, t: &Trial, record: &mut TrialRecord) -> anyhow::Result<()> {
+    let noise = &recipe.noise[t.noise];
+    let input = NoiseInput {
+        states: &demos.states,
+        state_dim: demos.meta.state_dim,
+        actions: &demos.actions,
+        num_actions: demos.meta.num_actions,
+        epsilon: t.epsilon,
+        seed: noise_seed(recipe, t),
+    };
+    let (noisy, report) = corrupt(noise.model.as_ref(), &input).map_err(|e| e.context(format!("noise `{}` at ε = {}", noise.label, t.epsilon)))?;
+    record.flip_rate = report.flip_rate;
+    let set = TrainingSet {
+        states: &demos.states,
+        next_states: &demos.next_states,
+        dones: &demos.dones,
+        state_dim: demos.meta.state_dim,
+        num_actions: demos.meta.num_actions,
+        labels: &noisy,
+        clean_labels: Some(&demos.actions),
+    };
+    let method = &recipe.methods[t.method];
+    let mut trained = method.learner.train(&set, &method.loss, train_seed(recipe, t))?;
+    record.epochs = trained.epochs;
+    let mut env = recipe.env.build()?;
+    record.returns = evaluate(env.as_mut(), trained.policy.as_mut(), &recipe.eval_seeds)?;
+    (record.return_mean, record.return_std) = mean_std(&record.returns);
+    Ok(())
+}

@@ -1,0 +1,15 @@
+//! # usn — the command-line front of the usn framework
+//!
+//! [`registry`] is the framework's built-in registry plus every learner plugin this build
+//! includes; the `usn` binary (`src/main.rs`) and the end-to-end tests (`tests/`) use it.
+
+pub use usn_framework as framework;
+
+use usn_framework::registry::Registry;
+
+/// Everything this build can run: the framework's built-ins and the learner plugins.
+pub fn registry() -> Registry {
+    let mut r = Registry::builtin();
+    r.register_learner(usn_bc::BcPlugin);
+    r
+}
