@@ -1,1 +1,51 @@
-fn main() {}
+//! One BC training step (batch 64, the paper's 3×32 MLP, |S| = 8, |A| = 4) with CE and with
+//! USN (ECE estimator): forward, loss, backward, Adam. Target: USN ≤ 1.3× CE.
+//!
+//!     cargo bench --bench training_step
+//!
+//! Every measured step starts from the same freshly initialised model and optimiser (cloned
+//! outside the timing): stepping one model millions of times on one batch would drive its
+//! gradients towards zero (denormal floats) and measure that instead.
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use rand::Rng;
+use std::sync::Arc;
+use usn::framework::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
+use usn::framework::nn::{Adam, AdamConfig, Mlp};
+use usn::framework::rng::rng_from;
+use usn::framework::uncertainty::Ece;
+
+fn step(c: &mut Criterion) {
+    let (b, d, k) = (64, 8, 4);
+    let mut rng = rng_from(0);
+    let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..k as u32)).collect();
+    let batch = LossBatch { states: &states, labels: &labels, clean_labels: None };
+    let model = Mlp::new(&[d, 32, 32, 32, k], 0.0, 1);
+    let adam = Adam::new(&model, AdamConfig::default());
+    let losses = [
+        ("ce", ActionLoss::Positive(PositiveKind::Ce)),
+        ("usn_ece", ActionLoss::Usn { config: UsnConfig::default(), estimator: Arc::new(Ece::default()) }),
+    ];
+    let mut group = c.benchmark_group("bc_training_step");
+    for (name, loss) in &losses {
+        let mut loss_rng = rng_from(2);
+        group.bench_function(*name, |bench| {
+            bench.iter_batched(
+                || (model.clone(), adam.clone()),
+                |(mut model, mut adam)| {
+                    let logits = model.forward_taped(&states, b, true);
+                    let (value, _) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);
+                    let grads = value.backward();
+                    adam.step(&mut model, &grads);
+                    model
+                },
+                BatchSize::SmallInput,
+            )
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step);
+criterion_main!(benches);

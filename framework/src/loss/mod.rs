@@ -88,8 +88,11 @@ impl ActionLoss {
                 (loss, diag)
             }
             Self::Usn { config, estimator } => {
-                let (targets, diag) = usn::negative_targets(config, estimator.as_ref(), &graph, batch, model, rng);
+                let (targets, mut diag) = usn::negative_targets(config, estimator.as_ref(), &graph, batch, model, rng);
                 let loss = graph.finish(Some((&targets, config.lambda_neg)));
+                if diag.selected > 0 {
+                    diag.mean_l_neg = loss.negative_sum() / diag.selected as f64;
+                }
                 let diag = loss_with(&loss, mean_l_pos, Some(diag));
                 (loss, diag)
             }
@@ -98,7 +101,7 @@ impl ActionLoss {
 }
 
 fn loss_with(loss: &Loss, mean_l_pos: f64, usn: Option<usn::UsnDiagnostics>) -> StepDiagnostics {
-    StepDiagnostics { loss: f64::from(loss.value()), mean_l_pos, usn }
+    StepDiagnostics { loss: loss.value(), mean_l_pos, usn }
 }
 
 fn mean(v: &[f32]) -> f64 {

@@ -66,13 +66,21 @@ pub fn soft_target(row: &mut [f32], complementary: u32, alpha: f32) {
 
 /// `L_neg = −Σ_k y_k ln max(1 − p_k, 1e-7)` for one sample (reference, in `f64`).
 pub fn negative_loss(probs: &[f32], complementary: u32, alpha: f32) -> f64 {
-    let mut y = vec![0.0; probs.len()];
-    soft_target(&mut y, complementary, alpha);
-    -probs.iter().zip(&y).map(|(&p, &yk)| f64::from(yk) * (1.0 - f64::from(p)).max(1e-7).ln()).sum::<f64>()
+    let k = probs.len() as f64;
+    let (alpha, bar) = (f64::from(alpha), complementary as usize);
+    -probs
+        .iter()
+        .enumerate()
+        .map(|(j, &p)| {
+            let y = alpha / k + if j == bar { 1.0 - alpha } else { 0.0 };
+            y * (1.0 - f64::from(p)).max(1e-7).ln()
+        })
+        .sum::<f64>()
 }
 
 /// Decide USN's negative term for a batch: the row-major soft targets (zero rows for samples
-/// not selected) and the step's diagnostics.
+/// not selected) and the step's diagnostics (`mean_l_neg` is filled in by the caller from the
+/// loss, which computes `Σ L_neg` anyway).
 pub(crate) fn negative_targets(
     config: &UsnConfig,
     estimator: &dyn UncertaintyEstimator,
@@ -86,23 +94,14 @@ pub(crate) fn negative_targets(
     let u = estimator.estimate(&eb, model);
     let selected = select_largest(graph.per_sample_positive(), selected_count(b, u));
     let mut targets = vec![0.0f32; b * k];
-    let mut l_neg = 0.0;
     for &i in &selected {
         let bar = uniform_other(rng, batch.labels[i], k);
         soft_target(&mut targets[i * k..(i + 1) * k], bar, config.alpha);
-        l_neg += negative_loss(eb.row(i), bar, config.alpha);
     }
     let precision = batch.clean_labels.filter(|_| !selected.is_empty()).map(|clean| {
         selected.iter().filter(|&&i| clean[i] != batch.labels[i]).count() as f64 / selected.len() as f64
     });
-    let diag = UsnDiagnostics {
-        u,
-        selected: selected.len(),
-        batch: b,
-        mean_l_neg: if selected.is_empty() { 0.0 } else { l_neg / selected.len() as f64 },
-        precision,
-    };
-    (targets, diag)
+    (targets, UsnDiagnostics { u, selected: selected.len(), batch: b, mean_l_neg: 0.0, precision })
 }
 
 #[cfg(test)]
@@ -164,6 +163,7 @@ mod tests {
         let neg: f64 = sel.iter().map(|&i| negative_loss(&probs[i * 4..i * 4 + 4], uniform_other(&mut rng, labels[i], 4), 0.1)).sum();
         let want = (l_pos.iter().map(|&x| f64::from(x)).sum::<f64>() + 2.0 * neg) / 8.0;
         assert!((diag.loss - want).abs() < 1e-5, "{} vs {want}", diag.loss);
+        assert!((d.mean_l_neg - neg / sel.len() as f64).abs() < 1e-6);
         let noisy_selected = sel.iter().filter(|&&i| clean[i] != labels[i]).count() as f64;
         assert_eq!(d.precision, Some(noisy_selected / sel.len() as f64));
         drop(value);
@@ -190,7 +190,7 @@ mod tests {
                 let mut values: Vec<Vec<f32>> = base.iter().map(|(_, _, v)| v.clone()).collect();
                 values[0][idx] += delta;
                 m.set_parameters(values);
-                f64::from(loss_at(&m).value())
+                loss_at(&m).value()
             };
             let numeric = (value_with(h) - value_with(-h)) / (2.0 * f64::from(h));
             assert!((numeric - f64::from(analytic[idx])).abs() < 2e-3, "w[{idx}]: {numeric} vs {}", analytic[idx]);

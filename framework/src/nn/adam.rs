@@ -1,8 +1,13 @@
-//! Adam (Kingma & Ba 2015) with PyTorch's defaults and bias correction, on dfdx tensor ops.
+//! Adam (Kingma & Ba 2015) with PyTorch's defaults and bias correction.
+//!
+//! The update runs as one fused loop over each parameter's values (read from and written back
+//! to the dfdx tensors) rather than as a chain of dfdx tensor ops: each dfdx op allocates a
+//! new tensor, and the op-by-op version (14 ops per parameter) made Adam the larger part of
+//! a 64-sample training step of the paper's MLP (see `benches/training_step.rs`).
 
 use super::{Grads, Mlp};
-use dfdx::shapes::{HasShape, Shape};
-use dfdx::tensor::{Cpu, Tensor, ZerosTensor};
+use dfdx::shapes::Shape;
+use dfdx::tensor::{Cpu, Tensor};
 
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,28 +26,38 @@ impl Default for AdamConfig {
     }
 }
 
-type Moments<S> = (Tensor<S, f32, Cpu>, Tensor<S, f32, Cpu>);
+/// First and second moment estimates of one parameter tensor.
+#[derive(Debug, Clone)]
+struct Moments {
+    m: Vec<f32>,
+    v: Vec<f32>,
+}
+
+impl Moments {
+    fn zeros(n: usize) -> Self {
+        Self { m: vec![0.0; n], v: vec![0.0; n] }
+    }
+}
 
 /// Adam's state for one [`Mlp`].
 #[derive(Debug, Clone)]
 pub struct Adam {
     cfg: AdamConfig,
     t: i32,
-    weights: Vec<Moments<(usize, usize)>>,
-    biases: Vec<Moments<(usize,)>>,
+    /// Per layer: (weight moments, bias moments).
+    moments: Vec<(Moments, Moments)>,
 }
 
 impl Adam {
     /// Zero moments for every parameter of `model`.
     pub fn new(model: &Mlp, cfg: AdamConfig) -> Self {
-        let dev = Cpu::default();
-        let weights = model.layers.iter().map(|l| (dev.zeros_like(l.w.shape()), dev.zeros_like(l.w.shape()))).collect();
-        let biases = model.layers.iter().map(|l| (dev.zeros_like(l.b.shape()), dev.zeros_like(l.b.shape()))).collect();
-        Self { cfg, t: 0, weights, biases }
+        let moments = model.layers.iter().map(|l| (Moments::zeros(l.w.as_vec().len()), Moments::zeros(l.b.as_vec().len()))).collect();
+        Self { cfg, t: 0, moments }
     }
 
     /// One update of every parameter of `model` from `grads`:
-    /// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`, `θ ← θ − lr·m̂/(√v̂ + ε)`.
+    /// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`, `θ ← θ − lr·m̂/(√v̂ + ε)` with
+    /// `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`.
     pub fn step(&mut self, model: &mut Mlp, grads: &Grads) {
         self.t += 1;
         let c = Coefficients {
@@ -50,11 +65,9 @@ impl Adam {
             m_scale: 1.0 / (1.0 - self.cfg.betas.0.powi(self.t)),
             v_scale: 1.0 / (1.0 - self.cfg.betas.1.powi(self.t)),
         };
-        for ((layer, wm), bm) in model.layers.iter_mut().zip(&mut self.weights).zip(&mut self.biases) {
-            let gw = grads.0.get(&layer.w);
-            let gb = grads.0.get(&layer.b);
-            update(&mut layer.w, gw, wm, &c);
-            update(&mut layer.b, gb, bm, &c);
+        for (layer, (wm, bm)) in model.layers.iter_mut().zip(&mut self.moments) {
+            update(&mut layer.w, grads, wm, &c);
+            update(&mut layer.b, grads, bm, &c);
         }
     }
 }
@@ -65,10 +78,38 @@ struct Coefficients {
     v_scale: f32,
 }
 
-fn update<S: Shape>(p: &mut Tensor<S, f32, Cpu>, g: Tensor<S, f32, Cpu>, (m, v): &mut Moments<S>, c: &Coefficients) {
+fn update<S: Shape>(p: &mut Tensor<S, f32, Cpu>, grads: &Grads, mo: &mut Moments, c: &Coefficients) {
     let (b1, b2) = c.cfg.betas;
-    *m = m.clone() * b1 + g.clone() * (1.0 - b1);
-    *v = v.clone() * b2 + g.square() * (1.0 - b2);
-    let step = (m.clone() * c.m_scale) / ((v.clone() * c.v_scale).sqrt() + c.cfg.eps);
-    *p = p.clone() - step * c.cfg.lr;
+    let g = grads.0.get(p).as_vec();
+    let mut w = p.as_vec();
+    for (((wi, gi), mi), vi) in w.iter_mut().zip(&g).zip(&mut mo.m).zip(&mut mo.v) {
+        *mi = b1 * *mi + (1.0 - b1) * gi;
+        *vi = b2 * *vi + (1.0 - b2) * gi * gi;
+        *wi -= c.cfg.lr * (*mi * c.m_scale) / ((*vi * c.v_scale).sqrt() + c.cfg.eps);
+    }
+    p.copy_from(&w);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::{LossGraph, PositiveKind};
+
+    /// The first Adam step moves every parameter by lr·sign(g) (m̂ = g, v̂ = g²), a
+    /// known answer independent of the gradient's size.
+    #[test]
+    fn first_step_moves_each_parameter_by_lr_against_its_gradient() {
+        let mut mlp = Mlp::new(&[2, 3, 2], 0.0, 4);
+        let before = mlp.named_parameters();
+        let grads = LossGraph::new(mlp.forward_taped(&[0.5, -1.0], 1, false), &[1], PositiveKind::Ce).finish(None).backward();
+        let g: Vec<Vec<f32>> = mlp.layers.iter().flat_map(|l| [grads.0.get(&l.w).as_vec(), grads.0.get(&l.b).as_vec()]).collect();
+        let mut adam = Adam::new(&mlp, AdamConfig { lr: 0.01, ..AdamConfig::default() });
+        adam.step(&mut mlp, &grads);
+        for (((_, _, old), (_, _, new)), g) in before.iter().zip(mlp.named_parameters()).zip(g) {
+            for ((o, n), gi) in old.iter().zip(&new).zip(&g) {
+                let want = if gi.abs() < 1e-12 { 0.0 } else { -0.01 * gi.signum() };
+                assert!((n - o - want).abs() < 1e-5, "moved {} for gradient {gi}", n - o);
+            }
+        }
+    }
 }

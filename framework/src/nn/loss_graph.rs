@@ -40,17 +40,29 @@ impl Logits {
 }
 
 /// A scalar loss that can be back-propagated.
-pub struct Loss(Tensor<Rank0, f32, Cpu, Tape>);
+pub struct Loss {
+    /// A tensor whose gradient is the loss's gradient (its value may differ, see
+    /// [`LossGraph::finish`]).
+    graph: Tensor<Rank0, f32, Cpu, Tape>,
+    value: f64,
+    negative_sum: f64,
+}
 
 impl Loss {
     /// The loss value.
-    pub fn value(&self) -> f32 {
-        self.0.as_vec()[0]
+    pub fn value(&self) -> f64 {
+        self.value
+    }
+
+    /// `Σ_i Σ_k −y_ik ln max(1 − p_ik, 1e-7)`: the unweighted sum of the negative term over
+    /// the batch (0 without one).
+    pub fn negative_sum(&self) -> f64 {
+        self.negative_sum
     }
 
     /// Back-propagate: the gradient of the loss with respect to every parameter used.
     pub fn backward(self) -> Grads {
-        Grads(self.0.backward())
+        Grads(self.graph.backward())
     }
 }
 
@@ -93,6 +105,10 @@ impl LossGraph {
         Self { for_negative, positive_sum, per_sample, probs, rows, cols }
     }
 
+    fn positive_value(&self) -> f64 {
+        self.per_sample.iter().map(|&x| f64::from(x)).sum()
+    }
+
     /// `L_pos,i` for every sample of the batch.
     pub fn per_sample_positive(&self) -> &[f32] {
         &self.per_sample
@@ -116,17 +132,53 @@ impl LossGraph {
     /// The loss `(Σ_i L_pos,i + λ·Σ_i Σ_k −y_ik ln max(1 − p_ik, 1e-7)) / B`, where
     /// `negative = Some((y, λ))` gives the row-major soft targets `y` (a zero row for a
     /// sample without a negative term); `None` gives the positive term alone.
+    ///
+    /// The negative term enters the graph through its exact gradient with respect to the
+    /// logits, `G_ij = y_ij·p_ij/(1−p_ij) − p_ij·Σ_k y_ik·p_ik/(1−p_ik)` (terms with
+    /// `1 − p_ik < 1e-7` have zero gradient, as the `max` does), as the surrogate `Σ G ⊙ z`:
+    /// two tensor ops instead of eight, the same gradient. Its value is computed alongside.
     pub fn finish(self, negative: Option<(&[f32], f32)>) -> Loss {
         let scale = 1.0 / self.rows as f32;
+        let positive = self.positive_value();
         let Some((targets, lambda)) = negative else {
-            return Loss(self.positive_sum * scale);
+            return Loss { graph: self.positive_sum * scale, value: positive * f64::from(scale), negative_sum: 0.0 };
         };
         assert_eq!(targets.len(), self.rows * self.cols);
+        let (negative, grad) = negative_term(&self.probs, targets, self.cols, lambda * scale);
         let dev = self.for_negative.device().clone();
-        let y = dev.tensor_from_vec(targets.to_vec(), (self.rows, self.cols));
-        let p = self.for_negative.softmax::<Axis<1>>();
-        let log_q = (p.negate() + 1.0).clamp(1e-7, 2.0).ln();
-        let negative_sum = (log_q * y).sum::<Rank0, _>().negate();
-        Loss((self.positive_sum + negative_sum * lambda) * scale)
+        let g = dev.tensor_from_vec(grad, (self.rows, self.cols));
+        let surrogate = (self.for_negative * g).sum::<Rank0, _>();
+        Loss {
+            graph: self.positive_sum * scale + surrogate,
+            value: (positive + f64::from(lambda) * negative) * f64::from(scale),
+            negative_sum: negative,
+        }
     }
+}
+
+/// `Σ_i Σ_k −y_ik ln max(1 − p_ik, 1e-7)` and its gradient with respect to the logits,
+/// multiplied by `weight`.
+fn negative_term(probs: &[f32], targets: &[f32], cols: usize, weight: f32) -> (f64, Vec<f32>) {
+    const FLOOR: f64 = 1e-7;
+    let mut value = 0.0;
+    let mut grad = vec![0.0f32; probs.len()];
+    for ((p, y), g) in probs.chunks(cols).zip(targets.chunks(cols)).zip(grad.chunks_mut(cols)) {
+        if y.iter().all(|&v| v == 0.0) {
+            continue;
+        }
+        // r_k = y_k p_k / (1 − p_k) where the floor is not active, else 0.
+        let mut r_sum = 0.0;
+        for k in 0..cols {
+            let (pk, yk) = (f64::from(p[k]), f64::from(y[k]));
+            let q = 1.0 - pk;
+            value -= yk * q.max(FLOOR).ln();
+            let r = if q > FLOOR { yk * pk / q } else { 0.0 };
+            g[k] = r as f32;
+            r_sum += r;
+        }
+        for k in 0..cols {
+            g[k] = ((f64::from(g[k]) - f64::from(p[k]) * r_sum) * f64::from(weight)) as f32;
+        }
+    }
+    (value, grad)
 }
