@@ -20,12 +20,22 @@ fn step(c: &mut Criterion) {
     let mut rng = rng_from(0);
     let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(-1.0..1.0)).collect();
     let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..k as u32)).collect();
-    let batch = LossBatch { states: &states, labels: &labels, clean_labels: None };
+    let batch = LossBatch {
+        states: &states,
+        labels: &labels,
+        clean_labels: None,
+    };
     let model = Mlp::new(&[d, 32, 32, 32, k], 0.0, 1);
     let adam = Adam::new(&model, AdamConfig::default());
     let losses = [
         ("ce", ActionLoss::Positive(PositiveKind::Ce)),
-        ("usn_ece", ActionLoss::Usn { config: UsnConfig::default(), estimator: Arc::new(Ece::default()) }),
+        (
+            "usn_ece",
+            ActionLoss::Usn {
+                config: UsnConfig::default(),
+                estimator: Arc::new(Ece::default()),
+            },
+        ),
     ];
     let mut group = c.benchmark_group("bc_training_step");
     for (name, loss) in &losses {

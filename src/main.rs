@@ -10,11 +10,14 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use usn_framework::recipe::{Recipe, RecipeError};
-use usn_framework::registry::Category;
 use usn_framework::runner::{self, RunOptions};
 
 #[derive(Parser)]
-#[command(name = "usn", version, about = "Imitation learning from demonstrations with noisy action labels (USN)")]
+#[command(
+    name = "usn",
+    version,
+    about = "Imitation learning from demonstrations with noisy action labels (USN)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -73,11 +76,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 r.output.display()
             );
         }
-        Command::Run { recipe, threads, max_trials, no_progress } => {
+        Command::Run {
+            recipe,
+            threads,
+            max_trials,
+            no_progress,
+        } => {
             let r = Recipe::load(&recipe, &registry)?;
             let start = std::time::Instant::now();
-            let opts = RunOptions { threads, max_trials, progress: !no_progress };
-            let report = runner::run(&r, &opts).with_context(|| format!("running {}", recipe.display()))?;
+            let opts = RunOptions {
+                threads,
+                max_trials,
+                progress: !no_progress,
+            };
+            let report =
+                runner::run(&r, &opts).with_context(|| format!("running {}", recipe.display()))?;
             println!("{}", report.summary);
             eprintln!(
                 "{} trials run ({} failed), {} already recorded, {} left; demonstrations {}; {:.1} s. Results in {}",
@@ -90,7 +103,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 report.output.display()
             );
             if report.failed > 0 {
-                anyhow::bail!("{} trials failed (recorded in {}/trials.jsonl; re-run to retry them)", report.failed, report.output.display());
+                anyhow::bail!(
+                    "{} trials failed (recorded in {}/trials.jsonl; re-run to retry them)",
+                    report.failed,
+                    report.output.display()
+                );
             }
         }
         Command::List => {
@@ -104,9 +121,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             println!("\nlosses:");
             println!("  {:<18} softmax cross-entropy (SPEC §5)", "ce");
-            println!("  {:<18} generalised cross-entropy (1 − p_a^q)/q, q = 0.7 (SPEC §5)", "gce");
+            println!(
+                "  {:<18} generalised cross-entropy (1 − p_a^q)/q, q = 0.7 (SPEC §5)",
+                "gce"
+            );
             println!("  {:<18} USN: positive loss + soft negative learning on the B·(1−U) largest losses (SPEC §4)", "usn");
-            let _ = Category::Env;
         }
     }
     Ok(())

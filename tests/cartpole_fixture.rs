@@ -6,12 +6,20 @@ use usn::framework::env::{CartPole, Env};
 use usn::framework::expert::{CartPoleHeuristic, Policy};
 
 fn fixture() -> serde_json::Value {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/cartpole_gymnasium.json")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/cartpole_gymnasium.json"
+    ))
+    .unwrap();
     serde_json::from_str(&text).unwrap()
 }
 
 fn floats(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 #[test]
@@ -24,28 +32,62 @@ fn replays_gymnasium_trajectories_exactly() {
         let mut env = CartPole::new();
         env.set_state([s0[0], s0[1], s0[2], s0[3]]);
         let obs0 = floats(&ep["initial_obs"]);
-        assert_eq!(env.observation(), obs0.iter().map(|&x| x as f32).collect::<Vec<_>>().as_slice());
+        assert_eq!(
+            env.observation(),
+            obs0.iter()
+                .map(|&x| x as f32)
+                .collect::<Vec<_>>()
+                .as_slice()
+        );
         for (t, step) in ep["steps"].as_array().unwrap().iter().enumerate() {
             let action = step["action"].as_u64().unwrap() as u32;
             if ep["policy"] == "heuristic" {
-                assert_eq!(CartPoleHeuristic.act(env.observation()), action, "seed {} step {t}: expert disagrees", ep["seed"]);
+                assert_eq!(
+                    CartPoleHeuristic.act(env.observation()),
+                    action,
+                    "seed {} step {t}: expert disagrees",
+                    ep["seed"]
+                );
             }
             let out = env.step(action).unwrap();
             let want = floats(&step["state"]);
             for (k, (&got, &w)) in env.state().iter().zip(&want).enumerate() {
                 // Bit-for-bit: same constants, same operation order, same libm.
-                assert_eq!(got.to_bits(), w.to_bits(), "seed {} step {t} state[{k}]: {got} vs {w}", ep["seed"]);
+                assert_eq!(
+                    got.to_bits(),
+                    w.to_bits(),
+                    "seed {} step {t} state[{k}]: {got} vs {w}",
+                    ep["seed"]
+                );
             }
             let obs: Vec<f32> = floats(&step["obs"]).iter().map(|&x| x as f32).collect();
-            assert_eq!(env.observation(), obs.as_slice(), "seed {} step {t}", ep["seed"]);
+            assert_eq!(
+                env.observation(),
+                obs.as_slice(),
+                "seed {} step {t}",
+                ep["seed"]
+            );
             assert_eq!(out.reward, step["reward"].as_f64().unwrap());
-            assert_eq!(out.terminated, step["terminated"].as_bool().unwrap(), "seed {} step {t}", ep["seed"]);
-            assert_eq!(out.truncated, step["truncated"].as_bool().unwrap(), "seed {} step {t}", ep["seed"]);
+            assert_eq!(
+                out.terminated,
+                step["terminated"].as_bool().unwrap(),
+                "seed {} step {t}",
+                ep["seed"]
+            );
+            assert_eq!(
+                out.truncated,
+                step["truncated"].as_bool().unwrap(),
+                "seed {} step {t}",
+                ep["seed"]
+            );
             steps += 1;
             truncations += usize::from(out.truncated);
             terminations += usize::from(out.terminated);
         }
     }
     // The fixture covers both ways an episode ends.
-    assert!(steps > 1000 && truncations >= 2 && terminations >= 4, "{steps} {truncations} {terminations}");
+    assert!(
+        steps > 1000 && truncations >= 2 && terminations >= 4,
+        "{steps} {truncations} {terminations}"
+    );
 }

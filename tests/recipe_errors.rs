@@ -10,7 +10,10 @@ use usn::framework::recipe::Recipe;
 fn error_of(from: &str, to: &str) -> String {
     let dir = tempfile::tempdir().unwrap();
     let text = small_recipe(dir.path(), "");
-    assert!(text.contains(from), "test bug: `{from}` is not in the recipe");
+    assert!(
+        text.contains(from),
+        "test bug: `{from}` is not in the recipe"
+    );
     let path = write_recipe(dir.path(), &text.replacen(from, to, 1));
     match Recipe::load(&path, &usn::registry()) {
         Ok(_) => panic!("`{to}` was accepted"),
@@ -27,28 +30,48 @@ fn a_typo_in_a_key_names_the_file_line_and_key() {
     let e = error_of("seeds = [0, 1]", "sedes = [0, 1]");
     assert!(e.contains("recipe.toml:4:"), "{e}");
     assert!(e.contains("unknown field `sedes`, expected one of"), "{e}");
-    let e = error_of("params = { epochs = 2, hidden = [16, 16] }", "params = { epochs = 2, hiden = [16, 16] }");
-    assert!(e.contains("`methods[0].params`: learner `bc`: unknown field `hiden`"), "{e}");
+    let e = error_of(
+        "params = { epochs = 2, hidden = [16, 16] }",
+        "params = { epochs = 2, hiden = [16, 16] }",
+    );
+    assert!(
+        e.contains("`methods[0].params`: learner `bc`: unknown field `hiden`"),
+        "{e}"
+    );
 }
 
 #[test]
 fn a_wrong_type_says_what_was_expected() {
     let e = error_of("seeds = [0, 1]", "seeds = \"0\"");
-    assert!(e.contains("recipe.toml:4:") && e.contains("`seeds`") && e.contains("invalid type: string \"0\", expected a sequence"), "{e}");
+    assert!(
+        e.contains("recipe.toml:4:")
+            && e.contains("`seeds`")
+            && e.contains("invalid type: string \"0\", expected a sequence"),
+        "{e}"
+    );
     let e = error_of("params = { epochs = 2,", "params = { epochs = \"two\",");
-    assert!(e.contains("learner `bc`: invalid type: string \"two\", expected usize"), "{e}");
+    assert!(
+        e.contains("learner `bc`: invalid type: string \"two\", expected usize"),
+        "{e}"
+    );
 }
 
 #[test]
 fn unknown_plugins_list_the_registered_ones() {
     let e = error_of("learner = \"bc\"", "learner = \"bcc\"");
-    assert!(e.contains("`methods[0].learner`: unknown learner `bcc`; registered: `bc`"), "{e}");
+    assert!(
+        e.contains("`methods[0].learner`: unknown learner `bcc`; registered: `bc`"),
+        "{e}"
+    );
     let e = error_of("kind = \"symmetric\"", "kind = \"symetric\"");
     assert!(e.contains("`noise[0].kind`: unknown noise model `symetric`; registered: `pair-flip`, `state-dependent`, `symmetric`"), "{e}");
     let e = error_of("estimator = \"entropy\"", "estimator = \"ecee\"");
     assert!(e.contains("unknown estimator `ecee`"), "{e}");
     let e = error_of("id = \"CartPole-v1\"", "id = \"CartPole-v0\"");
-    assert!(e.contains("`env.id`: unknown environment `CartPole-v0`"), "{e}");
+    assert!(
+        e.contains("`env.id`: unknown environment `CartPole-v0`"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -56,15 +79,37 @@ fn out_of_range_values_are_rejected_with_their_line() {
     let dir = tempfile::tempdir().unwrap();
     let text = small_recipe(dir.path(), "").replacen("rates = [0.0, 0.3]", "rates = [0.0, 1.2]", 1);
     let line = line_of(&text, "rates = [0.0, 1.2]");
-    let e = format!("{:#}", Recipe::load(&write_recipe(dir.path(), &text), &usn::registry()).err().unwrap());
-    assert!(e.contains(&format!("recipe.toml:{line}: `noise[0].rates[1]`: expected a noise rate ε in [0, 1), got 1.2")), "{e}");
+    let e = format!(
+        "{:#}",
+        Recipe::load(&write_recipe(dir.path(), &text), &usn::registry())
+            .err()
+            .unwrap()
+    );
+    assert!(
+        e.contains(&format!(
+            "recipe.toml:{line}: `noise[0].rates[1]`: expected a noise rate ε in [0, 1), got 1.2"
+        )),
+        "{e}"
+    );
 
-    let e = error_of("estimator = \"entropy\"", "estimator = \"entropy\"\nalpha = 1.5");
-    assert!(e.contains("`methods[1].alpha`: expected the smooth rate α in [0, 1), got 1.5"), "{e}");
+    let e = error_of(
+        "estimator = \"entropy\"",
+        "estimator = \"entropy\"\nalpha = 1.5",
+    );
+    assert!(
+        e.contains("`methods[1].alpha`: expected the smooth rate α in [0, 1), got 1.5"),
+        "{e}"
+    );
     let e = error_of("seeds = [0, 1]", "seeds = []");
-    assert!(e.contains("`experiment.seeds`: expected at least one seed, got an empty list"), "{e}");
+    assert!(
+        e.contains("`experiment.seeds`: expected at least one seed, got an empty list"),
+        "{e}"
+    );
     let e = error_of("steps = 600", "steps = 0");
-    assert!(e.contains("`demonstrations.steps`: expected at least 1 step"), "{e}");
+    assert!(
+        e.contains("`demonstrations.steps`: expected at least 1 step"),
+        "{e}"
+    );
     let e = error_of("episodes = 2", "episodes = 0");
     assert!(e.contains("`evaluation.episodes`"), "{e}");
 }
@@ -74,20 +119,36 @@ fn keys_that_do_not_fit_the_method_are_rejected() {
     let e = error_of("loss = \"ce\"", "loss = \"ce\"\nq = 0.5");
     assert!(e.contains("`methods[0].q`: `q` applies only to GCE"), "{e}");
     let e = error_of("loss = \"ce\"", "loss = \"ce\"\nlambda_neg = 2.0");
-    assert!(e.contains("`lambda_neg` applies only to `loss = \"usn\"`"), "{e}");
+    assert!(
+        e.contains("`lambda_neg` applies only to `loss = \"usn\"`"),
+        "{e}"
+    );
     let e = error_of("estimator = \"entropy\"", "estimator = \"mc-dropout\"");
-    assert!(e.contains("`mc-dropout` needs a target model with dropout; set `dropout` (> 0)"), "{e}");
+    assert!(
+        e.contains("`mc-dropout` needs a target model with dropout; set `dropout` (> 0)"),
+        "{e}"
+    );
     // With dropout it is accepted.
     let dir = tempfile::tempdir().unwrap();
-    let ok = small_recipe(dir.path(), "").replace("estimator = \"entropy\"\nparams = { epochs = 2,", "estimator = \"mc-dropout\"\nparams = { dropout = 0.1, epochs = 2,");
+    let ok = small_recipe(dir.path(), "").replace(
+        "estimator = \"entropy\"\nparams = { epochs = 2,",
+        "estimator = \"mc-dropout\"\nparams = { dropout = 0.1, epochs = 2,",
+    );
     assert!(Recipe::load(&write_recipe(dir.path(), &ok), &usn::registry()).is_ok());
 }
 
 #[test]
 fn every_problem_is_reported_at_once() {
     let dir = tempfile::tempdir().unwrap();
-    let text = small_recipe(dir.path(), "").replace("learner = \"bc\"", "learner = \"nope\"").replace("rates = [0.1, 0.4]", "rates = [-0.1, 0.4]");
-    let e = format!("{:#}", Recipe::load(&write_recipe(dir.path(), &text), &usn::registry()).err().unwrap());
+    let text = small_recipe(dir.path(), "")
+        .replace("learner = \"bc\"", "learner = \"nope\"")
+        .replace("rates = [0.1, 0.4]", "rates = [-0.1, 0.4]");
+    let e = format!(
+        "{:#}",
+        Recipe::load(&write_recipe(dir.path(), &text), &usn::registry())
+            .err()
+            .unwrap()
+    );
     // Both methods name the unknown learner, and one rate is out of range.
     assert!(e.contains("3 problems in the recipe"), "{e}");
     assert_eq!(e.matches("unknown learner `nope`").count(), 2, "{e}");
@@ -100,11 +161,22 @@ fn the_cli_rejects_a_bad_recipe_before_any_work() {
     let line = line_of(&text, "rates = [0.0, 1.0]");
     let path = write_recipe(dir.path(), &text);
     for cmd in ["validate", "run"] {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_usn")).args([cmd, path.to_str().unwrap()]).output().unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
+            .args([cmd, path.to_str().unwrap()])
+            .output()
+            .unwrap();
         assert!(!out.status.success());
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(stderr.contains(&format!("recipe.toml:{line}: `noise[0].rates[1]`: expected a noise rate ε in [0, 1), got 1")), "{cmd}: {stderr}");
+        assert!(
+            stderr.contains(&format!(
+                "recipe.toml:{line}: `noise[0].rates[1]`: expected a noise rate ε in [0, 1), got 1"
+            )),
+            "{cmd}: {stderr}"
+        );
     }
-    assert!(!dir.path().join("out").exists(), "`usn run` did work before rejecting the recipe");
+    assert!(
+        !dir.path().join("out").exists(),
+        "`usn run` did work before rejecting the recipe"
+    );
     assert!(!dir.path().join("cache").exists());
 }

@@ -15,7 +15,9 @@ use usn::framework::runner::{run, RunOptions};
 fn records(out: &Path) -> Vec<TrialRecord> {
     let text = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
     assert!(text.ends_with('\n'));
-    text.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
 }
 
 /// Records without their wall-clock time, sorted by key.
@@ -35,14 +37,36 @@ fn parallel_and_serial_runs_give_identical_numbers() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
     let serial = load(a.path(), "", &registry);
     let parallel = load(b.path(), "", &registry);
-    let ra = run(&serial, &RunOptions { threads: Some(1), ..Default::default() }).unwrap();
-    let rb = run(&parallel, &RunOptions { threads: Some(3), ..Default::default() }).unwrap();
+    let ra = run(
+        &serial,
+        &RunOptions {
+            threads: Some(1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let rb = run(
+        &parallel,
+        &RunOptions {
+            threads: Some(3),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!((ra.executed, rb.executed, ra.failed), (16, 16, 0));
-    let (x, y) = (comparable(records(&serial.output)), comparable(records(&parallel.output)));
+    let (x, y) = (
+        comparable(records(&serial.output)),
+        comparable(records(&parallel.output)),
+    );
     assert_eq!(x, y);
     // Not trivially equal: the trials differ from each other.
-    assert!(x.iter().any(|r| r.return_mean != x[0].return_mean || r.epochs != x[0].epochs));
-    assert_eq!(std::fs::read_to_string(serial.output.join("summary.csv")).unwrap(), std::fs::read_to_string(parallel.output.join("summary.csv")).unwrap());
+    assert!(x
+        .iter()
+        .any(|r| r.return_mean != x[0].return_mean || r.epochs != x[0].epochs));
+    assert_eq!(
+        std::fs::read_to_string(serial.output.join("summary.csv")).unwrap(),
+        std::fs::read_to_string(parallel.output.join("summary.csv")).unwrap()
+    );
     // A re-run finds everything recorded and the demonstrations cached.
     let again = run(&serial, &RunOptions::default()).unwrap();
     assert_eq!((again.executed, again.skipped), (0, 16));
@@ -54,7 +78,15 @@ fn an_interrupted_run_resumes_with_exactly_the_missing_trials() {
     let registry = usn::registry();
     let dir = tempfile::tempdir().unwrap();
     let recipe = load(dir.path(), "", &registry);
-    let first = run(&recipe, &RunOptions { max_trials: Some(5), threads: Some(2), ..Default::default() }).unwrap();
+    let first = run(
+        &recipe,
+        &RunOptions {
+            max_trials: Some(5),
+            threads: Some(2),
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!((first.executed, first.remaining), (5, 11));
     let before = std::fs::read_to_string(recipe.output.join("trials.jsonl")).unwrap();
     assert_eq!(before.lines().count(), 5);
@@ -64,7 +96,10 @@ fn an_interrupted_run_resumes_with_exactly_the_missing_trials() {
     std::fs::write(recipe.output.join("trials.jsonl"), &text).unwrap();
 
     let second = run(&recipe, &RunOptions::default()).unwrap();
-    assert_eq!((second.executed, second.skipped, second.remaining), (11, 5, 0));
+    assert_eq!(
+        (second.executed, second.skipped, second.remaining),
+        (11, 5, 0)
+    );
     let after = std::fs::read_to_string(recipe.output.join("trials.jsonl")).unwrap();
     assert!(after.starts_with(&before), "recorded trials were rewritten");
     let rs = records(&recipe.output);
@@ -82,7 +117,10 @@ fn an_interrupted_run_resumes_with_exactly_the_missing_trials() {
 #[test]
 fn a_killed_process_keeps_its_finished_trials_and_the_rerun_does_the_rest() {
     let dir = tempfile::tempdir().unwrap();
-    let path = write_recipe(dir.path(), &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 40"));
+    let path = write_recipe(
+        dir.path(),
+        &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 40"),
+    );
     let journal = dir.path().join("out/trials.jsonl");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
         .args(["run", "--no-progress", "--threads", "1"])
@@ -92,14 +130,21 @@ fn a_killed_process_keeps_its_finished_trials_and_the_rerun_does_the_rest() {
         .spawn()
         .unwrap();
     let start = std::time::Instant::now();
-    while std::fs::read_to_string(&journal).map(|t| t.lines().count()).unwrap_or(0) < 3 {
+    while std::fs::read_to_string(&journal)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < 3
+    {
         assert!(start.elapsed().as_secs() < 120, "no trial finished");
         std::thread::sleep(std::time::Duration::from_millis(2));
     }
     child.kill().unwrap();
     child.wait().unwrap();
     let recorded = std::fs::read_to_string(&journal).unwrap().lines().count();
-    assert!((3..16).contains(&recorded), "{recorded} trials recorded before the kill");
+    assert!(
+        (3..16).contains(&recorded),
+        "{recorded} trials recorded before the kill"
+    );
     let recipe = Recipe::load(&path, &usn::registry()).unwrap();
     let report = run(&recipe, &RunOptions::default()).unwrap();
     assert_eq!((report.executed, report.skipped), (16 - recorded, recorded));
@@ -123,14 +168,23 @@ fn failing_trials_are_recorded_and_the_others_still_run() {
     let mut registry = usn::registry();
     registry.register_noise("faulty", "fails at ε = 0.3", |_| Ok(Arc::new(Faulty)));
     let dir = tempfile::tempdir().unwrap();
-    let recipe = load(dir.path(), "\n[[noise]]\nkind = \"faulty\"\nrates = [0.2, 0.3]\n", &registry);
+    let recipe = load(
+        dir.path(),
+        "\n[[noise]]\nkind = \"faulty\"\nrates = [0.2, 0.3]\n",
+        &registry,
+    );
     let report = run(&recipe, &RunOptions::default()).unwrap();
     assert_eq!((report.executed, report.failed), (24, 4));
     let rs = records(&recipe.output);
     let failed: Vec<_> = rs.iter().filter(|r| r.status == Status::Failed).collect();
     assert_eq!(failed.len(), 4);
-    assert!(failed.iter().all(|r| r.epsilon == 0.3 && r.error.as_deref().unwrap().contains("cannot do ε = 0.3")));
-    assert!(report.summary.contains("—"), "a cell with no finished trial shows a dash");
+    assert!(failed
+        .iter()
+        .all(|r| r.epsilon == 0.3 && r.error.as_deref().unwrap().contains("cannot do ε = 0.3")));
+    assert!(
+        report.summary.contains("—"),
+        "a cell with no finished trial shows a dash"
+    );
     // Failed trials are retried on the next run; the finished ones are not.
     let again = run(&recipe, &RunOptions::default()).unwrap();
     assert_eq!((again.executed, again.skipped, again.failed), (4, 20, 4));

@@ -4,12 +4,23 @@ use crate::env::Env;
 use crate::expert::Policy;
 
 /// Run one episode per seed with `policy` and return each episode's total reward.
-pub fn evaluate(env: &mut dyn Env, policy: &mut dyn Policy, seeds: &[u64]) -> anyhow::Result<Vec<f64>> {
-    seeds.iter().map(|&seed| episode_return(env, policy, seed)).collect()
+pub fn evaluate(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    seeds: &[u64],
+) -> anyhow::Result<Vec<f64>> {
+    seeds
+        .iter()
+        .map(|&seed| episode_return(env, policy, seed))
+        .collect()
 }
 
 /// The total reward of one episode from `seed`.
-pub fn episode_return(env: &mut dyn Env, policy: &mut dyn Policy, seed: u64) -> anyhow::Result<f64> {
+pub fn episode_return(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    seed: u64,
+) -> anyhow::Result<f64> {
     env.reset(seed)?;
     let mut total = 0.0;
     loop {

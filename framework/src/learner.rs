@@ -119,7 +119,12 @@ pub trait Learner: Send + Sync {
     /// Whether its target model has dropout (MC dropout needs it).
     fn target_has_dropout(&self) -> bool;
     /// Train on `data` with `loss`; every random choice is derived from `seed`.
-    fn train(&self, data: &TrainingSet<'_>, loss: &ActionLoss, seed: u64) -> anyhow::Result<Trained>;
+    fn train(
+        &self,
+        data: &TrainingSet<'_>,
+        loss: &ActionLoss,
+        seed: u64,
+    ) -> anyhow::Result<Trained>;
 }
 
 /// A learner plugin: builds a [`Learner`] from the recipe's `params` table, rejecting

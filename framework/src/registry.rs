@@ -16,11 +16,14 @@ use std::sync::Arc;
 /// Builds an environment from its recipe parameters.
 pub type EnvFactory = Arc<dyn Fn(&toml::Table) -> anyhow::Result<Box<dyn Env>> + Send + Sync>;
 /// Builds an expert for an environment id from its recipe parameters.
-pub type ExpertFactory = Arc<dyn Fn(&str, &toml::Table) -> Result<Box<dyn Policy>, String> + Send + Sync>;
+pub type ExpertFactory =
+    Arc<dyn Fn(&str, &toml::Table) -> Result<Box<dyn Policy>, String> + Send + Sync>;
 /// Builds a noise model from its recipe `params`.
-pub type NoiseFactory = Arc<dyn Fn(&toml::Table) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync>;
+pub type NoiseFactory =
+    Arc<dyn Fn(&toml::Table) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync>;
 /// Builds an estimator from its recipe `estimator_params`.
-pub type EstimatorFactory = Arc<dyn Fn(&toml::Table) -> Result<Arc<dyn UncertaintyEstimator>, String> + Send + Sync>;
+pub type EstimatorFactory =
+    Arc<dyn Fn(&toml::Table) -> Result<Arc<dyn UncertaintyEstimator>, String> + Send + Sync>;
 
 /// A registered item: its name, a one-line summary and its factory.
 #[derive(Clone)]
@@ -55,7 +58,9 @@ pub struct Registry {
 /// Deserialize plugin parameters from a TOML table, with serde's message on failure
 /// (unknown keys and wrong types name the key).
 pub fn params_from_table<T: DeserializeOwned>(table: &toml::Table) -> Result<T, String> {
-    toml::Value::Table(table.clone()).try_into::<T>().map_err(|e| e.message().to_string())
+    toml::Value::Table(table.clone())
+        .try_into::<T>()
+        .map_err(|e| e.message().to_string())
 }
 
 fn no_params(what: &str, table: &toml::Table) -> Result<(), String> {
@@ -74,50 +79,91 @@ impl Registry {
     /// The framework's own environments, experts, noise models and estimators.
     pub fn builtin() -> Self {
         let mut r = Self::new();
-        r.register_env("CartPole-v1", "native CartPole-v1 (gymnasium 1.x dynamics, 500-step limit)", |p| {
-            no_params("CartPole-v1", p).map_err(anyhow::Error::msg)?;
-            Ok(Box::new(CartPole::new()))
-        });
-        r.register_expert("heuristic", "CartPole: push towards the pole's fall, action = 1 if θ + 0.5·θ̇ > 0", &["CartPole-v1"], |_, p| {
-            no_params("the CartPole heuristic", p)?;
-            Ok(Box::new(CartPoleHeuristic))
-        });
-        r.register_noise("symmetric", "keep a w.p. 1−ε, else uniform over the other actions (SPEC §2)", |p| {
-            no_params("symmetric noise", p)?;
-            Ok(Arc::new(Symmetric))
-        });
-        r.register_noise("pair-flip", "keep a w.p. 1−ε, else a+1 mod |A| (SPEC §2)", |p| {
-            no_params("pair-flip noise", p)?;
-            Ok(Arc::new(PairFlip))
-        });
+        r.register_env(
+            "CartPole-v1",
+            "native CartPole-v1 (gymnasium 1.x dynamics, 500-step limit)",
+            |p| {
+                no_params("CartPole-v1", p).map_err(anyhow::Error::msg)?;
+                Ok(Box::new(CartPole::new()))
+            },
+        );
+        r.register_expert(
+            "heuristic",
+            "CartPole: push towards the pole's fall, action = 1 if θ + 0.5·θ̇ > 0",
+            &["CartPole-v1"],
+            |_, p| {
+                no_params("the CartPole heuristic", p)?;
+                Ok(Box::new(CartPoleHeuristic))
+            },
+        );
+        r.register_noise(
+            "symmetric",
+            "keep a w.p. 1−ε, else uniform over the other actions (SPEC §2)",
+            |p| {
+                no_params("symmetric noise", p)?;
+                Ok(Arc::new(Symmetric))
+            },
+        );
+        r.register_noise(
+            "pair-flip",
+            "keep a w.p. 1−ε, else a+1 mod |A| (SPEC §2)",
+            |p| {
+                no_params("pair-flip noise", p)?;
+                Ok(Arc::new(PairFlip))
+            },
+        );
         r.register_noise("state-dependent", "per-sample rate ~ TruncN(ε, 0.1²), destination from s·W_a (SPEC §2); params: shared_weights", |p| {
             Ok(Arc::new(params_from_table::<StateDependent>(p)?))
         });
-        r.register_estimator("ece", "expected calibration error, 15 bins (SPEC §3; default)", |p| {
-            no_params("ece", p)?;
-            Ok(Arc::new(Ece::default()))
-        });
-        r.register_estimator("entropy", "mean normalised predictive entropy H(p)/ln|A| (SPEC §3)", |p| {
-            no_params("entropy", p)?;
-            Ok(Arc::new(Entropy))
-        });
+        r.register_estimator(
+            "ece",
+            "expected calibration error, 15 bins (SPEC §3; default)",
+            |p| {
+                no_params("ece", p)?;
+                Ok(Arc::new(Ece::default()))
+            },
+        );
+        r.register_estimator(
+            "entropy",
+            "mean normalised predictive entropy H(p)/ln|A| (SPEC §3)",
+            |p| {
+                no_params("entropy", p)?;
+                Ok(Arc::new(Entropy))
+            },
+        );
         r.register_estimator("max-prob", "mean of 1 − max_k p_k (SPEC §3)", |p| {
             no_params("max-prob", p)?;
             Ok(Arc::new(MaxProb))
         });
-        r.register_estimator("mc-dropout", "4 × mean variance over T dropout passes (SPEC §3); params: passes (10); needs dropout", |p| {
-            let est = params_from_table::<McDropout>(p)?;
-            if est.passes < 2 {
-                return Err(format!("`passes` must be at least 2, got {}", est.passes));
-            }
-            Ok(Arc::new(est))
-        });
+        r.register_estimator(
+            "mc-dropout",
+            "4 × mean variance over T dropout passes (SPEC §3); params: passes (10); needs dropout",
+            |p| {
+                let est = params_from_table::<McDropout>(p)?;
+                if est.passes < 2 {
+                    return Err(format!("`passes` must be at least 2, got {}", est.passes));
+                }
+                Ok(Arc::new(est))
+            },
+        );
         r
     }
 
     /// Register an environment.
-    pub fn register_env(&mut self, id: &str, summary: &str, make: impl Fn(&toml::Table) -> anyhow::Result<Box<dyn Env>> + Send + Sync + 'static) {
-        self.envs.insert(id.into(), Entry { name: id.into(), summary: summary.into(), make: Arc::new(make) });
+    pub fn register_env(
+        &mut self,
+        id: &str,
+        summary: &str,
+        make: impl Fn(&toml::Table) -> anyhow::Result<Box<dyn Env>> + Send + Sync + 'static,
+    ) {
+        self.envs.insert(
+            id.into(),
+            Entry {
+                name: id.into(),
+                summary: summary.into(),
+                make: Arc::new(make),
+            },
+        );
     }
 
     /// Register an expert for some environments.
@@ -129,14 +175,30 @@ impl Registry {
         make: impl Fn(&str, &toml::Table) -> Result<Box<dyn Policy>, String> + Send + Sync + 'static,
     ) {
         self.experts.push(ExpertEntry {
-            entry: Entry { name: name.into(), summary: summary.into(), make: Arc::new(make) },
+            entry: Entry {
+                name: name.into(),
+                summary: summary.into(),
+                make: Arc::new(make),
+            },
             envs: envs.iter().map(|e| e.to_string()).collect(),
         });
     }
 
     /// Register a noise model.
-    pub fn register_noise(&mut self, name: &str, summary: &str, make: impl Fn(&toml::Table) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync + 'static) {
-        self.noise.insert(name.into(), Entry { name: name.into(), summary: summary.into(), make: Arc::new(make) });
+    pub fn register_noise(
+        &mut self,
+        name: &str,
+        summary: &str,
+        make: impl Fn(&toml::Table) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync + 'static,
+    ) {
+        self.noise.insert(
+            name.into(),
+            Entry {
+                name: name.into(),
+                summary: summary.into(),
+                make: Arc::new(make),
+            },
+        );
     }
 
     /// Register an uncertainty estimator.
@@ -144,14 +206,25 @@ impl Registry {
         &mut self,
         name: &str,
         summary: &str,
-        make: impl Fn(&toml::Table) -> Result<Arc<dyn UncertaintyEstimator>, String> + Send + Sync + 'static,
+        make: impl Fn(&toml::Table) -> Result<Arc<dyn UncertaintyEstimator>, String>
+            + Send
+            + Sync
+            + 'static,
     ) {
-        self.estimators.insert(name.into(), Entry { name: name.into(), summary: summary.into(), make: Arc::new(make) });
+        self.estimators.insert(
+            name.into(),
+            Entry {
+                name: name.into(),
+                summary: summary.into(),
+                make: Arc::new(make),
+            },
+        );
     }
 
     /// Register a learner plugin.
     pub fn register_learner(&mut self, plugin: impl LearnerPlugin + 'static) {
-        self.learners.insert(plugin.name().to_string(), Arc::new(plugin));
+        self.learners
+            .insert(plugin.name().to_string(), Arc::new(plugin));
     }
 
     /// The environment registered as `id`.
@@ -161,12 +234,18 @@ impl Registry {
 
     /// The expert `name` for environment `env_id`.
     pub fn expert(&self, name: &str, env_id: &str) -> Option<&ExpertEntry> {
-        self.experts.iter().find(|e| e.entry.name == name && e.envs.iter().any(|x| x == env_id))
+        self.experts
+            .iter()
+            .find(|e| e.entry.name == name && e.envs.iter().any(|x| x == env_id))
     }
 
     /// Names of the experts for `env_id`.
     pub fn experts_for(&self, env_id: &str) -> Vec<String> {
-        self.experts.iter().filter(|e| e.envs.iter().any(|x| x == env_id)).map(|e| e.entry.name.clone()).collect()
+        self.experts
+            .iter()
+            .filter(|e| e.envs.iter().any(|x| x == env_id))
+            .map(|e| e.entry.name.clone())
+            .collect()
     }
 
     /// The noise model registered as `name`.
@@ -198,11 +277,35 @@ impl Registry {
     /// `(category, name, summary)` of everything registered, for `usn list`.
     pub fn listing(&self) -> Vec<(Category, String, String)> {
         let mut out = Vec::new();
-        out.extend(self.envs.values().map(|e| (Category::Env, e.name.clone(), e.summary.clone())));
-        out.extend(self.experts.iter().map(|e| (Category::Expert, e.entry.name.clone(), format!("[{}] {}", e.envs.join(", "), e.entry.summary))));
-        out.extend(self.noise.values().map(|e| (Category::Noise, e.name.clone(), e.summary.clone())));
-        out.extend(self.estimators.values().map(|e| (Category::Estimator, e.name.clone(), e.summary.clone())));
-        out.extend(self.learners.values().map(|l| (Category::Learner, l.name().to_string(), l.summary().to_string())));
+        out.extend(
+            self.envs
+                .values()
+                .map(|e| (Category::Env, e.name.clone(), e.summary.clone())),
+        );
+        out.extend(self.experts.iter().map(|e| {
+            (
+                Category::Expert,
+                e.entry.name.clone(),
+                format!("[{}] {}", e.envs.join(", "), e.entry.summary),
+            )
+        }));
+        out.extend(
+            self.noise
+                .values()
+                .map(|e| (Category::Noise, e.name.clone(), e.summary.clone())),
+        );
+        out.extend(
+            self.estimators
+                .values()
+                .map(|e| (Category::Estimator, e.name.clone(), e.summary.clone())),
+        );
+        out.extend(self.learners.values().map(|l| {
+            (
+                Category::Learner,
+                l.name().to_string(),
+                l.summary().to_string(),
+            )
+        }));
         out
     }
 }
@@ -241,13 +344,21 @@ mod tests {
     #[test]
     fn builtins_are_registered_and_params_are_checked() {
         let r = Registry::builtin();
-        assert_eq!(r.names(Category::Noise), vec!["pair-flip", "state-dependent", "symmetric"]);
-        assert_eq!(r.names(Category::Estimator), vec!["ece", "entropy", "max-prob", "mc-dropout"]);
+        assert_eq!(
+            r.names(Category::Noise),
+            vec!["pair-flip", "state-dependent", "symmetric"]
+        );
+        assert_eq!(
+            r.names(Category::Estimator),
+            vec!["ece", "entropy", "max-prob", "mc-dropout"]
+        );
         assert!(r.expert("heuristic", "CartPole-v1").is_some());
         assert!(r.expert("heuristic", "Other-v0").is_none());
         let mut bad = toml::Table::new();
         bad.insert("sharedweights".into(), toml::Value::Boolean(true));
-        let err = (r.noise("state-dependent").unwrap().make)(&bad).err().unwrap();
+        let err = (r.noise("state-dependent").unwrap().make)(&bad)
+            .err()
+            .unwrap();
         assert!(err.contains("unknown field `sharedweights`"), "{err}");
         let mut passes = toml::Table::new();
         passes.insert("passes".into(), toml::Value::Integer(1));

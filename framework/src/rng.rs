@@ -82,6 +82,11 @@ mod tests {
             seen[uniform_other(&mut rng, 2, 4) as usize] += 1;
         }
         assert_eq!(seen[2], 0);
-        assert!(seen.iter().enumerate().all(|(i, &c)| i == 2 || (1200..1470).contains(&c)), "{seen:?}");
+        assert!(
+            seen.iter()
+                .enumerate()
+                .all(|(i, &c)| i == 2 || (1200..1470).contains(&c)),
+            "{seen:?}"
+        );
     }
 }

@@ -41,7 +41,8 @@ pub fn load_or_collect(
 ) -> anyhow::Result<(Demonstrations, Source, PathBuf)> {
     let dir = path(cache_dir, description);
     if dir.join("meta.json").exists() {
-        let demos = Demonstrations::load(&dir).with_context(|| format!("loading cached demonstrations from {}", dir.display()))?;
+        let demos = Demonstrations::load(&dir)
+            .with_context(|| format!("loading cached demonstrations from {}", dir.display()))?;
         return Ok((demos, Source::Cached, dir));
     }
     let demos = collect()?;
@@ -49,7 +50,10 @@ pub fn load_or_collect(
     std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     let tmp = tempdir_in(parent)?;
     demos.save(&tmp)?;
-    std::fs::write(tmp.join("description.json"), serde_json::to_string_pretty(description)? + "\n")?;
+    std::fs::write(
+        tmp.join("description.json"),
+        serde_json::to_string_pretty(description)? + "\n",
+    )?;
     if std::fs::rename(&tmp, &dir).is_err() {
         // Another process stored the same entry first; ours is identical.
         std::fs::remove_dir_all(&tmp).ok();
@@ -64,7 +68,10 @@ fn tempdir_in(parent: &Path) -> anyhow::Result<PathBuf> {
             return Ok(p);
         }
     }
-    anyhow::bail!("could not create a temporary folder in {}", parent.display())
+    anyhow::bail!(
+        "could not create a temporary folder in {}",
+        parent.display()
+    )
 }
 
 #[cfg(test)]
@@ -78,12 +85,24 @@ mod tests {
     fn second_call_reuses_the_stored_set() {
         let dir = tempfile::tempdir().unwrap();
         let desc = serde_json::json!({"env": "CartPole-v1", "steps": 300, "seed": 1});
-        let collect = || Demonstrations::collect(&mut CartPole::new(), &mut CartPoleHeuristic, "heuristic", Budget::Steps(300), 1);
+        let collect = || {
+            Demonstrations::collect(
+                &mut CartPole::new(),
+                &mut CartPoleHeuristic,
+                "heuristic",
+                Budget::Steps(300),
+                1,
+            )
+        };
         let (a, src, _) = load_or_collect(dir.path(), &desc, collect).unwrap();
         assert_eq!(src, Source::Collected);
-        let (b, src, _) = load_or_collect(dir.path(), &desc, || panic!("must not collect again")).unwrap();
+        let (b, src, _) =
+            load_or_collect(dir.path(), &desc, || panic!("must not collect again")).unwrap();
         assert_eq!(src, Source::Cached);
         assert_eq!(a, b);
-        assert_ne!(key(&desc), key(&serde_json::json!({"env": "CartPole-v1", "steps": 301, "seed": 1})));
+        assert_ne!(
+            key(&desc),
+            key(&serde_json::json!({"env": "CartPole-v1", "steps": 301, "seed": 1}))
+        );
     }
 }

@@ -77,7 +77,13 @@ impl Demonstrations {
     }
 
     /// Roll out `expert` in `env` until `budget` is met.
-    pub fn collect(env: &mut dyn Env, expert: &mut dyn Policy, expert_id: &str, budget: Budget, seed: u64) -> anyhow::Result<Self> {
+    pub fn collect(
+        env: &mut dyn Env,
+        expert: &mut dyn Policy,
+        expert_id: &str,
+        budget: Budget,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
         let d = env.observation_dim();
         let mut demos = Demonstrations {
             meta: DemoMeta {
@@ -104,8 +110,11 @@ impl Demonstrations {
         };
         while !full(&demos) {
             let episode = demos.meta.episodes;
-            env.reset(crate::rng::derive_seed(seed, &["episode", &episode.to_string()]))
-                .with_context(|| format!("resetting {} for episode {episode}", env.id()))?;
+            env.reset(crate::rng::derive_seed(
+                seed,
+                &["episode", &episode.to_string()],
+            ))
+            .with_context(|| format!("resetting {} for episode {episode}", env.id()))?;
             demos.meta.episodes += 1;
             let mut total = 0.0;
             loop {
@@ -147,14 +156,18 @@ impl Demonstrations {
         npy::write_bool(&dir.join("dones.npy"), &self.dones, &[n])?;
         npy::write_f32(&dir.join("rewards.npy"), &self.rewards, &[n])?;
         let meta = serde_json::to_string_pretty(&self.meta)?;
-        std::fs::write(dir.join("meta.json"), meta + "\n").with_context(|| format!("writing {}/meta.json", dir.display()))
+        std::fs::write(dir.join("meta.json"), meta + "\n")
+            .with_context(|| format!("writing {}/meta.json", dir.display()))
     }
 
     /// Read a set written by [`Demonstrations::save`].
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
         let meta_path = dir.join("meta.json");
-        let meta: DemoMeta = serde_json::from_str(&std::fs::read_to_string(&meta_path).with_context(|| format!("reading {}", meta_path.display()))?)
-            .with_context(|| format!("parsing {}", meta_path.display()))?;
+        let meta: DemoMeta = serde_json::from_str(
+            &std::fs::read_to_string(&meta_path)
+                .with_context(|| format!("reading {}", meta_path.display()))?,
+        )
+        .with_context(|| format!("parsing {}", meta_path.display()))?;
         let (n, d) = (meta.steps, meta.state_dim);
         let demos = Self {
             states: npy::read_f32(&dir.join("states.npy"), &[n, d])?,
@@ -165,7 +178,10 @@ impl Demonstrations {
             meta,
         };
         ensure!(
-            demos.actions.iter().all(|&a| (a as usize) < demos.meta.num_actions),
+            demos
+                .actions
+                .iter()
+                .all(|&a| (a as usize) < demos.meta.num_actions),
             "{}: an action is out of range 0..{}",
             dir.display(),
             demos.meta.num_actions
@@ -183,14 +199,28 @@ mod tests {
     #[test]
     fn collect_by_steps_and_episodes_and_round_trip() {
         let mut env = CartPole::new();
-        let d = Demonstrations::collect(&mut env, &mut CartPoleHeuristic, "heuristic", Budget::Steps(1200), 3).unwrap();
+        let d = Demonstrations::collect(
+            &mut env,
+            &mut CartPoleHeuristic,
+            "heuristic",
+            Budget::Steps(1200),
+            3,
+        )
+        .unwrap();
         assert_eq!(d.len(), 1200);
         assert_eq!(d.meta.episodes, 3); // 500 + 500 + 200 (cut)
         assert_eq!(d.meta.episode_returns, vec![500.0, 500.0]);
         assert_eq!(d.states.len(), 1200 * 4);
         // s'_i = s_{i+1} inside an episode.
         assert_eq!(&d.next_states[..4], &d.states[4..8]);
-        let e = Demonstrations::collect(&mut env, &mut CartPoleHeuristic, "heuristic", Budget::Episodes(2), 3).unwrap();
+        let e = Demonstrations::collect(
+            &mut env,
+            &mut CartPoleHeuristic,
+            "heuristic",
+            Budget::Episodes(2),
+            3,
+        )
+        .unwrap();
         assert_eq!(e.len(), 1000);
         assert_eq!(&e.states[..], &d.states[..4000]);
 

@@ -10,7 +10,14 @@ const MAGIC: &[u8] = b"\x93NUMPY";
 fn header(descr: &str, shape: &[usize]) -> Vec<u8> {
     let dims = match shape {
         [n] => format!("({n},)"),
-        _ => format!("({})", shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")),
+        _ => format!(
+            "({})",
+            shape
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
     };
     let mut dict = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {dims}, }}");
     // Pad so that magic + version + length + dict + '\n' is a multiple of 64 bytes.
@@ -26,34 +33,65 @@ fn header(descr: &str, shape: &[usize]) -> Vec<u8> {
 }
 
 fn write(path: &Path, descr: &str, shape: &[usize], data: &[u8]) -> anyhow::Result<()> {
-    let mut f = std::io::BufWriter::new(std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?);
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    );
     f.write_all(&header(descr, shape))?;
     f.write_all(data)?;
-    f.flush().with_context(|| format!("writing {}", path.display()))
+    f.flush()
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Write `f32` values with `shape`.
 pub fn write_f32(path: &Path, data: &[f32], shape: &[usize]) -> anyhow::Result<()> {
-    write(path, "<f4", shape, &data.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<_>>())
+    write(
+        path,
+        "<f4",
+        shape,
+        &data
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<_>>(),
+    )
 }
 
 /// Write `u32` values with `shape`.
 pub fn write_u32(path: &Path, data: &[u32], shape: &[usize]) -> anyhow::Result<()> {
-    write(path, "<u4", shape, &data.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<_>>())
+    write(
+        path,
+        "<u4",
+        shape,
+        &data
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect::<Vec<_>>(),
+    )
 }
 
 /// Write `bool` values with `shape`.
 pub fn write_bool(path: &Path, data: &[bool], shape: &[usize]) -> anyhow::Result<()> {
-    write(path, "|b1", shape, &data.iter().map(|&b| u8::from(b)).collect::<Vec<_>>())
+    write(
+        path,
+        "|b1",
+        shape,
+        &data.iter().map(|&b| u8::from(b)).collect::<Vec<_>>(),
+    )
 }
 
 /// Read a file's payload, checking its dtype and shape.
 fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    ensure!(bytes.len() >= 10 && &bytes[..6] == MAGIC, "{}: not a .npy file", path.display());
+    ensure!(
+        bytes.len() >= 10 && &bytes[..6] == MAGIC,
+        "{}: not a .npy file",
+        path.display()
+    );
     let (len, start) = match bytes[6] {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 => (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12),
+        2 | 3 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
         v => bail!("{}: unsupported .npy version {v}", path.display()),
     };
     let dict = std::str::from_utf8(bytes.get(start..start + len).context("truncated header")?)?;
@@ -79,17 +117,26 @@ fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
 
 /// Read `f32` values, checking the shape.
 pub fn read_f32(path: &Path, shape: &[usize]) -> anyhow::Result<Vec<f32>> {
-    Ok(read(path, "<f4", shape)?.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    Ok(read(path, "<f4", shape)?
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect())
 }
 
 /// Read `u32` values, checking the shape.
 pub fn read_u32(path: &Path, shape: &[usize]) -> anyhow::Result<Vec<u32>> {
-    Ok(read(path, "<u4", shape)?.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+    Ok(read(path, "<u4", shape)?
+        .chunks_exact(4)
+        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect())
 }
 
 /// Read `bool` values, checking the shape.
 pub fn read_bool(path: &Path, shape: &[usize]) -> anyhow::Result<Vec<bool>> {
-    Ok(read(path, "|b1", shape)?.into_iter().map(|b| b != 0).collect())
+    Ok(read(path, "|b1", shape)?
+        .into_iter()
+        .map(|b| b != 0)
+        .collect())
 }
 
 #[cfg(test)]
@@ -105,7 +152,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("x.npy");
         write_f32(&p, &[1.0, -2.5, 3.0, 4.0, 5.0, 6.0], &[3, 2]).unwrap();
-        assert_eq!(read_f32(&p, &[3, 2]).unwrap(), vec![1.0, -2.5, 3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(
+            read_f32(&p, &[3, 2]).unwrap(),
+            vec![1.0, -2.5, 3.0, 4.0, 5.0, 6.0]
+        );
         assert!(read_f32(&p, &[2, 3]).is_err());
         assert!(read_u32(&p, &[3, 2]).is_err());
     }

@@ -22,8 +22,12 @@ mod tests {
 
     #[test]
     fn returns_500_on_every_seed() {
-        let returns = evaluate(&mut CartPole::new(), &mut CartPoleHeuristic, &(0..50).collect::<Vec<_>>())
-            .unwrap();
+        let returns = evaluate(
+            &mut CartPole::new(),
+            &mut CartPoleHeuristic,
+            &(0..50).collect::<Vec<_>>(),
+        )
+        .unwrap();
         assert!(returns.iter().all(|&r| r == 500.0), "{returns:?}");
     }
 }

@@ -78,7 +78,13 @@ impl ActionLoss {
 
     /// The loss of one mini-batch from the target model's logits, and its diagnostics.
     /// `rng` draws USN's complementary actions (fresh at every step, SPEC §4.6).
-    pub fn batch_loss(&self, logits: Logits, batch: &LossBatch<'_>, model: &dyn TargetModel, rng: &mut Rng) -> (Loss, StepDiagnostics) {
+    pub fn batch_loss(
+        &self,
+        logits: Logits,
+        batch: &LossBatch<'_>,
+        model: &dyn TargetModel,
+        rng: &mut Rng,
+    ) -> (Loss, StepDiagnostics) {
         let graph = LossGraph::new(logits, batch.labels, self.positive());
         let mean_l_pos = mean(graph.per_sample_positive());
         match self {
@@ -88,7 +94,8 @@ impl ActionLoss {
                 (loss, diag)
             }
             Self::Usn { config, estimator } => {
-                let (targets, mut diag) = usn::negative_targets(config, estimator.as_ref(), &graph, batch, model, rng);
+                let (targets, mut diag) =
+                    usn::negative_targets(config, estimator.as_ref(), &graph, batch, model, rng);
                 let loss = graph.finish(Some((&targets, config.lambda_neg)));
                 if diag.selected > 0 {
                     diag.mean_l_neg = loss.negative_sum() / diag.selected as f64;
@@ -101,7 +108,11 @@ impl ActionLoss {
 }
 
 fn loss_with(loss: &Loss, mean_l_pos: f64, usn: Option<usn::UsnDiagnostics>) -> StepDiagnostics {
-    StepDiagnostics { loss: loss.value(), mean_l_pos, usn }
+    StepDiagnostics {
+        loss: loss.value(),
+        mean_l_pos,
+        usn,
+    }
 }
 
 fn mean(v: &[f32]) -> f64 {

@@ -4,7 +4,12 @@
 /// Softmax cross-entropy `−ln softmax(z)_a` of one row of logits.
 pub fn cross_entropy(logits: &[f32], label: u32) -> f64 {
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
-    let lse = max + logits.iter().map(|&z| (f64::from(z) - max).exp()).sum::<f64>().ln();
+    let lse = max
+        + logits
+            .iter()
+            .map(|&z| (f64::from(z) - max).exp())
+            .sum::<f64>()
+            .ln();
     lse - f64::from(logits[label as usize])
 }
 

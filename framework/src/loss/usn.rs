@@ -24,7 +24,11 @@ pub struct UsnConfig {
 
 impl Default for UsnConfig {
     fn default() -> Self {
-        Self { positive: PositiveKind::Ce, lambda_neg: 1.0, alpha: 0.01 }
+        Self {
+            positive: PositiveKind::Ce,
+            lambda_neg: 1.0,
+            alpha: 0.01,
+        }
     }
 }
 
@@ -60,7 +64,12 @@ pub fn select_largest(losses: &[f32], count: usize) -> Vec<usize> {
 pub fn soft_target(row: &mut [f32], complementary: u32, alpha: f32) {
     let k = row.len() as f32;
     for (j, y) in row.iter_mut().enumerate() {
-        *y = alpha / k + if j == complementary as usize { 1.0 - alpha } else { 0.0 };
+        *y = alpha / k
+            + if j == complementary as usize {
+                1.0 - alpha
+            } else {
+                0.0
+            };
     }
 }
 
@@ -90,7 +99,12 @@ pub(crate) fn negative_targets(
     rng: &mut Rng,
 ) -> (Vec<f32>, UsnDiagnostics) {
     let (b, k) = (graph.batch_size(), graph.num_actions());
-    let eb = EstimatorBatch { probs: graph.probs(), num_actions: k, labels: batch.labels, states: batch.states };
+    let eb = EstimatorBatch {
+        probs: graph.probs(),
+        num_actions: k,
+        labels: batch.labels,
+        states: batch.states,
+    };
     let u = estimator.estimate(&eb, model);
     let selected = select_largest(graph.per_sample_positive(), selected_count(b, u));
     let mut targets = vec![0.0f32; b * k];
@@ -98,10 +112,26 @@ pub(crate) fn negative_targets(
         let bar = uniform_other(rng, batch.labels[i], k);
         soft_target(&mut targets[i * k..(i + 1) * k], bar, config.alpha);
     }
-    let precision = batch.clean_labels.filter(|_| !selected.is_empty()).map(|clean| {
-        selected.iter().filter(|&&i| clean[i] != batch.labels[i]).count() as f64 / selected.len() as f64
-    });
-    (targets, UsnDiagnostics { u, selected: selected.len(), batch: b, mean_l_neg: 0.0, precision })
+    let precision = batch
+        .clean_labels
+        .filter(|_| !selected.is_empty())
+        .map(|clean| {
+            selected
+                .iter()
+                .filter(|&&i| clean[i] != batch.labels[i])
+                .count() as f64
+                / selected.len() as f64
+        });
+    (
+        targets,
+        UsnDiagnostics {
+            u,
+            selected: selected.len(),
+            batch: b,
+            mean_l_neg: 0.0,
+            precision,
+        },
+    )
 }
 
 #[cfg(test)]
@@ -129,7 +159,9 @@ mod tests {
         // p = [0.7, 0.2, 0.1], ā = 1, α = 0.01 → y = [0.00333…, 0.99333…, 0.00333…]
         let (p, a) = ([0.7f32, 0.2, 0.1], 0.01f32);
         let y = [a / 3.0, 1.0 - a + a / 3.0, a / 3.0];
-        let want = -(f64::from(y[0]) * 0.3f64.ln() + f64::from(y[1]) * 0.8f64.ln() + f64::from(y[2]) * 0.9f64.ln());
+        let want = -(f64::from(y[0]) * 0.3f64.ln()
+            + f64::from(y[1]) * 0.8f64.ln()
+            + f64::from(y[2]) * 0.9f64.ln());
         assert!((negative_loss(&p, 1, a) - want).abs() < 1e-6);
         assert!((want - 0.226_03).abs() < 1e-4, "{want}");
         // p_k = 1 is floored at 1e-7 inside the log.
@@ -146,21 +178,51 @@ mod tests {
         let logits = mlp.logits(&states, 8, false);
         let probs = crate::nn::softmax_rows(&logits, 4);
         let estimator: Arc<dyn UncertaintyEstimator> = Arc::new(MaxProb);
-        let config = UsnConfig { positive: PositiveKind::Ce, lambda_neg: 2.0, alpha: 0.1 };
-        let loss = ActionLoss::Usn { config, estimator: estimator.clone() };
-        let batch = LossBatch { states: &states, labels: &labels, clean_labels: Some(&clean) };
+        let config = UsnConfig {
+            positive: PositiveKind::Ce,
+            lambda_neg: 2.0,
+            alpha: 0.1,
+        };
+        let loss = ActionLoss::Usn {
+            config,
+            estimator: estimator.clone(),
+        };
+        let batch = LossBatch {
+            states: &states,
+            labels: &labels,
+            clean_labels: Some(&clean),
+        };
         let mut rng = crate::rng::rng_from(1);
-        let (value, diag) = loss.batch_loss(mlp.forward_taped(&states, 8, false), &batch, &mlp, &mut rng);
+        let (value, diag) =
+            loss.batch_loss(mlp.forward_taped(&states, 8, false), &batch, &mlp, &mut rng);
         let d = diag.usn.unwrap();
-        let eb = EstimatorBatch { probs: &probs, num_actions: 4, labels: &labels, states: &states };
+        let eb = EstimatorBatch {
+            probs: &probs,
+            num_actions: 4,
+            labels: &labels,
+            states: &states,
+        };
         let u = estimator.estimate(&eb, &mlp);
         assert!((d.u - u).abs() < 1e-6);
         assert_eq!(d.selected, selected_count(8, u));
         // Replay the complementary draws with the same generator.
-        let l_pos: Vec<f32> = (0..8).map(|i| super::super::positive::cross_entropy(&logits[i * 4..i * 4 + 4], labels[i]) as f32).collect();
+        let l_pos: Vec<f32> = (0..8)
+            .map(|i| {
+                super::super::positive::cross_entropy(&logits[i * 4..i * 4 + 4], labels[i]) as f32
+            })
+            .collect();
         let sel = select_largest(&l_pos, d.selected);
         let mut rng = crate::rng::rng_from(1);
-        let neg: f64 = sel.iter().map(|&i| negative_loss(&probs[i * 4..i * 4 + 4], uniform_other(&mut rng, labels[i], 4), 0.1)).sum();
+        let neg: f64 = sel
+            .iter()
+            .map(|&i| {
+                negative_loss(
+                    &probs[i * 4..i * 4 + 4],
+                    uniform_other(&mut rng, labels[i], 4),
+                    0.1,
+                )
+            })
+            .sum();
         let want = (l_pos.iter().map(|&x| f64::from(x)).sum::<f64>() + 2.0 * neg) / 8.0;
         assert!((diag.loss - want).abs() < 1e-5, "{} vs {want}", diag.loss);
         assert!((d.mean_l_neg - neg / sel.len() as f64).abs() < 1e-6);
@@ -177,8 +239,12 @@ mod tests {
         let labels = [2u32, 0];
         let targets: Vec<f32> = vec![0.05, 0.9, 0.05, 0.0, 0.0, 0.0];
         let loss_at = |m: &Mlp| {
-            LossGraph::new(m.forward_taped(&states, 2, false), &labels, PositiveKind::Gce { q: 0.7 })
-                .finish(Some((&targets, 1.5)))
+            LossGraph::new(
+                m.forward_taped(&states, 2, false),
+                &labels,
+                PositiveKind::Gce { q: 0.7 },
+            )
+            .finish(Some((&targets, 1.5)))
         };
         let grads = loss_at(&mlp).backward();
         let analytic = grads.0.get(&mlp.layers[0].w).as_vec();
@@ -193,7 +259,11 @@ mod tests {
                 loss_at(&m).value()
             };
             let numeric = (value_with(h) - value_with(-h)) / (2.0 * f64::from(h));
-            assert!((numeric - f64::from(analytic[idx])).abs() < 2e-3, "w[{idx}]: {numeric} vs {}", analytic[idx]);
+            assert!(
+                (numeric - f64::from(analytic[idx])).abs() < 2e-3,
+                "w[{idx}]: {numeric} vs {}",
+                analytic[idx]
+            );
         }
     }
 }

@@ -22,7 +22,11 @@ pub struct AdamConfig {
 
 impl Default for AdamConfig {
     fn default() -> Self {
-        Self { lr: 1e-3, betas: (0.9, 0.999), eps: 1e-8 }
+        Self {
+            lr: 1e-3,
+            betas: (0.9, 0.999),
+            eps: 1e-8,
+        }
     }
 }
 
@@ -35,7 +39,10 @@ struct Moments {
 
 impl Moments {
     fn zeros(n: usize) -> Self {
-        Self { m: vec![0.0; n], v: vec![0.0; n] }
+        Self {
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+        }
     }
 }
 
@@ -51,7 +58,16 @@ pub struct Adam {
 impl Adam {
     /// Zero moments for every parameter of `model`.
     pub fn new(model: &Mlp, cfg: AdamConfig) -> Self {
-        let moments = model.layers.iter().map(|l| (Moments::zeros(l.w.as_vec().len()), Moments::zeros(l.b.as_vec().len()))).collect();
+        let moments = model
+            .layers
+            .iter()
+            .map(|l| {
+                (
+                    Moments::zeros(l.w.as_vec().len()),
+                    Moments::zeros(l.b.as_vec().len()),
+                )
+            })
+            .collect();
         Self { cfg, t: 0, moments }
     }
 
@@ -78,7 +94,12 @@ struct Coefficients {
     v_scale: f32,
 }
 
-fn update<S: Shape>(p: &mut Tensor<S, f32, Cpu>, grads: &Grads, mo: &mut Moments, c: &Coefficients) {
+fn update<S: Shape>(
+    p: &mut Tensor<S, f32, Cpu>,
+    grads: &Grads,
+    mo: &mut Moments,
+    c: &Coefficients,
+) {
     let (b1, b2) = c.cfg.betas;
     let g = grads.0.get(p).as_vec();
     let mut w = p.as_vec();
@@ -101,14 +122,38 @@ mod tests {
     fn first_step_moves_each_parameter_by_lr_against_its_gradient() {
         let mut mlp = Mlp::new(&[2, 3, 2], 0.0, 4);
         let before = mlp.named_parameters();
-        let grads = LossGraph::new(mlp.forward_taped(&[0.5, -1.0], 1, false), &[1], PositiveKind::Ce).finish(None).backward();
-        let g: Vec<Vec<f32>> = mlp.layers.iter().flat_map(|l| [grads.0.get(&l.w).as_vec(), grads.0.get(&l.b).as_vec()]).collect();
-        let mut adam = Adam::new(&mlp, AdamConfig { lr: 0.01, ..AdamConfig::default() });
+        let grads = LossGraph::new(
+            mlp.forward_taped(&[0.5, -1.0], 1, false),
+            &[1],
+            PositiveKind::Ce,
+        )
+        .finish(None)
+        .backward();
+        let g: Vec<Vec<f32>> = mlp
+            .layers
+            .iter()
+            .flat_map(|l| [grads.0.get(&l.w).as_vec(), grads.0.get(&l.b).as_vec()])
+            .collect();
+        let mut adam = Adam::new(
+            &mlp,
+            AdamConfig {
+                lr: 0.01,
+                ..AdamConfig::default()
+            },
+        );
         adam.step(&mut mlp, &grads);
         for (((_, _, old), (_, _, new)), g) in before.iter().zip(mlp.named_parameters()).zip(g) {
             for ((o, n), gi) in old.iter().zip(&new).zip(&g) {
-                let want = if gi.abs() < 1e-12 { 0.0 } else { -0.01 * gi.signum() };
-                assert!((n - o - want).abs() < 1e-5, "moved {} for gradient {gi}", n - o);
+                let want = if gi.abs() < 1e-12 {
+                    0.0
+                } else {
+                    -0.01 * gi.signum()
+                };
+                assert!(
+                    (n - o - want).abs() < 1e-5,
+                    "moved {} for gradient {gi}",
+                    n - o
+                );
             }
         }
     }

@@ -11,35 +11,60 @@ impl Mlp {
     /// Write the parameters to `path` (safetensors; `sizes` and `dropout` in the metadata).
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
         let params = self.named_parameters();
-        let bytes: Vec<Vec<u8>> = params.iter().map(|(_, _, v)| v.iter().flat_map(|x| x.to_le_bytes()).collect()).collect();
+        let bytes: Vec<Vec<u8>> = params
+            .iter()
+            .map(|(_, _, v)| v.iter().flat_map(|x| x.to_le_bytes()).collect())
+            .collect();
         let views = params
             .iter()
             .zip(&bytes)
-            .map(|((name, shape, _), b)| Ok((name.clone(), TensorView::new(Dtype::F32, shape.clone(), b)?)))
+            .map(|((name, shape, _), b)| {
+                Ok((name.clone(), TensorView::new(Dtype::F32, shape.clone(), b)?))
+            })
             .collect::<anyhow::Result<Vec<_>>>()?;
         let meta = HashMap::from([
             ("sizes".to_string(), serde_json::to_string(self.sizes())?),
             ("dropout".to_string(), self.dropout().to_string()),
         ]);
-        safetensors::serialize_to_file(views, &Some(meta), path).with_context(|| format!("writing {}", path.display()))
+        safetensors::serialize_to_file(views, &Some(meta), path)
+            .with_context(|| format!("writing {}", path.display()))
     }
 
     /// Read an MLP written by [`Mlp::save`]; `seed` seeds its dropout generator.
     pub fn load(path: &Path, seed: u64) -> anyhow::Result<Self> {
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-        let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).with_context(|| format!("{}: not a safetensors file", path.display()))?;
+        let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
+            .with_context(|| format!("{}: not a safetensors file", path.display()))?;
         let st = safetensors::SafeTensors::deserialize(&bytes)?;
         let meta = header.metadata().clone().unwrap_or_default();
-        let sizes: Vec<usize> = serde_json::from_str(meta.get("sizes").context("checkpoint has no `sizes` metadata")?)?;
-        let dropout: f32 = meta.get("dropout").context("checkpoint has no `dropout` metadata")?.parse()?;
+        let sizes: Vec<usize> = serde_json::from_str(
+            meta.get("sizes")
+                .context("checkpoint has no `sizes` metadata")?,
+        )?;
+        let dropout: f32 = meta
+            .get("dropout")
+            .context("checkpoint has no `dropout` metadata")?
+            .parse()?;
         let mut mlp = Mlp::new(&sizes, dropout, seed);
         let mut values = Vec::new();
         for (name, shape, _) in mlp.named_parameters() {
-            let t = st.tensor(&name).with_context(|| format!("{}: missing tensor `{name}`", path.display()))?;
+            let t = st
+                .tensor(&name)
+                .with_context(|| format!("{}: missing tensor `{name}`", path.display()))?;
             if t.dtype() != Dtype::F32 || t.shape() != shape.as_slice() {
-                bail!("{}: tensor `{name}` is {:?} {:?}, expected F32 {shape:?}", path.display(), t.dtype(), t.shape());
+                bail!(
+                    "{}: tensor `{name}` is {:?} {:?}, expected F32 {shape:?}",
+                    path.display(),
+                    t.dtype(),
+                    t.shape()
+                );
             }
-            values.push(t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect());
+            values.push(
+                t.data()
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
+            );
         }
         mlp.set_parameters(values);
         Ok(mlp)

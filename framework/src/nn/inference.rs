@@ -14,7 +14,11 @@ pub struct InferenceMlp {
 impl InferenceMlp {
     pub(crate) fn new(layers: Vec<(Vec<f32>, Vec<f32>)>, sizes: Vec<usize>) -> Self {
         let widest = sizes.iter().copied().max().unwrap_or(0);
-        Self { layers, sizes, buf: (Vec::with_capacity(widest), Vec::with_capacity(widest)) }
+        Self {
+            layers,
+            sizes,
+            buf: (Vec::with_capacity(widest), Vec::with_capacity(widest)),
+        }
     }
 
     /// The logits of one observation.
@@ -26,7 +30,13 @@ impl InferenceMlp {
     }
 
     fn forward_into(&self, x: &mut Vec<f32>, y: &mut Vec<f32>) {
-        assert_eq!(x.len(), self.sizes[0], "observation has {} values, model expects {}", x.len(), self.sizes[0]);
+        assert_eq!(
+            x.len(),
+            self.sizes[0],
+            "observation has {} values, model expects {}",
+            x.len(),
+            self.sizes[0]
+        );
         let last = self.layers.len() - 1;
         for (i, (w, b)) in self.layers.iter().enumerate() {
             let out = b.len();

@@ -84,7 +84,12 @@ impl LossGraph {
     /// Build the positive term of `logits` against `labels`.
     pub fn new(logits: Logits, labels: &[u32], kind: PositiveKind) -> Self {
         let (rows, cols) = logits.shape();
-        assert_eq!(labels.len(), rows, "{} labels for a batch of {rows}", labels.len());
+        assert_eq!(
+            labels.len(),
+            rows,
+            "{} labels for a batch of {rows}",
+            labels.len()
+        );
         let dev = logits.0.device().clone();
         let mut onehot = vec![0.0f32; rows * cols];
         for (i, &a) in labels.iter().enumerate() {
@@ -102,7 +107,14 @@ impl LossGraph {
         };
         let per_sample = per.as_vec();
         let positive_sum = per.sum::<Rank0, Axis<0>>();
-        Self { for_negative, positive_sum, per_sample, probs, rows, cols }
+        Self {
+            for_negative,
+            positive_sum,
+            per_sample,
+            probs,
+            rows,
+            cols,
+        }
     }
 
     fn positive_value(&self) -> f64 {
@@ -141,7 +153,11 @@ impl LossGraph {
         let scale = 1.0 / self.rows as f32;
         let positive = self.positive_value();
         let Some((targets, lambda)) = negative else {
-            return Loss { graph: self.positive_sum * scale, value: positive * f64::from(scale), negative_sum: 0.0 };
+            return Loss {
+                graph: self.positive_sum * scale,
+                value: positive * f64::from(scale),
+                negative_sum: 0.0,
+            };
         };
         assert_eq!(targets.len(), self.rows * self.cols);
         let (negative, grad) = negative_term(&self.probs, targets, self.cols, lambda * scale);
@@ -162,7 +178,11 @@ fn negative_term(probs: &[f32], targets: &[f32], cols: usize, weight: f32) -> (f
     const FLOOR: f64 = 1e-7;
     let mut value = 0.0;
     let mut grad = vec![0.0f32; probs.len()];
-    for ((p, y), g) in probs.chunks(cols).zip(targets.chunks(cols)).zip(grad.chunks_mut(cols)) {
+    for ((p, y), g) in probs
+        .chunks(cols)
+        .zip(targets.chunks(cols))
+        .zip(grad.chunks_mut(cols))
+    {
         if y.iter().all(|&v| v == 0.0) {
             continue;
         }

@@ -1,7 +1,7 @@
 //! A multi-layer perceptron with run-time sizes on dfdx tensors: `Linear → ReLU (→ dropout)`
 //! per hidden layer, then a linear output layer of logits.
 
-use super::{Device, Matrix, TapedMatrix, Vector};
+use super::{Device, Matrix, Vector};
 use crate::model::TargetModel;
 use dfdx::shapes::{Axis, HasShape};
 use dfdx::tensor::{Tape, Tensor, TensorFromVec, Trace};
@@ -37,8 +37,14 @@ impl Mlp {
     /// (weights and biases uniform in `±1/√fan_in`) from `seed`. The dropout masks come from a
     /// device generator also derived from `seed`.
     pub fn new(sizes: &[usize], dropout: f32, seed: u64) -> Self {
-        assert!(sizes.len() >= 2 && sizes.iter().all(|&s| s > 0), "bad MLP sizes {sizes:?}");
-        assert!((0.0..1.0).contains(&dropout), "dropout {dropout} not in [0, 1)");
+        assert!(
+            sizes.len() >= 2 && sizes.iter().all(|&s| s > 0),
+            "bad MLP sizes {sizes:?}"
+        );
+        assert!(
+            (0.0..1.0).contains(&dropout),
+            "dropout {dropout} not in [0, 1)"
+        );
         let dev = Device::seed_from_u64(crate::rng::derive_seed(seed, &["mlp", "dropout"]));
         let mut rng = crate::rng::derived_rng(seed, &["mlp", "init"]);
         let layers = sizes
@@ -46,14 +52,23 @@ impl Mlp {
             .map(|io| {
                 let (fan_in, fan_out) = (io[0], io[1]);
                 let bound = 1.0 / (fan_in as f32).sqrt();
-                let mut draw = |n| (0..n).map(|_| rng.gen_range(-bound..bound)).collect::<Vec<f32>>();
+                let mut draw = |n| {
+                    (0..n)
+                        .map(|_| rng.gen_range(-bound..bound))
+                        .collect::<Vec<f32>>()
+                };
                 Dense {
                     w: dev.tensor_from_vec(draw(fan_in * fan_out), (fan_in, fan_out)),
                     b: dev.tensor_from_vec(draw(fan_out), (fan_out,)),
                 }
             })
             .collect();
-        Self { dev, layers, sizes: sizes.to_vec(), dropout }
+        Self {
+            dev,
+            layers,
+            sizes: sizes.to_vec(),
+            dropout,
+        }
     }
 
     /// `[input, hidden…, output]`.
@@ -85,15 +100,26 @@ impl Mlp {
 
     /// Logits of a batch without recording a graph; dropout active only if `stochastic`.
     pub fn logits(&self, states: &[f32], n: usize, stochastic: bool) -> Vec<f32> {
-        self.forward_tensor(self.input(states, n), stochastic).as_vec()
+        self.forward_tensor(self.input(states, n), stochastic)
+            .as_vec()
     }
 
     fn input(&self, states: &[f32], n: usize) -> Matrix {
-        assert_eq!(states.len(), n * self.input_dim(), "batch of {n} needs {} values", n * self.input_dim());
-        self.dev.tensor_from_vec(states.to_vec(), (n, self.input_dim()))
+        assert_eq!(
+            states.len(),
+            n * self.input_dim(),
+            "batch of {n} needs {} values",
+            n * self.input_dim()
+        );
+        self.dev
+            .tensor_from_vec(states.to_vec(), (n, self.input_dim()))
     }
 
-    fn forward_tensor<T>(&self, mut x: Tensor<(usize, usize), f32, Device, T>, dropout: bool) -> Tensor<(usize, usize), f32, Device, T>
+    fn forward_tensor<T>(
+        &self,
+        mut x: Tensor<(usize, usize), f32, Device, T>,
+        dropout: bool,
+    ) -> Tensor<(usize, usize), f32, Device, T>
     where
         T: Tape<f32, Device> + dfdx::tensor::Merge<dfdx::tensor::NoneTape>,
     {
@@ -115,7 +141,10 @@ impl Mlp {
     /// A plain-Rust copy for fast greedy inference (no dropout).
     pub fn to_inference(&self) -> super::InferenceMlp {
         super::InferenceMlp::new(
-            self.layers.iter().map(|l| (l.w.as_vec(), l.b.as_vec())).collect(),
+            self.layers
+                .iter()
+                .map(|l| (l.w.as_vec(), l.b.as_vec()))
+                .collect(),
             self.sizes.clone(),
         )
     }
@@ -137,7 +166,9 @@ impl Mlp {
         let mut it = values.into_iter();
         for l in &mut self.layers {
             let (fi, fo) = *l.w.shape();
-            l.w = self.dev.tensor_from_vec(it.next().expect("weight"), (fi, fo));
+            l.w = self
+                .dev
+                .tensor_from_vec(it.next().expect("weight"), (fi, fo));
             l.b = self.dev.tensor_from_vec(it.next().expect("bias"), (fo,));
         }
     }
@@ -160,9 +191,6 @@ impl TargetModel for Mlp {
         super::softmax_rows(&self.logits(states, n, true), self.output_dim())
     }
 }
-
-#[allow(dead_code)]
-fn _assert_taped(_: &TapedMatrix) {}
 
 #[cfg(test)]
 mod tests {
@@ -190,6 +218,9 @@ mod tests {
         let x = [0.3, -0.2];
         assert_eq!(a.logits(&x, 1, false), a.logits(&x, 1, false));
         let draws: Vec<Vec<f32>> = (0..8).map(|_| a.logits(&x, 1, true)).collect();
-        assert!(draws.iter().any(|d| d != &draws[0]), "dropout never changed the output");
+        assert!(
+            draws.iter().any(|d| d != &draws[0]),
+            "dropout never changed the output"
+        );
     }
 }

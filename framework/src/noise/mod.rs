@@ -87,12 +87,22 @@ impl NoiseReport {
             .map(|row| {
                 let total: u64 = row.iter().sum();
                 row.iter()
-                    .map(|&c| if total == 0 { 0.0 } else { c as f64 / total as f64 })
+                    .map(|&c| {
+                        if total == 0 {
+                            0.0
+                        } else {
+                            c as f64 / total as f64
+                        }
+                    })
                     .collect()
             })
             .collect();
         Self {
-            flip_rate: if clean.is_empty() { 0.0 } else { flips as f64 / clean.len() as f64 },
+            flip_rate: if clean.is_empty() {
+                0.0
+            } else {
+                flips as f64 / clean.len() as f64
+            },
             counts,
             transition,
         }
@@ -100,7 +110,10 @@ impl NoiseReport {
 }
 
 /// Run `model` on `input`, check its output, and report what it did.
-pub fn corrupt(model: &dyn NoiseModel, input: &NoiseInput<'_>) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
+pub fn corrupt(
+    model: &dyn NoiseModel,
+    input: &NoiseInput<'_>,
+) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
     ensure!(
         input.states.len() == input.len() * input.state_dim,
         "noise input: {} state values for {} samples of dimension {}",
@@ -108,9 +121,20 @@ pub fn corrupt(model: &dyn NoiseModel, input: &NoiseInput<'_>) -> anyhow::Result
         input.len(),
         input.state_dim
     );
-    ensure!(input.num_actions >= 2, "noise needs at least 2 actions, got {}", input.num_actions);
-    if let Some(bad) = input.actions.iter().find(|&&a| a as usize >= input.num_actions) {
-        bail!("expert action {bad} is out of range 0..{}", input.num_actions);
+    ensure!(
+        input.num_actions >= 2,
+        "noise needs at least 2 actions, got {}",
+        input.num_actions
+    );
+    if let Some(bad) = input
+        .actions
+        .iter()
+        .find(|&&a| a as usize >= input.num_actions)
+    {
+        bail!(
+            "expert action {bad} is out of range 0..{}",
+            input.num_actions
+        );
     }
     let noisy = model.corrupt(input)?;
     ensure!(
@@ -120,7 +144,11 @@ pub fn corrupt(model: &dyn NoiseModel, input: &NoiseInput<'_>) -> anyhow::Result
         noisy.len(),
         input.len()
     );
-    if let Some((i, bad)) = noisy.iter().enumerate().find(|(_, &a)| a as usize >= input.num_actions) {
+    if let Some((i, bad)) = noisy
+        .iter()
+        .enumerate()
+        .find(|(_, &a)| a as usize >= input.num_actions)
+    {
         bail!(
             "noise model `{}` returned action {bad} for sample {i}, outside 0..{}",
             model.name(),
@@ -131,7 +159,6 @@ pub fn corrupt(model: &dyn NoiseModel, input: &NoiseInput<'_>) -> anyhow::Result
     Ok((noisy, report))
 }
 
-
 #[cfg(test)]
 pub(crate) mod test_support {
     //! Shared fixtures for the noise models' statistical tests.
@@ -139,10 +166,19 @@ pub(crate) mod test_support {
     use rand::Rng;
 
     /// `n` samples with uniform actions in `0..num_actions` and random states.
-    pub fn synthetic(n: usize, state_dim: usize, num_actions: usize, seed: u64) -> (Vec<f32>, Vec<u32>) {
+    pub fn synthetic(
+        n: usize,
+        state_dim: usize,
+        num_actions: usize,
+        seed: u64,
+    ) -> (Vec<f32>, Vec<u32>) {
         let mut rng = crate::rng::rng_from(seed);
-        let states = (0..n * state_dim).map(|_| rng.gen_range(-1.0..1.0)).collect();
-        let actions = (0..n).map(|_| rng.gen_range(0..num_actions as u32)).collect();
+        let states = (0..n * state_dim)
+            .map(|_| rng.gen_range(-1.0..1.0))
+            .collect();
+        let actions = (0..n)
+            .map(|_| rng.gen_range(0..num_actions as u32))
+            .collect();
         (states, actions)
     }
 
@@ -175,7 +211,14 @@ pub(crate) mod test_support {
     /// Same seed ⇒ same output; different seed ⇒ different output.
     pub fn assert_seeded(model: &dyn NoiseModel, num_actions: usize) {
         let (states, actions) = synthetic(2_000, 4, num_actions, 9);
-        let input = |seed| NoiseInput { states: &states, state_dim: 4, actions: &actions, num_actions, epsilon: 0.3, seed };
+        let input = |seed| NoiseInput {
+            states: &states,
+            state_dim: 4,
+            actions: &actions,
+            num_actions,
+            epsilon: 0.3,
+            seed,
+        };
         let a = model.corrupt(&input(1)).unwrap();
         assert_eq!(a, model.corrupt(&input(1)).unwrap());
         assert_ne!(a, model.corrupt(&input(2)).unwrap());
@@ -206,7 +249,14 @@ mod tests {
 
     #[test]
     fn out_of_range_actions_from_a_model_are_rejected() {
-        let input = NoiseInput { states: &[0.0; 2], state_dim: 1, actions: &[0, 1], num_actions: 2, epsilon: 0.1, seed: 0 };
+        let input = NoiseInput {
+            states: &[0.0; 2],
+            state_dim: 1,
+            actions: &[0, 1],
+            num_actions: 2,
+            epsilon: 0.1,
+            seed: 0,
+        };
         let err = corrupt(&OutOfRange, &input).unwrap_err().to_string();
         assert!(err.contains("returned action 2 for sample 0"), "{err}");
     }

@@ -18,7 +18,13 @@ impl NoiseModel for PairFlip {
         Ok(input
             .actions
             .iter()
-            .map(|&a| if rng.gen_bool(input.epsilon) { (a + 1) % n } else { a })
+            .map(|&a| {
+                if rng.gen_bool(input.epsilon) {
+                    (a + 1) % n
+                } else {
+                    a
+                }
+            })
             .collect())
     }
 
@@ -47,7 +53,14 @@ mod tests {
         for &(num_actions, epsilon) in &[(2, 0.3), (4, 0.2), (5, 0.4)] {
             let n = 40_000;
             let (states, actions) = synthetic(n, 3, num_actions, 3);
-            let input = NoiseInput { states: &states, state_dim: 3, actions: &actions, num_actions, epsilon, seed: 11 };
+            let input = NoiseInput {
+                states: &states,
+                state_dim: 3,
+                actions: &actions,
+                num_actions,
+                epsilon,
+                seed: 11,
+            };
             let (_, report) = corrupt(&PairFlip, &input).unwrap();
             assert_flip_rate(&report, n, epsilon);
             let expected = PairFlip.expected_transition(num_actions, epsilon).unwrap();

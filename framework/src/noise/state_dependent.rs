@@ -40,25 +40,38 @@ impl NoiseModel for StateDependent {
         let matrices = if self.shared_weights { 1 } else { k };
         // w[c][j * k + m]: row j, column m of W_c.
         let w: Vec<Vec<f64>> = (0..matrices)
-            .map(|_| (0..d * k).map(|_| StandardNormal.sample(&mut rng)).collect())
+            .map(|_| {
+                (0..d * k)
+                    .map(|_| StandardNormal.sample(&mut rng))
+                    .collect()
+            })
             .collect();
         let mut p = vec![0.0f64; k];
         let mut noisy = Vec::with_capacity(n);
-        for i in 0..n {
+        for (i, &qi) in q.iter().enumerate() {
             let a = input.actions[i] as usize;
             let wc = &w[if self.shared_weights { 0 } else { a }];
             let s = input.state(i);
             for (m, pm) in p.iter_mut().enumerate() {
-                *pm = s.iter().enumerate().map(|(j, &sj)| f64::from(sj) * wc[j * k + m]).sum();
+                *pm = s
+                    .iter()
+                    .enumerate()
+                    .map(|(j, &sj)| f64::from(sj) * wc[j * k + m])
+                    .sum();
             }
-            let max = p.iter().enumerate().filter(|&(m, _)| m != a).map(|(_, &v)| v).fold(f64::NEG_INFINITY, f64::max);
+            let max = p
+                .iter()
+                .enumerate()
+                .filter(|&(m, _)| m != a)
+                .map(|(_, &v)| v)
+                .fold(f64::NEG_INFINITY, f64::max);
             let mut z = 0.0;
             for (m, pm) in p.iter_mut().enumerate() {
                 *pm = if m == a { 0.0 } else { (*pm - max).exp() };
                 z += *pm;
             }
             for (m, pm) in p.iter_mut().enumerate() {
-                *pm = if m == a { 1.0 - q[i] } else { q[i] * *pm / z };
+                *pm = if m == a { 1.0 - qi } else { qi * *pm / z };
             }
             noisy.push(categorical(&p, rng.gen::<f64>()) as u32);
         }
@@ -90,14 +103,28 @@ mod tests {
         let n = 40_000;
         for &(num_actions, epsilon) in &[(4, 0.3), (3, 0.4), (2, 0.5)] {
             let (states, actions) = synthetic(n, 5, num_actions, 4);
-            let input = NoiseInput { states: &states, state_dim: 5, actions: &actions, num_actions, epsilon, seed: 8 };
+            let input = NoiseInput {
+                states: &states,
+                state_dim: 5,
+                actions: &actions,
+                num_actions,
+                epsilon,
+                seed: 8,
+            };
             let (_, report) = corrupt(&StateDependent::default(), &input).unwrap();
             // For ε ≥ 0.3 the truncation moves the mean by < 5e-4, far inside 3σ.
             assert_flip_rate(&report, n, epsilon);
         }
         // ε = 0.1: a true truncated normal has mean 0.12876 (a clamp would give 0.1083).
         let (states, actions) = synthetic(n, 5, 4, 4);
-        let input = NoiseInput { states: &states, state_dim: 5, actions: &actions, num_actions: 4, epsilon: 0.1, seed: 8 };
+        let input = NoiseInput {
+            states: &states,
+            state_dim: 5,
+            actions: &actions,
+            num_actions: 4,
+            epsilon: 0.1,
+            seed: 8,
+        };
         let (_, report) = corrupt(&StateDependent::default(), &input).unwrap();
         assert_flip_rate(&report, n, 0.128_759_997_093_917_83);
     }
@@ -111,17 +138,35 @@ mod tests {
         let mut rng = crate::rng::rng_from(3);
         for cluster in [1.0f32, -1.0] {
             for _ in 0..n {
-                states.extend(centre.iter().map(|c| cluster * c + rng.gen_range(-0.1..0.1)));
+                states.extend(
+                    centre
+                        .iter()
+                        .map(|c| cluster * c + rng.gen_range(-0.1..0.1)),
+                );
             }
         }
         let actions = vec![0u32; 2 * n];
-        let input = NoiseInput { states: &states, state_dim: d, actions: &actions, num_actions: k, epsilon: 0.4, seed: 2 };
+        let input = NoiseInput {
+            states: &states,
+            state_dim: d,
+            actions: &actions,
+            num_actions: k,
+            epsilon: 0.4,
+            seed: 2,
+        };
         let noisy = StateDependent::default().corrupt(&input).unwrap();
         let a = NoiseReport::from_labels(&actions[..n], &noisy[..n], k);
         let b = NoiseReport::from_labels(&actions[n..], &noisy[n..], k);
         // Per-destination flip rates: with 20K samples a rate's σ is < 0.0035; demand > 10σ.
-        let gap = (1..k).map(|q| (a.transition[0][q] - b.transition[0][q]).abs()).fold(0.0, f64::max);
-        assert!(gap > 0.035, "clusters flip alike: {:?} vs {:?}", a.transition[0], b.transition[0]);
+        let gap = (1..k)
+            .map(|q| (a.transition[0][q] - b.transition[0][q]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            gap > 0.035,
+            "clusters flip alike: {:?} vs {:?}",
+            a.transition[0],
+            b.transition[0]
+        );
         // ...while the overall rate is q_i's mean in both (SPEC §2: P(ã ≠ a) = q_i).
         assert_flip_rate(&a, n, 0.4);
         assert_flip_rate(&b, n, 0.4);
@@ -131,9 +176,20 @@ mod tests {
     fn seeded_and_shared_option_differs() {
         assert_seeded(&StateDependent::default(), 4);
         let (states, actions) = synthetic(2_000, 4, 4, 1);
-        let input = NoiseInput { states: &states, state_dim: 4, actions: &actions, num_actions: 4, epsilon: 0.3, seed: 1 };
+        let input = NoiseInput {
+            states: &states,
+            state_dim: 4,
+            actions: &actions,
+            num_actions: 4,
+            epsilon: 0.3,
+            seed: 1,
+        };
         let per_class = StateDependent::default().corrupt(&input).unwrap();
-        let shared = StateDependent { shared_weights: true }.corrupt(&input).unwrap();
+        let shared = StateDependent {
+            shared_weights: true,
+        }
+        .corrupt(&input)
+        .unwrap();
         assert_ne!(per_class, shared);
     }
 

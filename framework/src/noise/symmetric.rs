@@ -33,7 +33,11 @@ impl NoiseModel for Symmetric {
         let off = epsilon / (num_actions - 1) as f64;
         Some(
             (0..num_actions)
-                .map(|p| (0..num_actions).map(|q| if p == q { 1.0 - epsilon } else { off }).collect())
+                .map(|p| {
+                    (0..num_actions)
+                        .map(|q| if p == q { 1.0 - epsilon } else { off })
+                        .collect()
+                })
                 .collect(),
         )
     }
@@ -50,10 +54,20 @@ mod tests {
         for &(num_actions, epsilon) in &[(2, 0.2), (4, 0.3), (4, 0.45), (6, 0.1)] {
             let n = 40_000;
             let (states, actions) = synthetic(n, 3, num_actions, 1);
-            let input = NoiseInput { states: &states, state_dim: 3, actions: &actions, num_actions, epsilon, seed: 5 };
+            let input = NoiseInput {
+                states: &states,
+                state_dim: 3,
+                actions: &actions,
+                num_actions,
+                epsilon,
+                seed: 5,
+            };
             let (_, report) = corrupt(&Symmetric, &input).unwrap();
             assert_flip_rate(&report, n, epsilon);
-            assert_transition(&report, &Symmetric.expected_transition(num_actions, epsilon).unwrap());
+            assert_transition(
+                &report,
+                &Symmetric.expected_transition(num_actions, epsilon).unwrap(),
+            );
         }
     }
 
@@ -65,7 +79,14 @@ mod tests {
     #[test]
     fn zero_rate_changes_nothing() {
         let (states, actions) = synthetic(1000, 2, 3, 2);
-        let input = NoiseInput { states: &states, state_dim: 2, actions: &actions, num_actions: 3, epsilon: 0.0, seed: 1 };
+        let input = NoiseInput {
+            states: &states,
+            state_dim: 2,
+            actions: &actions,
+            num_actions: 3,
+            epsilon: 0.0,
+            seed: 1,
+        };
         assert_eq!(Symmetric.corrupt(&input).unwrap(), actions);
     }
 }

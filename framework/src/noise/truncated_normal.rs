@@ -17,13 +17,20 @@ impl TruncatedNormal {
     /// `N(mean, std²)` truncated to `[lo, hi]`. The interval must hold non-negligible mass
     /// (within 5σ of the mean), so that rejection stays fast.
     pub fn new(mean: f64, std: f64, lo: f64, hi: f64) -> anyhow::Result<Self> {
-        anyhow::ensure!(std > 0.0 && std.is_finite(), "truncated normal: std must be > 0, got {std}");
+        anyhow::ensure!(
+            std > 0.0 && std.is_finite(),
+            "truncated normal: std must be > 0, got {std}"
+        );
         anyhow::ensure!(lo < hi, "truncated normal: empty interval [{lo}, {hi}]");
         anyhow::ensure!(
             mean + 5.0 * std >= lo && mean - 5.0 * std <= hi,
             "truncated normal: [{lo}, {hi}] is too far from mean {mean} (std {std})"
         );
-        Ok(Self { normal: Normal::new(mean, std)?, lo, hi })
+        Ok(Self {
+            normal: Normal::new(mean, std)?,
+            lo,
+            hi,
+        })
     }
 }
 
@@ -59,7 +66,10 @@ mod tests {
             let m = xs.iter().sum::<f64>() / n as f64;
             let s = (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n as f64).sqrt();
             // 4 standard errors of the mean; a clamp at 0 would give 0.108 for μ = 0.1.
-            assert!((m - mean).abs() < 4.0 * std / (n as f64).sqrt(), "μ={mu}: mean {m} vs {mean}");
+            assert!(
+                (m - mean).abs() < 4.0 * std / (n as f64).sqrt(),
+                "μ={mu}: mean {m} vs {mean}"
+            );
             assert!((s - std).abs() < 0.01 * std, "μ={mu}: std {s} vs {std}");
         }
     }

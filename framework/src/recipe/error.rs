@@ -25,10 +25,21 @@ pub struct RecipeError {
 impl std::fmt::Display for RecipeError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let n = self.issues.len();
-        writeln!(f, "{}: {n} problem{} in the recipe:", self.file.display(), if n == 1 { "" } else { "s" })?;
+        writeln!(
+            f,
+            "{}: {n} problem{} in the recipe:",
+            self.file.display(),
+            if n == 1 { "" } else { "s" }
+        )?;
         for i in &self.issues {
             match i.line {
-                Some(line) => writeln!(f, "  {}:{line}: `{}`: {}", self.file.display(), i.key, i.message)?,
+                Some(line) => writeln!(
+                    f,
+                    "  {}:{line}: `{}`: {}",
+                    self.file.display(),
+                    i.key,
+                    i.message
+                )?,
                 None => writeln!(f, "  {}: `{}`: {}", self.file.display(), i.key, i.message)?,
             }
         }
@@ -47,17 +58,35 @@ pub(crate) struct Issues<'a> {
 
 impl<'a> Issues<'a> {
     pub(crate) fn new(file: &'a Path, source: &'a str) -> Self {
-        Self { file, source, list: Vec::new() }
+        Self {
+            file,
+            source,
+            list: Vec::new(),
+        }
     }
 
     /// The 1-based line of a byte offset (None for the empty span of a default value).
     pub(crate) fn line_of(&self, span: &std::ops::Range<usize>) -> Option<usize> {
-        (span.end > 0).then(|| self.source[..span.start.min(self.source.len())].matches('\n').count() + 1)
+        (span.end > 0).then(|| {
+            self.source[..span.start.min(self.source.len())]
+                .matches('\n')
+                .count()
+                + 1
+        })
     }
 
-    pub(crate) fn at(&mut self, span: &std::ops::Range<usize>, key: impl Into<String>, message: impl Into<String>) {
+    pub(crate) fn at(
+        &mut self,
+        span: &std::ops::Range<usize>,
+        key: impl Into<String>,
+        message: impl Into<String>,
+    ) {
         let line = self.line_of(span);
-        self.list.push(Issue { line, key: key.into(), message: message.into() });
+        self.list.push(Issue {
+            line,
+            key: key.into(),
+            message: message.into(),
+        });
     }
 
     pub(crate) fn into_result<T>(mut self, value: impl FnOnce() -> T) -> Result<T, RecipeError> {
@@ -65,7 +94,10 @@ impl<'a> Issues<'a> {
             Ok(value())
         } else {
             self.list.sort_by_key(|i| i.line.unwrap_or(usize::MAX));
-            Err(RecipeError { file: self.file.to_path_buf(), issues: self.list })
+            Err(RecipeError {
+                file: self.file.to_path_buf(),
+                issues: self.list,
+            })
         }
     }
 
@@ -76,14 +108,40 @@ impl<'a> Issues<'a> {
         let (line, key) = match err.span() {
             Some(span) => {
                 let line = issues.line_of(&span);
-                let text = source[..span.start.min(source.len())].rsplit('\n').next().unwrap_or("");
-                let key = text.split('=').next().unwrap_or("").trim().trim_start_matches('[').trim_end_matches(']').to_string();
+                let text = source[..span.start.min(source.len())]
+                    .rsplit('\n')
+                    .next()
+                    .unwrap_or("");
+                let key = text
+                    .split('=')
+                    .next()
+                    .unwrap_or("")
+                    .trim()
+                    .trim_start_matches('[')
+                    .trim_end_matches(']')
+                    .to_string();
                 let whole_line = line.and_then(|l| source.lines().nth(l - 1)).unwrap_or("");
-                let key = if key.is_empty() { whole_line.split('=').next().unwrap_or("").trim().to_string() } else { key };
+                let key = if key.is_empty() {
+                    whole_line
+                        .split('=')
+                        .next()
+                        .unwrap_or("")
+                        .trim()
+                        .to_string()
+                } else {
+                    key
+                };
                 (line, key)
             }
             None => (None, String::new()),
         };
-        RecipeError { file: file.to_path_buf(), issues: vec![Issue { line, key, message: err.message().to_string() }] }
+        RecipeError {
+            file: file.to_path_buf(),
+            issues: vec![Issue {
+                line,
+                key,
+                message: err.message().to_string(),
+            }],
+        }
     }
 }

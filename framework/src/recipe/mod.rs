@@ -127,13 +127,15 @@ impl Recipe {
     /// Read and validate the recipe at `path`; relative paths in it are taken from the
     /// current directory.
     pub fn load(path: &Path, registry: &Registry) -> anyhow::Result<Self> {
-        let source = std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: cannot read the recipe: {e}", path.display()))?;
+        let source = std::fs::read_to_string(path)
+            .map_err(|e| anyhow::anyhow!("{}: cannot read the recipe: {e}", path.display()))?;
         Ok(Self::parse(path, &source, registry)?)
     }
 
     /// Validate recipe text (`path` names it in errors).
     pub fn parse(path: &Path, source: &str, registry: &Registry) -> Result<Self, RecipeError> {
-        let raw: raw::RawRecipe = toml::from_str(source).map_err(|e| error::Issues::from_toml(path, source, &e))?;
+        let raw: raw::RawRecipe =
+            toml::from_str(source).map_err(|e| error::Issues::from_toml(path, source, &e))?;
         validate::validate(path, source, raw, registry)
     }
 
@@ -148,6 +150,8 @@ impl Recipe {
 
     /// Number of trials the recipe expands to.
     pub fn trial_count(&self) -> usize {
-        self.noise.iter().map(|n| n.rates.len()).sum::<usize>() * self.methods.len() * self.seeds.len()
+        self.noise.iter().map(|n| n.rates.len()).sum::<usize>()
+            * self.methods.len()
+            * self.seeds.len()
     }
 }

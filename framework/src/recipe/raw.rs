@@ -103,6 +103,9 @@ fn default_eval_seed() -> u64 {
 
 impl Default for RawEvaluation {
     fn default() -> Self {
-        Self { episodes: default_episodes(), seed: default_eval_seed() }
+        Self {
+            episodes: default_episodes(),
+            seed: default_eval_seed(),
+        }
     }
 }

@@ -16,29 +16,58 @@ fn table(t: &Option<Spanned<toml::Table>>) -> toml::Table {
 }
 
 fn one_of(names: &[String]) -> String {
-    names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
+    names
+        .iter()
+        .map(|n| format!("`{n}`"))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
-pub(super) fn validate(file: &Path, source: &str, raw: RawRecipe, registry: &Registry) -> Result<Recipe, RecipeError> {
+pub(super) fn validate(
+    file: &Path,
+    source: &str,
+    raw: RawRecipe,
+    registry: &Registry,
+) -> Result<Recipe, RecipeError> {
     let mut v = Issues::new(file, source);
 
     // [experiment]
     let ex = &raw.experiment;
     if ex.name.get_ref().trim().is_empty() {
-        v.at(&ex.name.span(), "experiment.name", "expected a non-empty name");
+        v.at(
+            &ex.name.span(),
+            "experiment.name",
+            "expected a non-empty name",
+        );
     }
     if ex.seeds.get_ref().is_empty() {
-        v.at(&ex.seeds.span(), "experiment.seeds", "expected at least one seed, got an empty list");
+        v.at(
+            &ex.seeds.span(),
+            "experiment.seeds",
+            "expected at least one seed, got an empty list",
+        );
     }
     if ex.seeds.get_ref().iter().collect::<BTreeSet<_>>().len() != ex.seeds.get_ref().len() {
-        v.at(&ex.seeds.span(), "experiment.seeds", "expected distinct seeds, got a repeated one");
+        v.at(
+            &ex.seeds.span(),
+            "experiment.seeds",
+            "expected distinct seeds, got a repeated one",
+        );
     }
     if ex.output.get_ref().trim().is_empty() {
-        v.at(&ex.output.span(), "experiment.output", "expected an output directory");
+        v.at(
+            &ex.output.span(),
+            "experiment.output",
+            "expected an output directory",
+        );
     }
     if let Some(t) = &ex.threads {
         if *t.get_ref() == 0 {
-            v.at(&t.span(), "experiment.threads", "expected at least 1 thread (leave it out to use every core)");
+            v.at(
+                &t.span(),
+                "experiment.threads",
+                "expected at least 1 thread (leave it out to use every core)",
+            );
         }
     }
 
@@ -47,12 +76,24 @@ pub(super) fn validate(file: &Path, source: &str, raw: RawRecipe, registry: &Reg
     let env_params = table(&raw.env.params);
     let env = match registry.env(&env_id) {
         None => {
-            v.at(&raw.env.id.span(), "env.id", format!("unknown environment `{env_id}`; registered: {}", one_of(&registry.names(Category::Env))));
+            v.at(
+                &raw.env.id.span(),
+                "env.id",
+                format!(
+                    "unknown environment `{env_id}`; registered: {}",
+                    one_of(&registry.names(Category::Env))
+                ),
+            );
             None
         }
         Some(entry) => match (entry.make)(&env_params) {
             Err(e) => {
-                let span = raw.env.params.as_ref().map(|p| p.span()).unwrap_or(raw.env.id.span());
+                let span = raw
+                    .env
+                    .params
+                    .as_ref()
+                    .map(|p| p.span())
+                    .unwrap_or(raw.env.id.span());
                 v.at(&span, "env.params", format!("{e:#}"));
                 None
             }
@@ -74,17 +115,29 @@ pub(super) fn validate(file: &Path, source: &str, raw: RawRecipe, registry: &Reg
             v.at(
                 &raw.expert.kind.span(),
                 "expert.kind",
-                format!("no expert `{kind}` for `{env_id}`; experts for it: {}", one_of(&registry.experts_for(&env_id))),
+                format!(
+                    "no expert `{kind}` for `{env_id}`; experts for it: {}",
+                    one_of(&registry.experts_for(&env_id))
+                ),
             );
             None
         }
         Some(e) => match (e.entry.make)(&env_id, &expert_params) {
             Err(msg) => {
-                let span = raw.expert.params.as_ref().map(|p| p.span()).unwrap_or(raw.expert.kind.span());
+                let span = raw
+                    .expert
+                    .params
+                    .as_ref()
+                    .map(|p| p.span())
+                    .unwrap_or(raw.expert.kind.span());
                 v.at(&span, "expert.params", msg);
                 None
             }
-            Ok(_) => Some(ExpertSpec { kind: kind.clone(), params: expert_params, make: e.entry.make.clone() }),
+            Ok(_) => Some(ExpertSpec {
+                kind: kind.clone(),
+                params: expert_params,
+                make: e.entry.make.clone(),
+            }),
         },
     };
 
@@ -94,65 +147,132 @@ pub(super) fn validate(file: &Path, source: &str, raw: RawRecipe, registry: &Reg
         (Some(s), None) if *s.get_ref() > 0 => Some(Budget::Steps(*s.get_ref())),
         (None, Some(e)) if *e.get_ref() > 0 => Some(Budget::Episodes(*e.get_ref())),
         (Some(s), None) => {
-            v.at(&s.span(), "demonstrations.steps", "expected at least 1 step");
+            v.at(
+                &s.span(),
+                "demonstrations.steps",
+                "expected at least 1 step",
+            );
             None
         }
         (None, Some(e)) => {
-            v.at(&e.span(), "demonstrations.episodes", "expected at least 1 episode");
+            v.at(
+                &e.span(),
+                "demonstrations.episodes",
+                "expected at least 1 episode",
+            );
             None
         }
         _ => {
-            v.at(&raw.demonstrations.span(), "demonstrations", "expected exactly one of `steps` or `episodes`");
+            v.at(
+                &raw.demonstrations.span(),
+                "demonstrations",
+                "expected exactly one of `steps` or `episodes`",
+            );
             None
         }
     };
 
     // [[noise]]
     if raw.noise.get_ref().is_empty() {
-        v.at(&raw.noise.span(), "noise", "expected at least one [[noise]] entry");
+        v.at(
+            &raw.noise.span(),
+            "noise",
+            "expected at least one [[noise]] entry",
+        );
     }
     let mut noise = Vec::new();
     let mut labels = BTreeSet::new();
     for (i, n) in raw.noise.get_ref().iter().enumerate() {
         let key = |k: &str| format!("noise[{i}].{k}");
         let kind = n.kind.get_ref();
-        let label = n.name.as_ref().map(|s| s.get_ref().clone()).unwrap_or_else(|| kind.clone());
+        let label = n
+            .name
+            .as_ref()
+            .map(|s| s.get_ref().clone())
+            .unwrap_or_else(|| kind.clone());
         if !labels.insert(label.clone()) {
             let span = n.name.as_ref().map(|s| s.span()).unwrap_or(n.kind.span());
-            v.at(&span, key("name"), format!("two noise entries are both called `{label}`; give one a distinct `name`"));
+            v.at(
+                &span,
+                key("name"),
+                format!("two noise entries are both called `{label}`; give one a distinct `name`"),
+            );
         }
         let rates = n.rates.get_ref();
         if rates.is_empty() {
-            v.at(&n.rates.span(), key("rates"), "expected at least one noise rate");
+            v.at(
+                &n.rates.span(),
+                key("rates"),
+                "expected at least one noise rate",
+            );
         }
         for (j, r) in rates.iter().enumerate() {
             let eps = *r.get_ref();
             if !(0.0..1.0).contains(&eps) {
-                v.at(&r.span(), format!("noise[{i}].rates[{j}]"), format!("expected a noise rate ε in [0, 1), got {eps}"));
+                v.at(
+                    &r.span(),
+                    format!("noise[{i}].rates[{j}]"),
+                    format!("expected a noise rate ε in [0, 1), got {eps}"),
+                );
             }
         }
-        if rates.iter().map(|r| r.get_ref().to_bits()).collect::<BTreeSet<_>>().len() != rates.len() {
-            v.at(&n.rates.span(), key("rates"), "expected distinct rates, got a repeated one");
+        if rates
+            .iter()
+            .map(|r| r.get_ref().to_bits())
+            .collect::<BTreeSet<_>>()
+            .len()
+            != rates.len()
+        {
+            v.at(
+                &n.rates.span(),
+                key("rates"),
+                "expected distinct rates, got a repeated one",
+            );
         }
         let params = table(&n.params);
         match registry.noise(kind) {
-            None => v.at(&n.kind.span(), key("kind"), format!("unknown noise model `{kind}`; registered: {}", one_of(&registry.names(Category::Noise)))),
+            None => v.at(
+                &n.kind.span(),
+                key("kind"),
+                format!(
+                    "unknown noise model `{kind}`; registered: {}",
+                    one_of(&registry.names(Category::Noise))
+                ),
+            ),
             Some(entry) => match (entry.make)(&params) {
-                Err(msg) => v.at(&n.params.as_ref().map(|p| p.span()).unwrap_or(n.kind.span()), key("params"), msg),
-                Ok(model) => noise.push(NoiseSpec { label, kind: kind.clone(), params, rates: rates.iter().map(|r| *r.get_ref()).collect(), model }),
+                Err(msg) => v.at(
+                    &n.params.as_ref().map(|p| p.span()).unwrap_or(n.kind.span()),
+                    key("params"),
+                    msg,
+                ),
+                Ok(model) => noise.push(NoiseSpec {
+                    label,
+                    kind: kind.clone(),
+                    params,
+                    rates: rates.iter().map(|r| *r.get_ref()).collect(),
+                    model,
+                }),
             },
         }
     }
 
     // [[methods]]
     if raw.methods.get_ref().is_empty() {
-        v.at(&raw.methods.span(), "methods", "expected at least one [[methods]] entry");
+        v.at(
+            &raw.methods.span(),
+            "methods",
+            "expected at least one [[methods]] entry",
+        );
     }
     let mut methods = Vec::new();
     let mut names = BTreeSet::new();
     for (i, m) in raw.methods.get_ref().iter().enumerate() {
         if !names.insert(m.name.get_ref().clone()) {
-            v.at(&m.name.span(), format!("methods[{i}].name"), format!("two methods are both called `{}`", m.name.get_ref()));
+            v.at(
+                &m.name.span(),
+                format!("methods[{i}].name"),
+                format!("two methods are both called `{}`", m.name.get_ref()),
+            );
         }
         if let Some(spec) = method(&mut v, i, m, registry) {
             methods.push(spec);
@@ -162,9 +282,15 @@ pub(super) fn validate(file: &Path, source: &str, raw: RawRecipe, registry: &Reg
     // [evaluation]
     let episodes = *raw.evaluation.episodes.get_ref();
     if episodes == 0 {
-        v.at(&raw.evaluation.episodes.span(), "evaluation.episodes", "expected at least 1 evaluation episode");
+        v.at(
+            &raw.evaluation.episodes.span(),
+            "evaluation.episodes",
+            "expected at least 1 evaluation episode",
+        );
     }
-    let eval_seeds = (0..episodes as u64).map(|k| raw.evaluation.seed + k).collect();
+    let eval_seeds = (0..episodes as u64)
+        .map(|k| raw.evaluation.seed + k)
+        .collect();
 
     let ex = raw.experiment;
     v.into_result(|| Recipe {
@@ -182,7 +308,10 @@ pub(super) fn validate(file: &Path, source: &str, raw: RawRecipe, registry: &Reg
             .unwrap_or_else(|| PathBuf::from(".usn-cache")),
         env: env.expect("no issue ⇒ env resolved"),
         expert: expert.expect("no issue ⇒ expert resolved"),
-        demos: DemoSpec { budget: budget.expect("no issue ⇒ budget"), seed: d.seed },
+        demos: DemoSpec {
+            budget: budget.expect("no issue ⇒ budget"),
+            seed: d.seed,
+        },
         noise,
         methods,
         eval_seeds,
@@ -196,13 +325,20 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     let loss_name = m.loss.get_ref().as_str();
     let is_usn = loss_name == "usn";
     if !["ce", "gce", "usn"].contains(&loss_name) {
-        v.at(&m.loss.span(), key("loss"), format!("unknown loss `{loss_name}`; expected `ce`, `gce` or `usn`"));
+        v.at(
+            &m.loss.span(),
+            key("loss"),
+            format!("unknown loss `{loss_name}`; expected `ce`, `gce` or `usn`"),
+        );
     }
     // Keys that only some losses take.
     for (name, span) in [
         ("positive", m.positive.as_ref().map(|s| s.span())),
         ("estimator", m.estimator.as_ref().map(|s| s.span())),
-        ("estimator_params", m.estimator_params.as_ref().map(|s| s.span())),
+        (
+            "estimator_params",
+            m.estimator_params.as_ref().map(|s| s.span()),
+        ),
         ("lambda_neg", m.lambda_neg.as_ref().map(|s| s.span())),
         ("alpha", m.alpha.as_ref().map(|s| s.span())),
     ] {
@@ -210,10 +346,18 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             v.at(&span, key(name), format!("`{name}` applies only to `loss = \"usn\"`, this method has `loss = \"{loss_name}\"`"));
         }
     }
-    let positive_name = m.positive.as_ref().map(|p| p.get_ref().as_str()).unwrap_or("ce");
+    let positive_name = m
+        .positive
+        .as_ref()
+        .map(|p| p.get_ref().as_str())
+        .unwrap_or("ce");
     if let Some(p) = &m.positive {
         if !["ce", "gce"].contains(&positive_name) {
-            v.at(&p.span(), key("positive"), format!("unknown positive loss `{positive_name}`; expected `ce` or `gce`"));
+            v.at(
+                &p.span(),
+                key("positive"),
+                format!("unknown positive loss `{positive_name}`; expected `ce` or `gce`"),
+            );
         }
     }
     let uses_gce = loss_name == "gce" || (is_usn && positive_name == "gce");
@@ -225,7 +369,11 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         Some(q) => {
             let x = *q.get_ref();
             if !(x > 0.0 && x <= 1.0) {
-                v.at(&q.span(), key("q"), format!("expected GCE's q in (0, 1], got {x}"));
+                v.at(
+                    &q.span(),
+                    key("q"),
+                    format!("expected GCE's q in (0, 1], got {x}"),
+                );
             }
             x
         }
@@ -234,14 +382,22 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     let lambda_neg = m.lambda_neg.as_ref().map_or(1.0, |l| {
         let x = *l.get_ref();
         if !(x >= 0.0 && x.is_finite()) {
-            v.at(&l.span(), key("lambda_neg"), format!("expected λ_neg ≥ 0 (finite), got {x}"));
+            v.at(
+                &l.span(),
+                key("lambda_neg"),
+                format!("expected λ_neg ≥ 0 (finite), got {x}"),
+            );
         }
         x
     });
     let alpha = m.alpha.as_ref().map_or(0.01, |a| {
         let x = *a.get_ref();
         if !(0.0..1.0).contains(&x) {
-            v.at(&a.span(), key("alpha"), format!("expected the smooth rate α in [0, 1), got {x}"));
+            v.at(
+                &a.span(),
+                key("alpha"),
+                format!("expected the smooth rate α in [0, 1), got {x}"),
+            );
         }
         x
     });
@@ -250,29 +406,65 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     let params = table(&m.params);
     let learner = match registry.learner(learner_name) {
         None => {
-            v.at(&m.learner.span(), key("learner"), format!("unknown learner `{learner_name}`; registered: {}", one_of(&registry.names(Category::Learner))));
+            v.at(
+                &m.learner.span(),
+                key("learner"),
+                format!(
+                    "unknown learner `{learner_name}`; registered: {}",
+                    one_of(&registry.names(Category::Learner))
+                ),
+            );
             None
         }
         Some(plugin) => match plugin.build(&params) {
             Err(msg) => {
-                v.at(&m.params.as_ref().map(|p| p.span()).unwrap_or(m.learner.span()), key("params"), format!("learner `{learner_name}`: {msg}"));
+                v.at(
+                    &m.params
+                        .as_ref()
+                        .map(|p| p.span())
+                        .unwrap_or(m.learner.span()),
+                    key("params"),
+                    format!("learner `{learner_name}`: {msg}"),
+                );
                 None
             }
             Ok(l) => Some(l),
         },
     };
 
-    let estimator_name = m.estimator.as_ref().map(|e| e.get_ref().as_str()).unwrap_or("ece");
+    let estimator_name = m
+        .estimator
+        .as_ref()
+        .map(|e| e.get_ref().as_str())
+        .unwrap_or("ece");
     let estimator = if is_usn {
-        let span = m.estimator.as_ref().map(|e| e.span()).unwrap_or(m.loss.span());
+        let span = m
+            .estimator
+            .as_ref()
+            .map(|e| e.span())
+            .unwrap_or(m.loss.span());
         match registry.estimator(estimator_name) {
             None => {
-                v.at(&span, key("estimator"), format!("unknown estimator `{estimator_name}`; registered: {}", one_of(&registry.names(Category::Estimator))));
+                v.at(
+                    &span,
+                    key("estimator"),
+                    format!(
+                        "unknown estimator `{estimator_name}`; registered: {}",
+                        one_of(&registry.names(Category::Estimator))
+                    ),
+                );
                 None
             }
             Some(entry) => match (entry.make)(&table(&m.estimator_params)) {
                 Err(msg) => {
-                    v.at(&m.estimator_params.as_ref().map(|p| p.span()).unwrap_or(span.clone()), key("estimator_params"), msg);
+                    v.at(
+                        &m.estimator_params
+                            .as_ref()
+                            .map(|p| p.span())
+                            .unwrap_or(span.clone()),
+                        key("estimator_params"),
+                        msg,
+                    );
                     None
                 }
                 Ok(est) => {
@@ -296,10 +488,18 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     if v.list.len() > start {
         return None;
     }
-    let positive = if uses_gce { PositiveKind::Gce { q: q as f32 } } else { PositiveKind::Ce };
+    let positive = if uses_gce {
+        PositiveKind::Gce { q: q as f32 }
+    } else {
+        PositiveKind::Ce
+    };
     let loss = match estimator {
         Some(estimator) => ActionLoss::Usn {
-            config: UsnConfig { positive, lambda_neg: lambda_neg as f32, alpha: alpha as f32 },
+            config: UsnConfig {
+                positive,
+                lambda_neg: lambda_neg as f32,
+                alpha: alpha as f32,
+            },
             estimator,
         },
         None => ActionLoss::Positive(positive),

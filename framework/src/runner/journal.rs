@@ -30,27 +30,49 @@ impl Journal {
                 text.len() - complete
             );
             let f = OpenOptions::new().write(true).open(path)?;
-            f.set_len(complete as u64).with_context(|| format!("truncating {}", path.display()))?;
+            f.set_len(complete as u64)
+                .with_context(|| format!("truncating {}", path.display()))?;
         }
         let mut records = Vec::new();
-        for (i, line) in String::from_utf8_lossy(&text[..complete]).lines().enumerate() {
+        for (i, line) in String::from_utf8_lossy(&text[..complete])
+            .lines()
+            .enumerate()
+        {
             if line.trim().is_empty() {
                 continue;
             }
             match serde_json::from_str::<TrialRecord>(line) {
                 Ok(r) => records.push(r),
-                Err(e) => eprintln!("warning: {}:{}: ignoring an unreadable record ({e})", path.display(), i + 1),
+                Err(e) => eprintln!(
+                    "warning: {}:{}: ignoring an unreadable record ({e})",
+                    path.display(),
+                    i + 1
+                ),
             }
         }
-        let file = OpenOptions::new().create(true).append(true).open(path).with_context(|| format!("opening {}", path.display()))?;
-        Ok((Self { path: path.to_path_buf(), file }, records))
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        Ok((
+            Self {
+                path: path.to_path_buf(),
+                file,
+            },
+            records,
+        ))
     }
 
     /// Append one record as a single write of a whole line, then flush it to disk.
     pub fn append(&mut self, record: &TrialRecord) -> anyhow::Result<()> {
         let mut line = serde_json::to_string(record)?;
         line.push('\n');
-        self.file.write_all(line.as_bytes()).with_context(|| format!("appending to {}", self.path.display()))?;
-        self.file.sync_data().with_context(|| format!("syncing {}", self.path.display()))
+        self.file
+            .write_all(line.as_bytes())
+            .with_context(|| format!("appending to {}", self.path.display()))?;
+        self.file
+            .sync_data()
+            .with_context(|| format!("syncing {}", self.path.display()))
     }
 }

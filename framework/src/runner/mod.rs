@@ -57,8 +57,15 @@ pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache:
     let description = recipe.demos_description();
     let (demos, source, _) = cache::load_or_collect(&recipe.cache_dir, &description, || {
         let mut env = recipe.env.build()?;
-        let mut expert = (recipe.expert.make)(&recipe.env.id, &recipe.expert.params).map_err(anyhow::Error::msg)?;
-        Demonstrations::collect(env.as_mut(), expert.as_mut(), &recipe.expert.kind, recipe.demos.budget, recipe.demos.seed)
+        let mut expert = (recipe.expert.make)(&recipe.env.id, &recipe.expert.params)
+            .map_err(anyhow::Error::msg)?;
+        Demonstrations::collect(
+            env.as_mut(),
+            expert.as_mut(),
+            &recipe.expert.kind,
+            recipe.demos.budget,
+            recipe.demos.seed,
+        )
     })?;
     Ok((demos, source))
 }
@@ -69,35 +76,66 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("recipe.toml"), &recipe.source)?;
     let (demos, source) = demonstrations(recipe)?;
-    std::fs::write(out.join("demonstrations.json"), serde_json::to_string_pretty(&demos.meta)? + "\n")?;
+    std::fs::write(
+        out.join("demonstrations.json"),
+        serde_json::to_string_pretty(&demos.meta)? + "\n",
+    )?;
 
     let (journal, mut records) = Journal::open(&out.join("trials.jsonl"))?;
-    let done: BTreeSet<String> = records.iter().filter(|r| r.status == Status::Ok).map(|r| r.key.clone()).collect();
+    let done: BTreeSet<String> = records
+        .iter()
+        .filter(|r| r.status == Status::Ok)
+        .map(|r| r.key.clone())
+        .collect();
     let trials = trial::expand(recipe);
     let missing: Vec<&trial::Trial> = trials.iter().filter(|t| !done.contains(&t.key)).collect();
     let skipped = trials.len() - missing.len();
     let todo = &missing[..opts.max_trials.unwrap_or(usize::MAX).min(missing.len())];
 
-    let bar = if opts.progress { ProgressBar::new(todo.len() as u64) } else { ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden()) };
-    bar.set_style(ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} trials (eta {eta}) {msg}").expect("valid template"));
+    let bar = if opts.progress {
+        ProgressBar::new(todo.len() as u64)
+    } else {
+        ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden())
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} trials (eta {eta}) {msg}",
+        )
+        .expect("valid template"),
+    );
     if skipped > 0 {
-        bar.println(format!("resuming: {skipped} of {} trials already in {}", trials.len(), out.join("trials.jsonl").display()));
+        bar.println(format!(
+            "resuming: {skipped} of {} trials already in {}",
+            trials.len(),
+            out.join("trials.jsonl").display()
+        ));
     }
     let threads = opts.threads.or(recipe.threads).unwrap_or(0);
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
     let journal = Mutex::new(journal);
     let finished = Mutex::new(Vec::new());
     let write_error = Mutex::new(None);
     pool.install(|| {
         todo.par_iter().for_each(|t| {
-            let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a one-thread pool");
+            let one = rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .expect("a one-thread pool");
             let record = one.install(|| trial::run(recipe, &demos, t));
             if let Err(e) = journal.lock().expect("journal lock").append(&record) {
                 write_error.lock().expect("lock").get_or_insert(e);
             }
-            bar.set_message(format!("{} ε={} {} seed {}: {:.1}", record.noise, record.epsilon, record.method, record.seed, record.return_mean));
+            bar.set_message(format!(
+                "{} ε={} {} seed {}: {:.1}",
+                record.noise, record.epsilon, record.method, record.seed, record.return_mean
+            ));
             if let Some(err) = &record.error {
-                bar.println(format!("trial {} ε={} {} seed {} failed: {err}", record.noise, record.epsilon, record.method, record.seed));
+                bar.println(format!(
+                    "trial {} ε={} {} seed {} failed: {err}",
+                    record.noise, record.epsilon, record.method, record.seed
+                ));
             }
             bar.inc(1);
             finished.lock().expect("lock").push(record);
@@ -108,7 +146,10 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         return Err(e);
     }
     let finished: Vec<TrialRecord> = finished.into_inner().expect("lock");
-    let failed = finished.iter().filter(|r| r.status == Status::Failed).count();
+    let failed = finished
+        .iter()
+        .filter(|r| r.status == Status::Failed)
+        .count();
     let executed = finished.len();
     records.extend(finished);
 

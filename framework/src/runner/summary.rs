@@ -29,7 +29,11 @@ pub struct Cell {
 
 /// The cells of the recipe, in recipe order, from the finished records (matched by key).
 pub fn cells(recipe: &Recipe, records: &[TrialRecord]) -> Vec<Cell> {
-    let by_key: BTreeMap<&str, &TrialRecord> = records.iter().filter(|r| r.status == Status::Ok).map(|r| (r.key.as_str(), r)).collect();
+    let by_key: BTreeMap<&str, &TrialRecord> = records
+        .iter()
+        .filter(|r| r.status == Status::Ok)
+        .map(|r| (r.key.as_str(), r))
+        .collect();
     let trials = super::trial::expand(recipe);
     let mut out = Vec::new();
     for (ni, noise) in recipe.noise.iter().enumerate() {
@@ -42,8 +46,17 @@ pub fn cells(recipe: &Recipe, records: &[TrialRecord]) -> Vec<Cell> {
                     .collect();
                 let returns: Vec<f64> = found.iter().map(|r| r.return_mean).collect();
                 let (mean, std) = mean_std(&returns);
-                let flip = found.iter().map(|r| r.flip_rate).sum::<f64>() / found.len().max(1) as f64;
-                out.push(Cell { noise: noise.label.clone(), epsilon: eps, method: method.name.clone(), mean, std, n: found.len(), flip_rate: flip });
+                let flip =
+                    found.iter().map(|r| r.flip_rate).sum::<f64>() / found.len().max(1) as f64;
+                out.push(Cell {
+                    noise: noise.label.clone(),
+                    epsilon: eps,
+                    method: method.name.clone(),
+                    mean,
+                    std,
+                    n: found.len(),
+                    flip_rate: flip,
+                });
             }
         }
     }
@@ -84,14 +97,20 @@ pub fn markdown(recipe: &Recipe, cells: &[Cell], expert_return: Option<f64>) -> 
         for method in &recipe.methods {
             let _ = write!(s, "| {} |", method.name);
             for &eps in &noise.rates {
-                let c = cells.iter().find(|c| c.noise == noise.label && c.epsilon == eps && c.method == method.name).expect("every cell exists");
+                let c = cells
+                    .iter()
+                    .find(|c| c.noise == noise.label && c.epsilon == eps && c.method == method.name)
+                    .expect("every cell exists");
                 let _ = write!(s, " {} |", cell_text(c));
             }
             s.push('\n');
         }
         let _ = write!(s, "| *realised flip rate* |");
         for &eps in &noise.rates {
-            let c = cells.iter().find(|c| c.noise == noise.label && c.epsilon == eps).expect("every cell exists");
+            let c = cells
+                .iter()
+                .find(|c| c.noise == noise.label && c.epsilon == eps)
+                .expect("every cell exists");
             let _ = write!(s, " {:.3} |", c.flip_rate);
         }
         s.push_str("\n\n");
@@ -103,7 +122,17 @@ pub fn markdown(recipe: &Recipe, cells: &[Cell], expert_return: Option<f64>) -> 
 pub fn csv(cells: &[Cell]) -> String {
     let mut s = String::from("noise,epsilon,method,mean,std,n,flip_rate\n");
     for c in cells {
-        let _ = writeln!(s, "{},{},{},{},{},{},{}", quote(&c.noise), c.epsilon, quote(&c.method), c.mean, c.std, c.n, c.flip_rate);
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{}",
+            quote(&c.noise),
+            c.epsilon,
+            quote(&c.method),
+            c.mean,
+            c.std,
+            c.n,
+            c.flip_rate
+        );
     }
     s
 }

@@ -36,7 +36,13 @@ pub fn expand(recipe: &Recipe) -> Vec<Trial> {
         for &epsilon in &noise.rates {
             for mi in 0..recipe.methods.len() {
                 for &seed in &recipe.seeds {
-                    let mut t = Trial { noise: ni, epsilon, method: mi, seed, key: String::new() };
+                    let mut t = Trial {
+                        noise: ni,
+                        epsilon,
+                        method: mi,
+                        seed,
+                        key: String::new(),
+                    };
                     t.key = key(recipe, &t);
                     out.push(t);
                 }
@@ -65,13 +71,30 @@ fn key(recipe: &Recipe, t: &Trial) -> String {
 /// The seed of the noise instance of a trial: shared by every method at the same
 /// (noise, ε, seed), so methods are compared on the same noisy labels.
 pub fn noise_seed(recipe: &Recipe, t: &Trial) -> u64 {
-    derive_seed(recipe.master_seed, &["noise", &recipe.noise[t.noise].label, &t.epsilon.to_string(), &t.seed.to_string()])
+    derive_seed(
+        recipe.master_seed,
+        &[
+            "noise",
+            &recipe.noise[t.noise].label,
+            &t.epsilon.to_string(),
+            &t.seed.to_string(),
+        ],
+    )
 }
 
 /// The seed of the learner in a trial.
 pub fn train_seed(recipe: &Recipe, t: &Trial) -> u64 {
     let method = &recipe.methods[t.method].name;
-    derive_seed(recipe.master_seed, &["train", &recipe.noise[t.noise].label, &t.epsilon.to_string(), method, &t.seed.to_string()])
+    derive_seed(
+        recipe.master_seed,
+        &[
+            "train",
+            &recipe.noise[t.noise].label,
+            &t.epsilon.to_string(),
+            method,
+            &t.seed.to_string(),
+        ],
+    )
 }
 
 /// Run one trial to a record (a failure becomes a `failed` record, not an error).
@@ -100,7 +123,12 @@ pub fn run(recipe: &Recipe, demos: &Demonstrations, t: &Trial) -> TrialRecord {
     record
 }
 
-fn fill(recipe: &Recipe, demos: &Demonstrations, t: &Trial, record: &mut TrialRecord) -> anyhow::Result<()> {
+fn fill(
+    recipe: &Recipe,
+    demos: &Demonstrations,
+    t: &Trial,
+    record: &mut TrialRecord,
+) -> anyhow::Result<()> {
     let noise = &recipe.noise[t.noise];
     let input = NoiseInput {
         states: &demos.states,
@@ -110,7 +138,8 @@ fn fill(recipe: &Recipe, demos: &Demonstrations, t: &Trial, record: &mut TrialRe
         epsilon: t.epsilon,
         seed: noise_seed(recipe, t),
     };
-    let (noisy, report) = corrupt(noise.model.as_ref(), &input).map_err(|e| e.context(format!("noise `{}` at ε = {}", noise.label, t.epsilon)))?;
+    let (noisy, report) = corrupt(noise.model.as_ref(), &input)
+        .map_err(|e| e.context(format!("noise `{}` at ε = {}", noise.label, t.epsilon)))?;
     record.flip_rate = report.flip_rate;
     let set = TrainingSet {
         states: &demos.states,
@@ -122,7 +151,9 @@ fn fill(recipe: &Recipe, demos: &Demonstrations, t: &Trial, record: &mut TrialRe
         clean_labels: Some(&demos.actions),
     };
     let method = &recipe.methods[t.method];
-    let mut trained = method.learner.train(&set, &method.loss, train_seed(recipe, t))?;
+    let mut trained = method
+        .learner
+        .train(&set, &method.loss, train_seed(recipe, t))?;
     record.epochs = trained.epochs;
     let mut env = recipe.env.build()?;
     record.returns = evaluate(env.as_mut(), trained.policy.as_mut(), &recipe.eval_seeds)?;

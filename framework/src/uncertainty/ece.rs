@@ -75,12 +75,20 @@ mod tests {
         let labels = [0, 1, 1, 0, 0, 0];
         // Bins (of 15): 0.9 → 14th, 0.95 → 15th, 0.58 → 9th, 0.62/0.64 → 10th, 0.5 → 8th.
         let e = Ece::default();
-        assert_eq!([0.9, 0.95, 0.58, 0.62, 0.64, 0.5].map(|c| e.bin_of(c)), [13, 14, 8, 9, 9, 7]);
+        assert_eq!(
+            [0.9, 0.95, 0.58, 0.62, 0.64, 0.5].map(|c| e.bin_of(c)),
+            [13, 14, 8, 9, 9, 7]
+        );
         // bin 13: acc 1, conf 0.9 → 0.1;  bin 14: acc 0, conf 0.95 → 0.95;
         // bin 8: acc 1, conf 0.58 → 0.42;   bin 9: acc 1/2, conf 0.63 → 0.13 (×2);
         // bin 7: acc 1, conf 0.5 → 0.5.
         let expected = (0.1 + 0.95 + 0.42 + 2.0 * 0.13 + 0.5) / 6.0;
-        let batch = EstimatorBatch { probs: &probs, num_actions: 2, labels: &labels, states: &[] };
+        let batch = EstimatorBatch {
+            probs: &probs,
+            num_actions: 2,
+            labels: &labels,
+            states: &[],
+        };
         let got = e.estimate(&batch, &unused(2));
         assert!((got - expected).abs() < 1e-6, "{got} vs {expected}");
     }
@@ -96,7 +104,15 @@ mod tests {
     #[test]
     fn perfectly_calibrated_confident_batch_is_clamped_to_the_minimum() {
         let probs = [1.0, 0.0, 0.0, 1.0];
-        let batch = EstimatorBatch { probs: &probs, num_actions: 2, labels: &[0, 1], states: &[] };
-        assert_eq!(Ece::default().estimate(&batch, &unused(2)), super::super::U_MIN);
+        let batch = EstimatorBatch {
+            probs: &probs,
+            num_actions: 2,
+            labels: &[0, 1],
+            states: &[],
+        };
+        assert_eq!(
+            Ece::default().estimate(&batch, &unused(2)),
+            super::super::U_MIN
+        );
     }
 }

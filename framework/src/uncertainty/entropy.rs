@@ -16,7 +16,13 @@ impl UncertaintyEstimator for Entropy {
         let norm = (batch.num_actions as f64).ln();
         let total: f64 = (0..batch.len())
             .map(|i| {
-                let h: f64 = batch.row(i).iter().map(|&p| f64::from(p)).filter(|&p| p > 0.0).map(|p| -p * p.ln()).sum();
+                let h: f64 = batch
+                    .row(i)
+                    .iter()
+                    .map(|&p| f64::from(p))
+                    .filter(|&p| p > 0.0)
+                    .map(|p| -p * p.ln())
+                    .sum();
                 h / norm
             })
             .sum();
@@ -32,8 +38,15 @@ mod tests {
     #[test]
     fn known_answer() {
         // Uniform row → 1; one-hot row → 0; [0.5, 0.25, 0.25, 0] → 1.5 ln2 / ln4 = 0.75.
-        let probs = [0.25, 0.25, 0.25, 0.25, 0.0, 1.0, 0.0, 0.0, 0.5, 0.25, 0.25, 0.0];
-        let batch = EstimatorBatch { probs: &probs, num_actions: 4, labels: &[0, 1, 2], states: &[] };
+        let probs = [
+            0.25, 0.25, 0.25, 0.25, 0.0, 1.0, 0.0, 0.0, 0.5, 0.25, 0.25, 0.0,
+        ];
+        let batch = EstimatorBatch {
+            probs: &probs,
+            num_actions: 4,
+            labels: &[0, 1, 2],
+            states: &[],
+        };
         let got = Entropy.estimate(&batch, &unused(4));
         assert!((got - (1.0 + 0.0 + 0.75) / 3.0).abs() < 1e-6, "{got}");
     }

@@ -28,7 +28,12 @@ mod tests {
     #[test]
     fn known_answer() {
         let probs = [0.7, 0.2, 0.1, 0.3, 0.3, 0.4];
-        let batch = EstimatorBatch { probs: &probs, num_actions: 3, labels: &[0, 0], states: &[] };
+        let batch = EstimatorBatch {
+            probs: &probs,
+            num_actions: 3,
+            labels: &[0, 0],
+            states: &[],
+        };
         let got = MaxProb.estimate(&batch, &unused(3));
         assert!((got - (0.3 + 0.6) / 2.0).abs() < 1e-6, "{got}");
     }

@@ -20,7 +20,9 @@ fn default_passes() -> usize {
 
 impl Default for McDropout {
     fn default() -> Self {
-        Self { passes: default_passes() }
+        Self {
+            passes: default_passes(),
+        }
     }
 }
 
@@ -47,7 +49,11 @@ impl UncertaintyEstimator for McDropout {
         }
         let t = self.passes as f64;
         // Population variance across passes (divide by T), as torch.var(unbiased=False).
-        let var_total: f64 = sum.iter().zip(&sum_sq).map(|(s, q)| (q / t - (s / t).powi(2)).max(0.0)).sum();
+        let var_total: f64 = sum
+            .iter()
+            .zip(&sum_sq)
+            .map(|(s, q)| (q / t - (s / t).powi(2)).max(0.0))
+            .sum();
         4.0 * var_total / cells as f64
     }
 }
@@ -66,7 +72,12 @@ mod tests {
             passes: vec![vec![1.0, 0.0, 0.5, 0.5], vec![0.0, 1.0, 0.5, 0.5]],
             calls: Default::default(),
         };
-        let batch = EstimatorBatch { probs: &[0.5, 0.5, 0.5, 0.5], num_actions: 2, labels: &[0, 0], states: &[0.0, 0.0] };
+        let batch = EstimatorBatch {
+            probs: &[0.5, 0.5, 0.5, 0.5],
+            num_actions: 2,
+            labels: &[0, 0],
+            states: &[0.0, 0.0],
+        };
         let est = McDropout { passes: 2 };
         assert!((est.raw_estimate(&batch, &model) - 0.5).abs() < 1e-12);
         assert_eq!(model.calls.get(), 2);

@@ -100,6 +100,10 @@ pub(crate) mod test_support {
 
     /// A model that must not be called.
     pub fn unused(num_actions: usize) -> FixedModel {
-        FixedModel { num_actions, passes: vec![vec![]], calls: Default::default() }
+        FixedModel {
+            num_actions,
+            passes: vec![vec![]],
+            calls: Default::default(),
+        }
     }
 }

@@ -49,7 +49,13 @@ fn default_lr() -> f64 {
 
 impl Default for BcParams {
     fn default() -> Self {
-        Self { hidden: default_hidden(), dropout: 0.0, epochs: default_epochs(), batch_size: default_batch(), lr: default_lr() }
+        Self {
+            hidden: default_hidden(),
+            dropout: 0.0,
+            epochs: default_epochs(),
+            batch_size: default_batch(),
+            lr: default_lr(),
+        }
     }
 }
 
@@ -57,7 +63,10 @@ impl BcParams {
     /// Check every value is in range; the message names the key.
     pub fn check(self) -> Result<BcLearner, String> {
         if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return Err(format!("`hidden` must list at least one layer width, each ≥ 1, got {:?}", self.hidden));
+            return Err(format!(
+                "`hidden` must list at least one layer width, each ≥ 1, got {:?}",
+                self.hidden
+            ));
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return Err(format!("`dropout` must be in [0, 1), got {}", self.dropout));
@@ -106,14 +115,25 @@ impl BcLearner {
     }
 
     /// Train the MLP itself (the target model), returning it with the per-epoch metrics.
-    pub fn train_mlp(&self, data: &TrainingSet<'_>, loss: &ActionLoss, seed: u64) -> anyhow::Result<(Mlp, Vec<usn_framework::learner::EpochMetrics>)> {
+    pub fn train_mlp(
+        &self,
+        data: &TrainingSet<'_>,
+        loss: &ActionLoss,
+        seed: u64,
+    ) -> anyhow::Result<(Mlp, Vec<usn_framework::learner::EpochMetrics>)> {
         anyhow::ensure!(!data.is_empty(), "BC: no demonstrations to train on");
         let p = &self.params;
         let mut sizes = vec![data.state_dim];
         sizes.extend(&p.hidden);
         sizes.push(data.num_actions);
         let mut model = Mlp::new(&sizes, p.dropout, derive_seed(seed, &["bc", "model"]));
-        let mut adam = Adam::new(&model, AdamConfig { lr: p.lr as f32, ..AdamConfig::default() });
+        let mut adam = Adam::new(
+            &model,
+            AdamConfig {
+                lr: p.lr as f32,
+                ..AdamConfig::default()
+            },
+        );
         let mut shuffle = derived_rng(seed, &["bc", "shuffle"]);
         let mut loss_rng = derived_rng(seed, &["bc", "loss"]);
         let d = data.state_dim;
@@ -135,9 +155,17 @@ impl BcLearner {
                     }
                 }
                 let logits = model.forward_taped(&states, chunk.len(), true);
-                let batch = LossBatch { states: &states, labels: &labels, clean_labels: data.clean_labels.map(|_| clean.as_slice()) };
+                let batch = LossBatch {
+                    states: &states,
+                    labels: &labels,
+                    clean_labels: data.clean_labels.map(|_| clean.as_slice()),
+                };
                 let (value, diag) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);
-                anyhow::ensure!(diag.loss.is_finite(), "BC: the loss became {} in epoch {epoch}", diag.loss);
+                anyhow::ensure!(
+                    diag.loss.is_finite(),
+                    "BC: the loss became {} in epoch {epoch}",
+                    diag.loss
+                );
                 let grads = value.backward();
                 adam.step(&mut model, &grads);
                 acc.add(&diag);
@@ -153,9 +181,17 @@ impl Learner for BcLearner {
         self.params.dropout > 0.0
     }
 
-    fn train(&self, data: &TrainingSet<'_>, loss: &ActionLoss, seed: u64) -> anyhow::Result<Trained> {
+    fn train(
+        &self,
+        data: &TrainingSet<'_>,
+        loss: &ActionLoss,
+        seed: u64,
+    ) -> anyhow::Result<Trained> {
         let (model, epochs) = self.train_mlp(data, loss, seed)?;
-        Ok(Trained { policy: Box::new(model.to_inference()), epochs })
+        Ok(Trained {
+            policy: Box::new(model.to_inference()),
+            epochs,
+        })
     }
 }
 
