@@ -119,7 +119,7 @@ fn a_killed_process_keeps_its_finished_trials_and_the_rerun_does_the_rest() {
     let dir = tempfile::tempdir().unwrap();
     let path = write_recipe(
         dir.path(),
-        &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 40"),
+        &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 150"),
     );
     let journal = dir.path().join("out/trials.jsonl");
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
