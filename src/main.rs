@@ -3,6 +3,7 @@
 //! - `usn run recipe.toml` — run every trial of a recipe not yet recorded, then print and write
 //!   the summary table;
 //! - `usn validate recipe.toml` — check a recipe without running it;
+//! - `usn report <output dir>` — rebuild the tables and figures from `trials.jsonl`;
 //! - `usn list` — everything registered, with a one-line summary.
 
 use anyhow::Context;
@@ -44,6 +45,12 @@ enum Command {
         /// The recipe file.
         recipe: PathBuf,
     },
+    /// Rebuild summary.md, summary.csv and the figures of an output folder from its
+    /// trials.jsonl alone (no training).
+    Report {
+        /// The output folder of a run.
+        dir: PathBuf,
+    },
     /// List every registered environment, expert, noise model, estimator, loss and learner.
     List,
 }
@@ -59,6 +66,12 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Print to stdout; a closed pipe (`usn report dir | head`) is not an error.
+fn out(text: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout().lock(), "{text}");
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -91,7 +104,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let report =
                 runner::run(&r, &opts).with_context(|| format!("running {}", recipe.display()))?;
-            println!("{}", report.summary);
+            out(&report.summary);
             eprintln!(
                 "{} trials run ({} failed), {} already recorded, {} left; demonstrations {}; {:.1} s. Results in {}",
                 report.executed,
@@ -109,6 +122,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     report.output.display()
                 );
             }
+        }
+        Command::Report { dir } => {
+            let md = runner::report(&dir).with_context(|| format!("reporting {}", dir.display()))?;
+            out(&md);
+            eprintln!("wrote {0}/summary.md, {0}/summary.csv and {0}/figures/", dir.display());
         }
         Command::List => {
             let mut last = None;

@@ -16,7 +16,8 @@
 //! - [`learner`]: the [`learner::Learner`] trait that learner plugins implement.
 //! - [`registry`]: where plugins register by name and recipes look names up.
 //! - [`recipe`]: TOML recipes, parsed and validated before any work.
-//! - [`runner`]: trials, parallel execution, `trials.jsonl`, resume, summaries.
+//! - [`runner`]: trials, parallel execution, `trials.jsonl`, resume.
+//! - [`report`]: tables, significance tests and SVG figures from trial records.
 //! - [`rng`]: how every seed is derived from the recipe seed and trial coordinates.
 
 pub mod demos;
@@ -30,6 +31,7 @@ pub mod nn;
 pub mod noise;
 pub mod recipe;
 pub mod registry;
+pub mod report;
 pub mod rng;
 pub mod runner;
 pub mod uncertainty;

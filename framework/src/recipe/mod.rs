@@ -119,6 +119,8 @@ pub struct MethodSpec {
     pub learner: Arc<dyn Learner>,
     /// The action loss.
     pub loss: ActionLoss,
+    /// The loss's recipe name: `ce`, `gce` or `usn`.
+    pub loss_name: String,
     /// A canonical description of everything that configures it (for trial keys).
     pub description: serde_json::Value,
 }

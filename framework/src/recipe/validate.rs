@@ -520,6 +520,7 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         learner_name: learner_name.clone(),
         learner: learner.expect("no issue ⇒ learner built").into(),
         loss,
+        loss_name: loss_name.to_string(),
         description,
     })
 }

@@ -8,6 +8,28 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// Read the complete records of a journal without changing it (an incomplete last line and
+/// unreadable lines are skipped with a warning).
+pub fn read(path: &Path) -> anyhow::Result<Vec<TrialRecord>> {
+    let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let complete = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    Ok(parse(path, &text[..complete]))
+}
+
+fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
+    let mut records = Vec::new();
+    for (i, line) in String::from_utf8_lossy(text).lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<TrialRecord>(line) {
+            Ok(r) => records.push(r),
+            Err(e) => eprintln!("warning: {}:{}: ignoring an unreadable record ({e})", path.display(), i + 1),
+        }
+    }
+    records
+}
+
 /// The append-only trial log of an output directory.
 pub struct Journal {
     path: PathBuf,

@@ -18,12 +18,24 @@ pub enum Status {
 pub struct TrialRecord {
     /// Hash of everything that determines the trial's result (resume matches on it).
     pub key: String,
+    /// The recipe's `experiment.name`.
+    #[serde(default)]
+    pub experiment: String,
     /// The noise entry's label.
     pub noise: String,
+    /// Position of the noise entry in the recipe (orders reports).
+    #[serde(default)]
+    pub noise_index: usize,
     /// The noise rate ε.
     pub epsilon: f64,
     /// The method's name.
     pub method: String,
+    /// Position of the method in the recipe (orders reports).
+    #[serde(default)]
+    pub method_index: usize,
+    /// The method's loss: `ce`, `gce` or `usn` (reports compare USN methods with the others).
+    #[serde(default)]
+    pub loss: String,
     /// The trial seed.
     pub seed: u64,
     /// Outcome.

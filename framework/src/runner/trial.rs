@@ -12,7 +12,7 @@ use crate::rng::derive_seed;
 use sha2::{Digest, Sha256};
 
 /// Bump when a change makes old records incomparable with new ones.
-const TRIAL_FORMAT: u32 = 1;
+const TRIAL_FORMAT: u32 = 2;
 
 /// The coordinates of one trial in a recipe.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,9 +102,13 @@ pub fn run(recipe: &Recipe, demos: &Demonstrations, t: &Trial) -> TrialRecord {
     let start = std::time::Instant::now();
     let mut record = TrialRecord {
         key: t.key.clone(),
+        experiment: recipe.name.clone(),
         noise: recipe.noise[t.noise].label.clone(),
+        noise_index: t.noise,
         epsilon: t.epsilon,
         method: recipe.methods[t.method].name.clone(),
+        method_index: t.method,
+        loss: recipe.methods[t.method].loss_name.clone(),
         seed: t.seed,
         status: Status::Ok,
         error: None,

@@ -1,0 +1,223 @@
+//! SVG figures (plotters): per noise entry, box plots of the trials' returns per method across
+//! noise rates (the paper's Figures 13–14) and grouped bar charts of the mean with ± std error
+//! bars (Figures 16–21). Axis labels, a legend and a title naming the recipe.
+
+use super::ResultSet;
+use crate::eval::mean_std;
+use anyhow::Context;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+const SIZE: (u32, u32) = (960, 560);
+const COLOURS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+/// The colour of method `i`.
+fn colour(i: usize) -> RGBColor {
+    COLOURS[i % COLOURS.len()]
+}
+
+/// A file-name-safe form of a label.
+pub fn slug(label: &str) -> String {
+    label.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+}
+
+/// Write every figure of `r` into `dir`; returns the files written.
+pub fn write_all(dir: &Path, r: &ResultSet) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for (ni, _) in r.noise.iter().enumerate() {
+        if r.noise[ni].returns.iter().all(|per| per.iter().all(|v| v.is_empty())) {
+            continue;
+        }
+        let slug = slug(&r.noise[ni].label);
+        let boxes = dir.join(format!("box_{slug}.svg"));
+        box_plot(&boxes, r, ni).with_context(|| format!("drawing {}", boxes.display()))?;
+        let bars = dir.join(format!("bars_{slug}.svg"));
+        bar_chart(&bars, r, ni).with_context(|| format!("drawing {}", bars.display()))?;
+        out.extend([boxes, bars]);
+    }
+    Ok(out)
+}
+
+/// `[lo, hi]` of every value, padded by 5 % below and 20 % above (room for the legend).
+fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let span = (hi - lo).max(1.0);
+    (lo - 0.05 * span, hi + 0.2 * span)
+}
+
+/// Tukey's box: quartiles, and whiskers at the most extreme values within 1.5 IQR of the box.
+fn tukey_box(v: &[f64]) -> [f64; 5] {
+    let [_, q1, med, q3, _] = Quartiles::new(v).values().map(f64::from);
+    let iqr = q3 - q1;
+    let low = v.iter().copied().filter(|&x| x >= q1 - 1.5 * iqr).fold(f64::INFINITY, f64::min);
+    let high = v.iter().copied().filter(|&x| x <= q3 + 1.5 * iqr).fold(f64::NEG_INFINITY, f64::max);
+    [low.min(q1), q1, med, q3, high.max(q3)]
+}
+
+fn draw_err(e: impl std::fmt::Debug) -> anyhow::Error {
+    anyhow::anyhow!("plotting failed: {e:?}")
+}
+
+fn rate_label(r: &ResultSet, ni: usize, x: f64) -> String {
+    let i = x.round();
+    let rates = &r.noise[ni].rates;
+    if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < rates.len() {
+        format!("ε = {}", rates[i as usize])
+    } else {
+        String::new()
+    }
+}
+
+/// Box plots of the per-seed returns: one group per noise rate, one box per method.
+pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
+    let n = &r.noise[ni];
+    let (lo, hi) = value_range(n.returns.iter().flatten().flatten().copied());
+    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let caption = format!("{} — {} noise: return per method (box plots over seeds)", r.title, n.label);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5f64..(n.rates.len() as f64 - 0.5), lo..hi)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n.rates.len() * 2 + 1)
+        .x_label_formatter(&|x| rate_label(r, ni, *x))
+        .x_desc("noise rate ε")
+        .y_desc("mean evaluation return per seed")
+        .axis_desc_style(("sans-serif", 18))
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(draw_err)?;
+    let m = r.methods.len() as f64;
+    let slot = 0.8 / m;
+    for (mi, method) in r.methods.iter().enumerate() {
+        let c = colour(mi);
+        let centre = |ri: usize| ri as f64 - 0.4 + slot * (mi as f64 + 0.5);
+        let boxes: Vec<_> = n
+            .returns
+            .iter()
+            .enumerate()
+            .filter(|(_, per)| !per[mi].is_empty())
+            .map(|(ri, per)| {
+                let v = &per[mi];
+                let [low, q1, med, q3, high] = tukey_box(v);
+                let (x0, x1) = (centre(ri) - slot * 0.35, centre(ri) + slot * 0.35);
+                (centre(ri), x0, x1, low, q1, med, q3, high)
+            })
+            .collect();
+        chart
+            .draw_series(boxes.iter().map(|&(_, x0, x1, _, q1, _, q3, _)| Rectangle::new([(x0, q1), (x1, q3)], c.mix(0.35).filled())))
+            .map_err(draw_err)?
+            .label(&method.name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
+        for &(xc, x0, x1, low, q1, med, q3, high) in &boxes {
+            chart.draw_series([Rectangle::new([(x0, q1), (x1, q3)], c.stroke_width(2))]).map_err(draw_err)?;
+            chart.draw_series([PathElement::new(vec![(x0, med), (x1, med)], c.stroke_width(3))]).map_err(draw_err)?;
+            let whisker = |y0: f64, y1: f64| PathElement::new(vec![(xc, y0), (xc, y1)], c.stroke_width(1));
+            chart.draw_series([whisker(low, q1), whisker(q3, high)]).map_err(draw_err)?;
+            let cap = |y: f64| PathElement::new(vec![(xc - slot * 0.15, y), (xc + slot * 0.15, y)], c.stroke_width(1));
+            chart.draw_series([cap(low), cap(high)]).map_err(draw_err)?;
+        }
+        // Every seed as a dot, so small samples are not hidden behind a box.
+        let dots: Vec<(f64, f64)> = n.returns.iter().enumerate().flat_map(|(ri, per)| per[mi].iter().map(move |&v| (centre(ri), v))).collect();
+        chart.draw_series(dots.into_iter().map(|p| Circle::new(p, 3, c.filled()))).map_err(draw_err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    root.present().map_err(draw_err)?;
+    Ok(())
+}
+
+/// Grouped bars of the mean return with ± std error bars.
+pub fn bar_chart(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
+    let n = &r.noise[ni];
+    let stats: Vec<Vec<Option<(f64, f64)>>> =
+        n.returns.iter().map(|per| per.iter().map(|v| (!v.is_empty()).then(|| mean_std(v))).collect()).collect();
+    let (lo, hi) = value_range(stats.iter().flatten().flatten().flat_map(|&(m, s)| [m - s, m + s, 0.0]));
+    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err)?;
+    let caption = format!("{} — {} noise: mean return ± std over seeds", r.title, n.label);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5f64..(n.rates.len() as f64 - 0.5), lo..hi)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(n.rates.len() * 2 + 1)
+        .x_label_formatter(&|x| rate_label(r, ni, *x))
+        .x_desc("noise rate ε")
+        .y_desc("mean evaluation return")
+        .axis_desc_style(("sans-serif", 18))
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(draw_err)?;
+    let base = if lo < 0.0 && hi > 0.0 { 0.0 } else { lo };
+    let slot = 0.8 / r.methods.len() as f64;
+    for (mi, method) in r.methods.iter().enumerate() {
+        let c = colour(mi);
+        let bars: Vec<(f64, f64, f64)> = stats
+            .iter()
+            .enumerate()
+            .filter_map(|(ri, per)| per[mi].map(|(m, s)| (ri as f64 - 0.4 + slot * (mi as f64 + 0.5), m, s)))
+            .collect();
+        chart
+            .draw_series(bars.iter().map(|&(x, m, _)| Rectangle::new([(x - slot * 0.4, base), (x + slot * 0.4, m)], c.filled())))
+            .map_err(draw_err)?
+            .label(&method.name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
+        chart
+            .draw_series(bars.iter().map(|&(x, m, s)| ErrorBar::new_vertical(x, m - s, m, m + s, BLACK.stroke_width(2), 10)))
+            .map_err(draw_err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    root.present().map_err(draw_err)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn whiskers_stop_at_the_data() {
+        // Quartiles (plotters, linear interpolation) of 1..=5 and an outlier at 100.
+        let b = tukey_box(&[1.0, 2.0, 3.0, 4.0, 5.0, 100.0]);
+        assert_eq!(b[0], 1.0);
+        assert!(b[4] < 100.0 && b[4] >= b[3], "{b:?}");
+        assert_eq!(tukey_box(&[7.0]), [7.0; 5]);
+    }
+}

@@ -1,0 +1,124 @@
+//! Reports built from trial records alone (`trials.jsonl`), so `usn report <dir>` can rebuild
+//! them without re-training: the mean ± std table (Markdown and CSV), the significance tests
+//! of SPEC §7 and SVG figures (box plots and bar charts like the paper's).
+
+pub mod figures;
+pub mod table;
+
+use crate::eval::mean_std;
+use crate::runner::record::{Status, TrialRecord};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// A method as reports see it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MethodInfo {
+    /// Its name.
+    pub name: String,
+    /// Its loss (`ce`, `gce`, `usn`).
+    pub loss: String,
+}
+
+impl MethodInfo {
+    /// Whether this is a USN method (the others are its baselines).
+    pub fn is_usn(&self) -> bool {
+        self.loss == "usn"
+    }
+}
+
+/// The results of one noise entry: per noise rate and method, the trials' mean returns.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseResults {
+    /// The noise entry's label.
+    pub label: String,
+    /// Its noise rates, ascending.
+    pub rates: Vec<f64>,
+    /// `returns[r][m]`: mean evaluation return of each finished trial (ordered by seed) at
+    /// rate `rates[r]` for method `m`.
+    pub returns: Vec<Vec<Vec<f64>>>,
+    /// Mean realised flip rate per rate.
+    pub flip_rates: Vec<f64>,
+}
+
+/// Everything a report shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultSet {
+    /// The recipe's name.
+    pub title: String,
+    /// The methods, in recipe order.
+    pub methods: Vec<MethodInfo>,
+    /// The noise entries, in recipe order.
+    pub noise: Vec<NoiseResults>,
+    /// Trials that failed (with coordinates but no result).
+    pub failed: usize,
+}
+
+impl ResultSet {
+    /// Group records by noise entry, rate and method. Later records with the same key replace
+    /// earlier ones; failed trials give coordinates but no value.
+    pub fn from_records(records: &[TrialRecord]) -> Self {
+        let mut latest: BTreeMap<&str, &TrialRecord> = BTreeMap::new();
+        let mut order: Vec<&str> = Vec::new();
+        for r in records {
+            if latest.insert(&r.key, r).is_none() {
+                order.push(&r.key);
+            }
+            // A failure never hides a success recorded earlier for the same key.
+            if r.status == Status::Failed {
+                if let Some(ok) = records.iter().find(|o| o.key == r.key && o.status == Status::Ok) {
+                    latest.insert(&r.key, ok);
+                }
+            }
+        }
+        let recs: Vec<&TrialRecord> = order.iter().map(|k| latest[k]).collect();
+        let title = recs.first().map(|r| r.experiment.clone()).unwrap_or_default();
+        let mut methods: BTreeMap<(usize, String), String> = BTreeMap::new();
+        let mut noise: BTreeMap<(usize, String), Vec<f64>> = BTreeMap::new();
+        for r in &recs {
+            methods.entry((r.method_index, r.method.clone())).or_insert_with(|| r.loss.clone());
+            let rates = noise.entry((r.noise_index, r.noise.clone())).or_default();
+            if !rates.contains(&r.epsilon) {
+                rates.push(r.epsilon);
+            }
+        }
+        let methods: Vec<MethodInfo> = methods.into_iter().map(|((_, name), loss)| MethodInfo { name, loss }).collect();
+        let noise = noise
+            .into_iter()
+            .map(|((_, label), mut rates)| {
+                rates.sort_by(f64::total_cmp);
+                let mut returns = vec![vec![Vec::new(); methods.len()]; rates.len()];
+                let mut flips = vec![Vec::new(); rates.len()];
+                let mut mine: Vec<&&TrialRecord> = recs.iter().filter(|r| r.noise == label && r.status == Status::Ok).collect();
+                mine.sort_by_key(|r| r.seed);
+                for r in mine {
+                    let ri = rates.iter().position(|&e| e == r.epsilon).expect("rate collected above");
+                    let mi = methods.iter().position(|m| m.name == r.method).expect("method collected above");
+                    returns[ri][mi].push(r.return_mean);
+                    flips[ri].push(r.flip_rate);
+                }
+                let flip_rates = flips.iter().map(|f| if f.is_empty() { f64::NAN } else { mean_std(f).0 }).collect();
+                NoiseResults { label, rates, returns, flip_rates }
+            })
+            .collect();
+        let failed = recs.iter().filter(|r| r.status == Status::Failed).count();
+        ResultSet { title, methods, noise, failed }
+    }
+}
+
+/// Write `summary.md`, `summary.csv` and `figures/*.svg` into `dir`; returns the Markdown.
+pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<String> {
+    let figures_dir = dir.join("figures");
+    std::fs::create_dir_all(&figures_dir)?;
+    let figures = figures::write_all(&figures_dir, results)?;
+    let mut md = table::markdown(results, header);
+    if !figures.is_empty() {
+        md.push_str("## Figures\n\n");
+        for f in &figures {
+            let rel = f.strip_prefix(dir).unwrap_or(f);
+            md.push_str(&format!("![{}]({})\n\n", rel.display(), rel.display()));
+        }
+    }
+    std::fs::write(dir.join("summary.md"), &md)?;
+    std::fs::write(dir.join("summary.csv"), table::csv(results))?;
+    Ok(md)
+}
