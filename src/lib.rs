@@ -5,11 +5,14 @@
 
 pub use usn_framework as framework;
 
+pub mod noise_plugin;
+
 use usn_framework::registry::Registry;
 
 /// Everything this build can run: the framework's built-ins and the learner plugins.
 pub fn registry() -> Registry {
     let mut r = Registry::builtin();
     r.register_learner(usn_bc::BcPlugin);
+    usn_wasm_noise::register(&mut r);
     r
 }

@@ -3,7 +3,9 @@
 //! - `usn run recipe.toml` — run every trial of a recipe not yet recorded, then print and write
 //!   the summary table;
 //! - `usn validate recipe.toml` — check a recipe without running it;
+//! - `usn study recipe.toml` — the correlation study of the uncertainty estimators;
 //! - `usn report <output dir>` — rebuild the tables and figures from `trials.jsonl`;
+//! - `usn noise new NAME` / `usn noise inspect X.wasm` — write and check a WebAssembly noise plugin;
 //! - `usn list` — everything registered, with a one-line summary.
 
 use anyhow::Context;
@@ -45,14 +47,60 @@ enum Command {
         /// The recipe file.
         recipe: PathBuf,
     },
+    /// Run the correlation study of a recipe's `[study]` section (SPEC §8).
+    Study {
+        /// The recipe file.
+        recipe: PathBuf,
+    },
     /// Rebuild summary.md, summary.csv and the figures of an output folder from its
     /// trials.jsonl alone (no training).
     Report {
         /// The output folder of a run.
         dir: PathBuf,
     },
+    /// Noise-model plugins (WebAssembly): scaffold one, or inspect a built one.
+    Noise {
+        #[command(subcommand)]
+        command: NoiseCommand,
+    },
     /// List every registered environment, expert, noise model, estimator, loss and learner.
     List,
+}
+
+#[derive(Subcommand)]
+enum NoiseCommand {
+    /// Create a plugin crate `<name>/` (Cargo.toml, src/lib.rs, README.md).
+    New {
+        /// The crate's name.
+        name: String,
+        /// Where to create it.
+        #[arg(long, default_value = ".")]
+        dir: PathBuf,
+    },
+    /// Load a plugin, check its ABI, run it on synthetic data and print its realised flip rate
+    /// and empirical transition matrix.
+    Inspect {
+        /// The `.wasm` (or `.wat`) file.
+        plugin: PathBuf,
+        /// Number of actions |A|.
+        #[arg(long, default_value_t = 4)]
+        actions: usize,
+        /// State dimension |S|.
+        #[arg(long, default_value_t = 8)]
+        state_dim: usize,
+        /// Noise rate ε.
+        #[arg(long, default_value_t = 0.3)]
+        epsilon: f64,
+        /// Number of synthetic samples.
+        #[arg(long, default_value_t = 20_000)]
+        samples: usize,
+        /// Seed of the data and of the noise instance.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// The plugin's params, as JSON.
+        #[arg(long, default_value = "{}")]
+        params: String,
+    },
 }
 
 fn main() -> ExitCode {
@@ -123,10 +171,57 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 );
             }
         }
+        Command::Study { recipe } => {
+            let r = Recipe::load(&recipe, &registry)?;
+            let start = std::time::Instant::now();
+            let result = usn_framework::study::run(&r)
+                .with_context(|| format!("studying {}", recipe.display()))?;
+            let dir = usn_framework::study::write(&r, &result)?;
+            out(&usn_framework::study::markdown(&result));
+            eprintln!(
+                "{} batches in {:.1} s; wrote {}/study.md, study.csv and figures/",
+                result.batches.len(),
+                start.elapsed().as_secs_f64(),
+                dir.display()
+            );
+        }
         Command::Report { dir } => {
-            let md = runner::report(&dir).with_context(|| format!("reporting {}", dir.display()))?;
+            let md =
+                runner::report(&dir).with_context(|| format!("reporting {}", dir.display()))?;
             out(&md);
-            eprintln!("wrote {0}/summary.md, {0}/summary.csv and {0}/figures/", dir.display());
+            eprintln!(
+                "wrote {0}/summary.md, {0}/summary.csv and {0}/figures/",
+                dir.display()
+            );
+        }
+        Command::Noise {
+            command: NoiseCommand::New { name, dir },
+        } => {
+            let made = usn::noise_plugin::scaffold(&dir, &name)?;
+            println!("created {0}; build it with: cd {0} && cargo build --release --target wasm32-unknown-unknown", made.display());
+        }
+        Command::Noise {
+            command:
+                NoiseCommand::Inspect {
+                    plugin,
+                    actions,
+                    state_dim,
+                    epsilon,
+                    samples,
+                    seed,
+                    params,
+                },
+        } => {
+            let o = usn::noise_plugin::Inspect {
+                path: plugin,
+                actions,
+                state_dim,
+                epsilon,
+                samples,
+                seed,
+                params,
+            };
+            out(&usn::noise_plugin::inspect(&o)?);
         }
         Command::List => {
             let mut last = None;

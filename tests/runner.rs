@@ -67,6 +67,36 @@ fn parallel_and_serial_runs_give_identical_numbers() {
         std::fs::read_to_string(serial.output.join("summary.csv")).unwrap(),
         std::fs::read_to_string(parallel.output.join("summary.csv")).unwrap()
     );
+    // The report is rebuilt from trials.jsonl alone, identically.
+    let summary = std::fs::read_to_string(serial.output.join("summary.md")).unwrap();
+    std::fs::remove_file(serial.output.join("summary.md")).unwrap();
+    std::fs::remove_dir_all(serial.output.join("figures")).unwrap();
+    assert_eq!(
+        usn::framework::runner::report(&serial.output).unwrap(),
+        summary
+    );
+    assert_eq!(
+        std::fs::read_to_string(serial.output.join("summary.md")).unwrap(),
+        summary
+    );
+    for f in [
+        "box_symmetric.svg",
+        "bars_symmetric.svg",
+        "box_state-dependent.svg",
+        "bars_state-dependent.svg",
+    ] {
+        let svg = std::fs::read_to_string(serial.output.join("figures").join(f)).unwrap();
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{f}"
+        );
+        for text in ["small", "noise rate ε", "BC-USN", "ε = 0.3"] {
+            assert!(
+                svg.contains(text) || f.contains("state") && text == "ε = 0.3",
+                "{f} lacks `{text}`"
+            );
+        }
+    }
     // A re-run finds everything recorded and the demonstrations cached.
     let again = run(&serial, &RunOptions::default()).unwrap();
     assert_eq!((again.executed, again.skipped), (0, 16));

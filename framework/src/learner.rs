@@ -3,6 +3,7 @@
 
 use crate::expert::Policy;
 use crate::loss::{ActionLoss, StepDiagnostics};
+use crate::model::TargetModel;
 
 /// The data a learner trains on: states with noisy labels (and the clean labels when known,
 /// only for diagnostics — a learner must never train on them).
@@ -125,6 +126,15 @@ pub trait Learner: Send + Sync {
         loss: &ActionLoss,
         seed: u64,
     ) -> anyhow::Result<Trained>;
+    /// Train and return the target model itself (for the correlation study, SPEC §8).
+    fn train_target(
+        &self,
+        _data: &TrainingSet<'_>,
+        _loss: &ActionLoss,
+        _seed: u64,
+    ) -> anyhow::Result<Box<dyn TargetModel>> {
+        anyhow::bail!("this learner does not expose its target model")
+    }
 }
 
 /// A learner plugin: builds a [`Learner`] from the recipe's `params` table, rejecting

@@ -18,7 +18,9 @@
 //! - [`recipe`]: TOML recipes, parsed and validated before any work.
 //! - [`runner`]: trials, parallel execution, `trials.jsonl`, resume.
 //! - [`report`]: tables, significance tests and SVG figures from trial records.
+//! - [`study`]: the correlation study of the estimators (SPEC §8).
 //! - [`rng`]: how every seed is derived from the recipe seed and trial coordinates.
+//! - [`stats`]: one-way ANOVA, Tukey's HSD, Spearman correlation and their distributions (SPEC §7).
 
 pub mod demos;
 pub mod env;
@@ -34,4 +36,6 @@ pub mod registry;
 pub mod report;
 pub mod rng;
 pub mod runner;
+pub mod stats;
+pub mod study;
 pub mod uncertainty;

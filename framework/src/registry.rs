@@ -4,8 +4,8 @@
 //! [`Registry::builtin`] holds what the framework itself provides; the `usn` binary adds the
 //! learner plugins (`plugins/*`).
 
-use crate::env::{CartPole, Env};
-use crate::expert::{CartPoleHeuristic, Policy};
+use crate::env::{Acrobot, CartPole, Env, MountainCar};
+use crate::expert::{AcrobotHeuristic, CartPoleHeuristic, MountainCarHeuristic, Policy};
 use crate::learner::LearnerPlugin;
 use crate::noise::{NoiseModel, PairFlip, StateDependent, Symmetric};
 use crate::uncertainty::{Ece, Entropy, MaxProb, McDropout, UncertaintyEstimator};
@@ -18,9 +18,37 @@ pub type EnvFactory = Arc<dyn Fn(&toml::Table) -> anyhow::Result<Box<dyn Env>> +
 /// Builds an expert for an environment id from its recipe parameters.
 pub type ExpertFactory =
     Arc<dyn Fn(&str, &toml::Table) -> Result<Box<dyn Policy>, String> + Send + Sync>;
-/// Builds a noise model from its recipe `params`.
+/// Builds a noise model from its recipe entry.
 pub type NoiseFactory =
-    Arc<dyn Fn(&toml::Table) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync>;
+    Arc<dyn Fn(&NoiseArgs<'_>) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync>;
+
+/// What a `[[noise]]` entry gives its noise model's factory.
+#[derive(Debug, Clone, Copy)]
+pub struct NoiseArgs<'a> {
+    /// The entry's `params` table.
+    pub params: &'a toml::Table,
+    /// The entry's `path` (plugins loaded from a file).
+    pub path: Option<&'a std::path::Path>,
+    /// The entry's `sandbox` table (limits of sandboxed plugins).
+    pub sandbox: &'a toml::Table,
+}
+
+impl NoiseArgs<'_> {
+    /// The `params` of a built-in model, rejecting `path` and `sandbox`, which it takes neither.
+    pub fn builtin(&self, what: &str) -> Result<&toml::Table, String> {
+        if self.path.is_some() {
+            return Err(format!(
+                "{what} takes no `path` (only `kind = \"wasm\"` does)"
+            ));
+        }
+        if !self.sandbox.is_empty() {
+            return Err(format!(
+                "{what} takes no `sandbox` (only `kind = \"wasm\"` does)"
+            ));
+        }
+        Ok(self.params)
+    }
+}
 /// Builds an estimator from its recipe `estimator_params`.
 pub type EstimatorFactory =
     Arc<dyn Fn(&toml::Table) -> Result<Arc<dyn UncertaintyEstimator>, String> + Send + Sync>;
@@ -96,24 +124,58 @@ impl Registry {
                 Ok(Box::new(CartPoleHeuristic))
             },
         );
+        r.register_env(
+            "Acrobot-v1",
+            "native Acrobot-v1 (gymnasium 1.x book dynamics, RK4, 500-step limit)",
+            |p| {
+                no_params("Acrobot-v1", p).map_err(anyhow::Error::msg)?;
+                Ok(Box::new(Acrobot::new()))
+            },
+        );
+        r.register_expert(
+            "heuristic",
+            "Acrobot: torque with the sign of 0.5·θ̇2 − θ̇1 (action 2 if > 0, else 0)",
+            &["Acrobot-v1"],
+            |_, p| {
+                no_params("the Acrobot heuristic", p)?;
+                Ok(Box::new(AcrobotHeuristic))
+            },
+        );
+        r.register_env(
+            "MountainCar-v0",
+            "native MountainCar-v0 (gymnasium 1.x dynamics, 200-step limit)",
+            |p| {
+                no_params("MountainCar-v0", p).map_err(anyhow::Error::msg)?;
+                Ok(Box::new(MountainCar::new()))
+            },
+        );
+        r.register_expert(
+            "heuristic",
+            "MountainCar: push with the motion, action 2 if ẋ ≥ 0.03·(x + 0.4), else 0",
+            &["MountainCar-v0"],
+            |_, p| {
+                no_params("the MountainCar heuristic", p)?;
+                Ok(Box::new(MountainCarHeuristic))
+            },
+        );
         r.register_noise(
             "symmetric",
             "keep a w.p. 1−ε, else uniform over the other actions (SPEC §2)",
-            |p| {
-                no_params("symmetric noise", p)?;
+            |a| {
+                no_params("symmetric noise", a.builtin("symmetric noise")?)?;
                 Ok(Arc::new(Symmetric))
             },
         );
         r.register_noise(
             "pair-flip",
             "keep a w.p. 1−ε, else a+1 mod |A| (SPEC §2)",
-            |p| {
-                no_params("pair-flip noise", p)?;
+            |a| {
+                no_params("pair-flip noise", a.builtin("pair-flip noise")?)?;
                 Ok(Arc::new(PairFlip))
             },
         );
-        r.register_noise("state-dependent", "per-sample rate ~ TruncN(ε, 0.1²), destination from s·W_a (SPEC §2); params: shared_weights", |p| {
-            Ok(Arc::new(params_from_table::<StateDependent>(p)?))
+        r.register_noise("state-dependent", "per-sample rate ~ TruncN(ε, 0.1²), destination from s·W_a (SPEC §2); params: shared_weights", |a| {
+            Ok(Arc::new(params_from_table::<StateDependent>(a.builtin("state-dependent noise")?)?))
         });
         r.register_estimator(
             "ece",
@@ -189,7 +251,7 @@ impl Registry {
         &mut self,
         name: &str,
         summary: &str,
-        make: impl Fn(&toml::Table) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync + 'static,
+        make: impl Fn(&NoiseArgs<'_>) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync + 'static,
     ) {
         self.noise.insert(
             name.into(),
@@ -354,9 +416,20 @@ mod tests {
         );
         assert!(r.expert("heuristic", "CartPole-v1").is_some());
         assert!(r.expert("heuristic", "Other-v0").is_none());
+        for id in ["Acrobot-v1", "MountainCar-v0"] {
+            let env = (r.env(id).unwrap().make)(&toml::Table::new()).unwrap();
+            assert_eq!((env.id(), env.num_actions()), (id, 3));
+            assert_eq!(r.experts_for(id), vec!["heuristic"]);
+        }
         let mut bad = toml::Table::new();
         bad.insert("sharedweights".into(), toml::Value::Boolean(true));
-        let err = (r.noise("state-dependent").unwrap().make)(&bad)
+        let empty = toml::Table::new();
+        let args = |p| NoiseArgs {
+            params: p,
+            path: None,
+            sandbox: &empty,
+        };
+        let err = (r.noise("state-dependent").unwrap().make)(&args(&bad))
             .err()
             .unwrap();
         assert!(err.contains("unknown field `sharedweights`"), "{err}");

@@ -1,1 +1,51 @@
-//! Placeholder: the WebAssembly noise-model sandbox lands with its own issue (see README.md).
+//! # usn-wasm-noise — noise models as sandboxed WebAssembly plugins
+//!
+//! Researchers write a noise model against the guest SDK (`usn-noise-sdk`), compile it to
+//! `wasm32-unknown-unknown`, and name the `.wasm` in a recipe:
+//!
+//! ```toml
+//! [[noise]]
+//! kind = "wasm"
+//! path = "plugins/my_noise.wasm"
+//! rates = [0.2, 0.4]
+//! params = { width = 0.1 }          # reaches the plugin's usn_init as JSON
+//! sandbox = { memory_mib = 16 }     # optional limits
+//! ```
+//!
+//! The host ([`WasmNoise`]) runs it under wasmtime with no imports at all (no WASI, so no
+//! files, clock or network), deterministic fuel metering, a memory cap and a stack cap, and
+//! turns every fault into an error naming the plugin file, the call and what to do. The ABI
+//! is specified in `wasm-noise/ABI.md`.
+
+mod cache;
+mod plugin;
+pub mod twin;
+
+pub use plugin::{Limits, WasmNoise, ABI_VERSION};
+
+use std::path::Path;
+use std::sync::Arc;
+use usn_framework::registry::Registry;
+
+/// Register the `wasm` noise kind.
+pub fn register(registry: &mut Registry) {
+    registry.register_noise(
+        "wasm",
+        "a sandboxed WebAssembly plugin (path = \"x.wasm\", params = {...} as JSON; sandbox: memory_mib, fuel_per_sample)",
+        |args| {
+            let path = args.path.ok_or("`kind = \"wasm\"` needs `path = \"plugin.wasm\"`")?;
+            let limits = Limits::from_table(args.sandbox)?;
+            let params = serde_json::to_vec(args.params).map_err(|e| e.to_string())?;
+            let model = WasmNoise::load(path, params, limits, Some(&cache_dir())).map_err(|e| format!("{e:#}"))?;
+            Ok(Arc::new(model))
+        },
+    );
+}
+
+/// The compiled-module cache: `$USN_CACHE_DIR/wasm`, else `.usn-cache/wasm`.
+pub fn cache_dir() -> std::path::PathBuf {
+    std::env::var_os("USN_CACHE_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| Path::new(".usn-cache").to_path_buf())
+        .join("wasm")
+}

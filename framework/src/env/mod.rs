@@ -2,9 +2,13 @@
 //!
 //! Native environments are the embedded default: the core and the main recipes need no Python.
 
+pub mod acrobot;
 pub mod cartpole;
+pub mod mountain_car;
 
+pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
+pub use mountain_car::MountainCar;
 
 /// What one step of an environment returned (the observation is read with [`Env::observation`]).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,8 +1,12 @@
 //! Policies and experts. An expert is any [`Policy`] that produces the demonstrations.
 
+pub mod acrobot_heuristic;
 pub mod cartpole_heuristic;
+pub mod mountain_car_heuristic;
 
+pub use acrobot_heuristic::AcrobotHeuristic;
 pub use cartpole_heuristic::CartPoleHeuristic;
+pub use mountain_car_heuristic::MountainCarHeuristic;
 
 /// Maps an observation to a discrete action (greedy; deterministic).
 pub trait Policy: Send {

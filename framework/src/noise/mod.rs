@@ -55,6 +55,12 @@ pub trait NoiseModel: Send + Sync {
     fn name(&self) -> &str;
     /// One noisy action per sample; deterministic given `input.seed`.
     fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>>;
+    /// What identifies this model's behaviour beyond its name and parameters (e.g. a plugin
+    /// file's hash); part of every trial key, so changing it re-runs the trials. Empty for
+    /// built-in models.
+    fn fingerprint(&self) -> String {
+        String::new()
+    }
     /// The transition matrix `M[p][q] = P(ã = q | a = p)` the model promises, where it is
     /// state-independent; `None` otherwise.
     fn expected_transition(&self, _num_actions: usize, _epsilon: f64) -> Option<Vec<Vec<f64>>> {

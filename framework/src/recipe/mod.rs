@@ -49,6 +49,19 @@ pub struct Recipe {
     pub methods: Vec<MethodSpec>,
     /// Seeds of the evaluation episodes (the same for every policy).
     pub eval_seeds: Vec<u64>,
+    /// The correlation study, when the recipe has a `[study]` section.
+    pub study: Option<StudySpec>,
+}
+
+/// The `[study]` section: which method's target model, which estimators, what batches.
+#[derive(Clone)]
+pub struct StudySpec {
+    /// Index into `methods` of the method whose target model is studied.
+    pub method: usize,
+    /// The estimators compared, by name.
+    pub estimators: Vec<(String, Arc<dyn crate::uncertainty::UncertaintyEstimator>)>,
+    /// Mini-batch size.
+    pub batch_size: usize,
 }
 
 /// The environment of a recipe.

@@ -16,6 +16,16 @@ pub struct RawRecipe {
     pub methods: Spanned<Vec<RawMethod>>,
     #[serde(default)]
     pub evaluation: RawEvaluation,
+    pub study: Option<Spanned<RawStudy>>,
+}
+
+/// `[study]`: the correlation study (SPEC §8), run by `usn study`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawStudy {
+    pub method: Option<Spanned<String>>,
+    pub estimators: Option<Spanned<Vec<Spanned<String>>>>,
+    pub batch_size: Option<Spanned<usize>>,
 }
 
 /// `[experiment]`.
@@ -65,6 +75,8 @@ pub struct RawNoise {
     pub name: Option<Spanned<String>>,
     pub rates: Spanned<Vec<Spanned<f64>>>,
     pub params: Option<Spanned<toml::Table>>,
+    pub path: Option<Spanned<String>>,
+    pub sandbox: Option<Spanned<toml::Table>>,
 }
 
 /// One `[[methods]]` entry.

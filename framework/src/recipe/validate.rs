@@ -6,7 +6,7 @@ use super::raw::{RawMethod, RawRecipe};
 use super::{DemoSpec, EnvSpec, ExpertSpec, MethodSpec, NoiseSpec, Recipe, RecipeError};
 use crate::demos::Budget;
 use crate::loss::{ActionLoss, PositiveKind, UsnConfig};
-use crate::registry::{Category, Registry};
+use crate::registry::{Category, NoiseArgs, Registry};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
@@ -239,12 +239,37 @@ pub(super) fn validate(
                     one_of(&registry.names(Category::Noise))
                 ),
             ),
-            Some(entry) => match (entry.make)(&params) {
-                Err(msg) => v.at(
-                    &n.params.as_ref().map(|p| p.span()).unwrap_or(n.kind.span()),
-                    key("params"),
-                    msg,
-                ),
+            Some(entry) => match (entry.make)(&NoiseArgs {
+                params: &params,
+                path: n
+                    .path
+                    .as_ref()
+                    .map(|p| std::path::Path::new(p.get_ref().as_str())),
+                sandbox: &table(&n.sandbox),
+            }) {
+                Err(msg) => {
+                    // Point at the key the message is about.
+                    let (span, k) = if msg.contains("path") {
+                        (
+                            n.path.as_ref().map(|p| p.span()).unwrap_or(n.kind.span()),
+                            "path",
+                        )
+                    } else if msg.contains("sandbox") {
+                        (
+                            n.sandbox
+                                .as_ref()
+                                .map(|p| p.span())
+                                .unwrap_or(n.kind.span()),
+                            "sandbox",
+                        )
+                    } else {
+                        (
+                            n.params.as_ref().map(|p| p.span()).unwrap_or(n.kind.span()),
+                            "params",
+                        )
+                    };
+                    v.at(&span, key(k), msg)
+                }
                 Ok(model) => noise.push(NoiseSpec {
                     label,
                     kind: kind.clone(),
@@ -292,6 +317,11 @@ pub(super) fn validate(
         .map(|k| raw.evaluation.seed + k)
         .collect();
 
+    let study = raw
+        .study
+        .as_ref()
+        .and_then(|st| study(&mut v, st, &raw.methods, &methods, registry));
+
     let ex = raw.experiment;
     v.into_result(|| Recipe {
         file: file.to_path_buf(),
@@ -315,6 +345,113 @@ pub(super) fn validate(
         noise,
         methods,
         eval_seeds,
+        study,
+    })
+}
+
+/// Validate the `[study]` section against the methods it names.
+fn study(
+    v: &mut Issues<'_>,
+    st: &Spanned<super::raw::RawStudy>,
+    raw_methods: &Spanned<Vec<RawMethod>>,
+    methods: &[MethodSpec],
+    registry: &Registry,
+) -> Option<super::StudySpec> {
+    let s = st.get_ref();
+    let start = v.list.len();
+    let method = match &s.method {
+        None => 0,
+        Some(name) => match raw_methods
+            .get_ref()
+            .iter()
+            .position(|m| m.name.get_ref() == name.get_ref())
+        {
+            Some(i) => i,
+            None => {
+                let names: Vec<String> = raw_methods
+                    .get_ref()
+                    .iter()
+                    .map(|m| m.name.get_ref().clone())
+                    .collect();
+                v.at(
+                    &name.span(),
+                    "study.method",
+                    format!(
+                        "no method called `{}`; methods: {}",
+                        name.get_ref(),
+                        one_of(&names)
+                    ),
+                );
+                0
+            }
+        },
+    };
+    let spec = methods.iter().find(|m| {
+        raw_methods
+            .get_ref()
+            .get(method)
+            .is_some_and(|r| r.name.get_ref() == &m.name)
+    });
+    let defaults = ["ece", "entropy", "max-prob", "mc-dropout"];
+    let names: Vec<(String, std::ops::Range<usize>)> = match &s.estimators {
+        Some(list) => {
+            if list.get_ref().is_empty() {
+                v.at(
+                    &list.span(),
+                    "study.estimators",
+                    "expected at least one estimator",
+                );
+            }
+            list.get_ref()
+                .iter()
+                .map(|e| (e.get_ref().clone(), e.span()))
+                .collect()
+        }
+        None => defaults
+            .iter()
+            .filter(|&&d| d != "mc-dropout" || spec.is_some_and(|m| m.learner.target_has_dropout()))
+            .map(|d| (d.to_string(), st.span()))
+            .collect(),
+    };
+    let mut estimators = Vec::new();
+    for (i, (name, span)) in names.iter().enumerate() {
+        match registry.estimator(name) {
+            None => v.at(
+                span,
+                format!("study.estimators[{i}]"),
+                format!(
+                    "unknown estimator `{name}`; registered: {}",
+                    one_of(&registry.names(Category::Estimator))
+                ),
+            ),
+            Some(entry) => match (entry.make)(&toml::Table::new()) {
+                Err(msg) => v.at(span, format!("study.estimators[{i}]"), msg),
+                Ok(est) => {
+                    if est.needs_dropout() && spec.is_some_and(|m| !m.learner.target_has_dropout())
+                    {
+                        v.at(span, format!("study.estimators[{i}]"), format!("`{name}` needs a target model with dropout; set `dropout` (> 0) in the studied method's `params`"));
+                    }
+                    estimators.push((name.clone(), est));
+                }
+            },
+        }
+    }
+    let batch_size = match &s.batch_size {
+        Some(b) if *b.get_ref() == 0 => {
+            v.at(
+                &b.span(),
+                "study.batch_size",
+                "expected a batch size of at least 1",
+            );
+            0
+        }
+        Some(b) => *b.get_ref(),
+        None => 64,
+    };
+    (v.list.len() == start && spec.is_some()).then_some(super::StudySpec {
+        method,
+        estimators,
+        batch_size,
     })
 }
 

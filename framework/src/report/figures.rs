@@ -9,7 +9,7 @@ use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
 const SIZE: (u32, u32) = (960, 560);
-const COLOURS: [RGBColor; 8] = [
+pub(crate) const COLOURS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -21,20 +21,33 @@ const COLOURS: [RGBColor; 8] = [
 ];
 
 /// The colour of method `i`.
-fn colour(i: usize) -> RGBColor {
+pub(crate) fn colour(i: usize) -> RGBColor {
     COLOURS[i % COLOURS.len()]
 }
 
 /// A file-name-safe form of a label.
 pub fn slug(label: &str) -> String {
-    label.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
+    label
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 /// Write every figure of `r` into `dir`; returns the files written.
 pub fn write_all(dir: &Path, r: &ResultSet) -> anyhow::Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for (ni, _) in r.noise.iter().enumerate() {
-        if r.noise[ni].returns.iter().all(|per| per.iter().all(|v| v.is_empty())) {
+        if r.noise[ni]
+            .returns
+            .iter()
+            .all(|per| per.iter().all(|v| v.is_empty()))
+        {
             continue;
         }
         let slug = slug(&r.noise[ni].label);
@@ -48,8 +61,10 @@ pub fn write_all(dir: &Path, r: &ResultSet) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// `[lo, hi]` of every value, padded by 5 % below and 20 % above (room for the legend).
-fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+pub(crate) fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
@@ -57,16 +72,48 @@ fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - 0.05 * span, hi + 0.2 * span)
 }
 
+/// The parts of one box of a box plot, in data coordinates.
+pub(crate) struct BoxShape {
+    /// The box from the first to the third quartile.
+    pub body: [(f64, f64); 2],
+    /// The median line, the two whiskers and their caps.
+    pub lines: Vec<Vec<(f64, f64)>>,
+}
+
+/// The box of `values` centred on `xc`, `half` wide on each side.
+pub(crate) fn box_shape(xc: f64, half: f64, values: &[f64]) -> BoxShape {
+    let [low, q1, med, q3, high] = tukey_box(values);
+    let cap = half * 0.5;
+    BoxShape {
+        body: [(xc - half, q1), (xc + half, q3)],
+        lines: vec![
+            vec![(xc - half, med), (xc + half, med)],
+            vec![(xc, low), (xc, q1)],
+            vec![(xc, q3), (xc, high)],
+            vec![(xc - cap, low), (xc + cap, low)],
+            vec![(xc - cap, high), (xc + cap, high)],
+        ],
+    }
+}
+
 /// Tukey's box: quartiles, and whiskers at the most extreme values within 1.5 IQR of the box.
 fn tukey_box(v: &[f64]) -> [f64; 5] {
     let [_, q1, med, q3, _] = Quartiles::new(v).values().map(f64::from);
     let iqr = q3 - q1;
-    let low = v.iter().copied().filter(|&x| x >= q1 - 1.5 * iqr).fold(f64::INFINITY, f64::min);
-    let high = v.iter().copied().filter(|&x| x <= q3 + 1.5 * iqr).fold(f64::NEG_INFINITY, f64::max);
+    let low = v
+        .iter()
+        .copied()
+        .filter(|&x| x >= q1 - 1.5 * iqr)
+        .fold(f64::INFINITY, f64::min);
+    let high = v
+        .iter()
+        .copied()
+        .filter(|&x| x <= q3 + 1.5 * iqr)
+        .fold(f64::NEG_INFINITY, f64::max);
     [low.min(q1), q1, med, q3, high.max(q3)]
 }
 
-fn draw_err(e: impl std::fmt::Debug) -> anyhow::Error {
+pub(crate) fn draw_err(e: impl std::fmt::Debug) -> anyhow::Error {
     anyhow::anyhow!("plotting failed: {e:?}")
 }
 
@@ -86,7 +133,10 @@ pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
     let (lo, hi) = value_range(n.returns.iter().flatten().flatten().copied());
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err)?;
-    let caption = format!("{} — {} noise: return per method (box plots over seeds)", r.title, n.label);
+    let caption = format!(
+        "{} — {} noise: return per method (box plots over seeds)",
+        r.title, n.label
+    );
     let mut chart = ChartBuilder::on(&root)
         .caption(caption, ("sans-serif", 22))
         .margin(16)
@@ -110,34 +160,44 @@ pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
     for (mi, method) in r.methods.iter().enumerate() {
         let c = colour(mi);
         let centre = |ri: usize| ri as f64 - 0.4 + slot * (mi as f64 + 0.5);
-        let boxes: Vec<_> = n
+        let boxes: Vec<BoxShape> = n
             .returns
             .iter()
             .enumerate()
             .filter(|(_, per)| !per[mi].is_empty())
-            .map(|(ri, per)| {
-                let v = &per[mi];
-                let [low, q1, med, q3, high] = tukey_box(v);
-                let (x0, x1) = (centre(ri) - slot * 0.35, centre(ri) + slot * 0.35);
-                (centre(ri), x0, x1, low, q1, med, q3, high)
-            })
+            .map(|(ri, per)| box_shape(centre(ri), slot * 0.35, &per[mi]))
             .collect();
         chart
-            .draw_series(boxes.iter().map(|&(_, x0, x1, _, q1, _, q3, _)| Rectangle::new([(x0, q1), (x1, q3)], c.mix(0.35).filled())))
+            .draw_series(
+                boxes
+                    .iter()
+                    .map(|b| Rectangle::new(b.body, c.mix(0.35).filled())),
+            )
             .map_err(draw_err)?
             .label(&method.name)
             .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
-        for &(xc, x0, x1, low, q1, med, q3, high) in &boxes {
-            chart.draw_series([Rectangle::new([(x0, q1), (x1, q3)], c.stroke_width(2))]).map_err(draw_err)?;
-            chart.draw_series([PathElement::new(vec![(x0, med), (x1, med)], c.stroke_width(3))]).map_err(draw_err)?;
-            let whisker = |y0: f64, y1: f64| PathElement::new(vec![(xc, y0), (xc, y1)], c.stroke_width(1));
-            chart.draw_series([whisker(low, q1), whisker(q3, high)]).map_err(draw_err)?;
-            let cap = |y: f64| PathElement::new(vec![(xc - slot * 0.15, y), (xc + slot * 0.15, y)], c.stroke_width(1));
-            chart.draw_series([cap(low), cap(high)]).map_err(draw_err)?;
+        for b in &boxes {
+            chart
+                .draw_series([Rectangle::new(b.body, c.stroke_width(2))])
+                .map_err(draw_err)?;
+            chart
+                .draw_series(
+                    b.lines
+                        .iter()
+                        .map(|l| PathElement::new(l.clone(), c.stroke_width(2))),
+                )
+                .map_err(draw_err)?;
         }
         // Every seed as a dot, so small samples are not hidden behind a box.
-        let dots: Vec<(f64, f64)> = n.returns.iter().enumerate().flat_map(|(ri, per)| per[mi].iter().map(move |&v| (centre(ri), v))).collect();
-        chart.draw_series(dots.into_iter().map(|p| Circle::new(p, 3, c.filled()))).map_err(draw_err)?;
+        let dots: Vec<(f64, f64)> = n
+            .returns
+            .iter()
+            .enumerate()
+            .flat_map(|(ri, per)| per[mi].iter().map(move |&v| (centre(ri), v)))
+            .collect();
+        chart
+            .draw_series(dots.into_iter().map(|p| Circle::new(p, 3, c.filled())))
+            .map_err(draw_err)?;
     }
     chart
         .configure_series_labels()
@@ -154,12 +214,28 @@ pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
 /// Grouped bars of the mean return with ± std error bars.
 pub fn bar_chart(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
     let n = &r.noise[ni];
-    let stats: Vec<Vec<Option<(f64, f64)>>> =
-        n.returns.iter().map(|per| per.iter().map(|v| (!v.is_empty()).then(|| mean_std(v))).collect()).collect();
-    let (lo, hi) = value_range(stats.iter().flatten().flatten().flat_map(|&(m, s)| [m - s, m + s, 0.0]));
+    let stats: Vec<Vec<Option<(f64, f64)>>> = n
+        .returns
+        .iter()
+        .map(|per| {
+            per.iter()
+                .map(|v| (!v.is_empty()).then(|| mean_std(v)))
+                .collect()
+        })
+        .collect();
+    let (lo, hi) = value_range(
+        stats
+            .iter()
+            .flatten()
+            .flatten()
+            .flat_map(|&(m, s)| [m - s, m + s, 0.0]),
+    );
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err)?;
-    let caption = format!("{} — {} noise: mean return ± std over seeds", r.title, n.label);
+    let caption = format!(
+        "{} — {} noise: mean return ± std over seeds",
+        r.title, n.label
+    );
     let mut chart = ChartBuilder::on(&root)
         .caption(caption, ("sans-serif", 22))
         .margin(16)
@@ -185,15 +261,21 @@ pub fn bar_chart(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
         let bars: Vec<(f64, f64, f64)> = stats
             .iter()
             .enumerate()
-            .filter_map(|(ri, per)| per[mi].map(|(m, s)| (ri as f64 - 0.4 + slot * (mi as f64 + 0.5), m, s)))
+            .filter_map(|(ri, per)| {
+                per[mi].map(|(m, s)| (ri as f64 - 0.4 + slot * (mi as f64 + 0.5), m, s))
+            })
             .collect();
         chart
-            .draw_series(bars.iter().map(|&(x, m, _)| Rectangle::new([(x - slot * 0.4, base), (x + slot * 0.4, m)], c.filled())))
+            .draw_series(bars.iter().map(|&(x, m, _)| {
+                Rectangle::new([(x - slot * 0.4, base), (x + slot * 0.4, m)], c.filled())
+            }))
             .map_err(draw_err)?
             .label(&method.name)
             .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
         chart
-            .draw_series(bars.iter().map(|&(x, m, s)| ErrorBar::new_vertical(x, m - s, m, m + s, BLACK.stroke_width(2), 10)))
+            .draw_series(bars.iter().map(|&(x, m, s)| {
+                ErrorBar::new_vertical(x, m - s, m, m + s, BLACK.stroke_width(2), 10)
+            }))
             .map_err(draw_err)?;
     }
     chart

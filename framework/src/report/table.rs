@@ -18,7 +18,11 @@ fn cell(values: &[f64]) -> String {
 pub fn markdown(r: &ResultSet, header: &str) -> String {
     let mut s = String::from(header);
     if r.failed > 0 {
-        let _ = writeln!(s, "**{} trials failed** (see `trials.jsonl`; re-run the recipe to retry them).\n", r.failed);
+        let _ = writeln!(
+            s,
+            "**{} trials failed** (see `trials.jsonl`; re-run the recipe to retry them).\n",
+            r.failed
+        );
     }
     for n in &r.noise {
         let _ = writeln!(s, "## Noise: {}\n", n.label);
@@ -56,8 +60,20 @@ pub fn csv(r: &ResultSet) -> String {
         for (ri, eps) in n.rates.iter().enumerate() {
             for (mi, m) in r.methods.iter().enumerate() {
                 let v = &n.returns[ri][mi];
-                let (mean, std) = if v.is_empty() { (f64::NAN, f64::NAN) } else { mean_std(v) };
-                let _ = writeln!(s, "{},{eps},{},{},{mean},{std},{},{}", quote(&n.label), quote(&m.name), m.loss, v.len(), n.flip_rates[ri]);
+                let (mean, std) = if v.is_empty() {
+                    (f64::NAN, f64::NAN)
+                } else {
+                    mean_std(v)
+                };
+                let _ = writeln!(
+                    s,
+                    "{},{eps},{},{},{mean},{std},{},{}",
+                    quote(&n.label),
+                    quote(&m.name),
+                    m.loss,
+                    v.len(),
+                    n.flip_rates[ri]
+                );
             }
         }
     }

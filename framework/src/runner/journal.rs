@@ -24,7 +24,11 @@ fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
         }
         match serde_json::from_str::<TrialRecord>(line) {
             Ok(r) => records.push(r),
-            Err(e) => eprintln!("warning: {}:{}: ignoring an unreadable record ({e})", path.display(), i + 1),
+            Err(e) => eprintln!(
+                "warning: {}:{}: ignoring an unreadable record ({e})",
+                path.display(),
+                i + 1
+            ),
         }
     }
     records

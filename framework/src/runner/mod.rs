@@ -10,14 +10,14 @@ pub mod journal;
 pub mod record;
 pub mod trial;
 
+use crate::demos::DemoMeta;
 use crate::demos::{cache, Demonstrations};
 use crate::recipe::Recipe;
+use crate::report::ResultSet;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use journal::Journal;
 use rayon::prelude::*;
-use crate::demos::DemoMeta;
-use crate::report::ResultSet;
 use record::{Status, TrialRecord};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
@@ -73,7 +73,10 @@ pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache:
 
 /// The report's title and context line.
 pub fn header(name: &str, demos: &DemoMeta, eval_episodes: usize) -> String {
-    let expert = demos.expert_return_mean.map(|m| format!(", return {m:.1}")).unwrap_or_default();
+    let expert = demos
+        .expert_return_mean
+        .map(|m| format!(", return {m:.1}"))
+        .unwrap_or_default();
     format!(
         "# {name}\n\nEnvironment `{}`, {} demonstration steps from expert `{}`{expert}. Each cell: mean ± std over seeds (n = seeds finished) of a policy's mean return over {eval_episodes} evaluation episodes.\n\n",
         demos.env_id, demos.steps, demos.expert_id
@@ -84,10 +87,21 @@ pub fn header(name: &str, demos: &DemoMeta, eval_episodes: usize) -> String {
 /// `demonstrations.json` for the context line, when present). No training.
 pub fn report(out: &std::path::Path) -> anyhow::Result<String> {
     let records = journal::read(&out.join("trials.jsonl"))?;
-    anyhow::ensure!(!records.is_empty(), "{}: no trial records", out.join("trials.jsonl").display());
+    anyhow::ensure!(
+        !records.is_empty(),
+        "{}: no trial records",
+        out.join("trials.jsonl").display()
+    );
     let results = ResultSet::from_records(&records);
-    let header = match std::fs::read_to_string(out.join("demonstrations.json")).ok().and_then(|t| serde_json::from_str::<DemoMeta>(&t).ok()) {
-        Some(meta) => header(&results.title, &meta, records.iter().map(|r| r.returns.len()).max().unwrap_or(0)),
+    let header = match std::fs::read_to_string(out.join("demonstrations.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<DemoMeta>(&t).ok())
+    {
+        Some(meta) => header(
+            &results.title,
+            &meta,
+            records.iter().map(|r| r.returns.len()).max().unwrap_or(0),
+        ),
         None => format!("# {}\n\n", results.title),
     };
     crate::report::write(out, &results, &header)
@@ -179,7 +193,11 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     // Only this recipe's trials: an output folder reused by an edited recipe keeps old lines.
     let keys: BTreeSet<&str> = trials.iter().map(|t| t.key.as_str()).collect();
     records.retain(|r| keys.contains(r.key.as_str()));
-    let md = crate::report::write(out, &ResultSet::from_records(&records), &header(&recipe.name, &demos.meta, recipe.eval_seeds.len()))?;
+    let md = crate::report::write(
+        out,
+        &ResultSet::from_records(&records),
+        &header(&recipe.name, &demos.meta, recipe.eval_seeds.len()),
+    )?;
     Ok(RunReport {
         executed,
         skipped,

@@ -54,11 +54,17 @@ pub fn expand(recipe: &Recipe) -> Vec<Trial> {
 
 fn key(recipe: &Recipe, t: &Trial) -> String {
     let noise = &recipe.noise[t.noise];
+    let mut noise_description =
+        serde_json::json!({ "label": noise.label, "kind": noise.kind, "params": noise.params });
+    let fingerprint = noise.model.fingerprint();
+    if !fingerprint.is_empty() {
+        noise_description["fingerprint"] = fingerprint.into();
+    }
     let description = serde_json::json!({
         "format": TRIAL_FORMAT,
         "master_seed": recipe.master_seed,
         "demos": recipe.demos_description(),
-        "noise": { "label": noise.label, "kind": noise.kind, "params": noise.params },
+        "noise": noise_description,
         "epsilon": t.epsilon,
         "method": { "name": recipe.methods[t.method].name, "config": recipe.methods[t.method].description },
         "eval_seeds": recipe.eval_seeds,

@@ -193,6 +193,15 @@ impl Learner for BcLearner {
             epochs,
         })
     }
+
+    fn train_target(
+        &self,
+        data: &TrainingSet<'_>,
+        loss: &ActionLoss,
+        seed: u64,
+    ) -> anyhow::Result<Box<dyn usn_framework::model::TargetModel>> {
+        Ok(Box::new(self.train_mlp(data, loss, seed)?.0))
+    }
 }
 
 #[cfg(test)]

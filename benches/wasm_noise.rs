@@ -1,0 +1,68 @@
+//! Native symmetric noise vs the same model in the WebAssembly sandbox (the WAT example, so no
+//! wasm32 toolchain is needed), 50K samples, |S| = 8, |A| = 4: the plugin in one batch, in
+//! chunks of 1024 and one call per sample; and loading a plugin cold (compiling) and from the
+//! compiled-module cache. Targets: batched plugin ≤ 3× native; cold load ≤ 50 ms; cached
+//! load ≤ 1 ms.
+//!
+//!     cargo bench --bench wasm_noise
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use rand::{Rng, SeedableRng};
+use std::path::Path;
+use usn::framework::noise::{NoiseInput, NoiseModel, Symmetric};
+use usn_wasm_noise::twin::CounterSymmetric;
+use usn_wasm_noise::{Limits, WasmNoise};
+
+fn bench(c: &mut Criterion) {
+    let (n, d, k) = (50_000, 8, 4);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let states: Vec<f32> = (0..n * d).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let actions: Vec<u32> = (0..n).map(|_| rng.gen_range(0..k as u32)).collect();
+    let input = NoiseInput {
+        states: &states,
+        state_dim: d,
+        actions: &actions,
+        num_actions: k,
+        epsilon: 0.3,
+        seed: 7,
+    };
+    let wat = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/noise-plugins/symmetric.wat");
+    let plugin = WasmNoise::load(&wat, vec![], Limits::default(), None).unwrap();
+
+    let mut g = c.benchmark_group("noise_50k");
+    g.sample_size(20);
+    g.bench_function("native_symmetric", |b| {
+        b.iter(|| Symmetric.corrupt(&input).unwrap())
+    });
+    g.bench_function("native_twin_counter_symmetric", |b| {
+        b.iter(|| CounterSymmetric.corrupt(&input).unwrap())
+    });
+    g.bench_function("plugin_one_batch", |b| {
+        b.iter(|| plugin.run(&input, n).unwrap())
+    });
+    g.bench_function("plugin_chunks_1024", |b| {
+        b.iter(|| plugin.run(&input, 1024).unwrap())
+    });
+    g.bench_function("plugin_corrupt_default_chunks_4096", |b| {
+        b.iter(|| plugin.corrupt(&input).unwrap())
+    });
+    g.bench_function("plugin_per_sample", |b| {
+        b.iter(|| plugin.run(&input, 1).unwrap())
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("plugin_load");
+    g.sample_size(10);
+    g.bench_function("cold", |b| {
+        b.iter(|| WasmNoise::load(&wat, vec![], Limits::default(), None).unwrap())
+    });
+    let cache = tempfile::tempdir().unwrap();
+    WasmNoise::load(&wat, vec![], Limits::default(), Some(cache.path())).unwrap();
+    g.bench_function("cached", |b| {
+        b.iter(|| WasmNoise::load(&wat, vec![], Limits::default(), Some(cache.path())).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,188 @@
+//! `usn noise new` (scaffold a plugin crate) and `usn noise inspect` (run a plugin on
+//! synthetic data and show what it does): the plugin author's first tools.
+
+use anyhow::{bail, Context};
+use rand::{Rng, SeedableRng};
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+use usn_framework::noise::{corrupt, NoiseInput};
+use usn_wasm_noise::{Limits, WasmNoise};
+
+/// Create the crate `dir/<name>` for a new noise plugin; returns its folder.
+pub fn scaffold(parent: &Path, name: &str) -> anyhow::Result<PathBuf> {
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        || name.starts_with(|c: char| c.is_ascii_digit())
+    {
+        bail!("`{name}` is not a valid crate name (letters, digits, `-`, `_`; not starting with a digit)");
+    }
+    let dir = parent.join(name);
+    if dir.exists() {
+        bail!("{} already exists", dir.display());
+    }
+    let lib = name.replace('-', "_");
+    let sdk = Path::new(env!("CARGO_MANIFEST_DIR")).join("wasm-noise/sdk");
+    std::fs::create_dir_all(dir.join("src"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::write(
+        dir.join("Cargo.toml"),
+        format!(
+            r#"[package]
+name = "{name}"
+version = "0.1.0"
+edition = "2021"
+
+[lib]
+crate-type = ["cdylib"]
+
+[dependencies]
+usn-noise-sdk = {{ path = "{sdk}" }}
+serde = {{ version = "1", features = ["derive"] }}
+
+[profile.release]
+opt-level = 3
+lto = true
+panic = "abort"
+
+# A standalone crate, not part of an enclosing workspace.
+[workspace]
+"#,
+            sdk = sdk.display()
+        ),
+    )?;
+    std::fs::write(
+        dir.join("src/lib.rs"),
+        r#"//! A usn noise model. Edit `noise`; see usn-noise-sdk's docs and wasm-noise/ABI.md.
+use usn_noise_sdk::{export_noise_model, Config, NoiseModel, SampleRng};
+
+/// Parameters from the recipe's `params = { ... }` (JSON), checked by serde.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Params {}
+
+pub struct MyNoise;
+
+impl NoiseModel for MyNoise {
+    fn new(cfg: &Config) -> Result<Self, String> {
+        let _params: Params = cfg.params()?;
+        Ok(MyNoise)
+    }
+
+    fn noise(&self, cfg: &Config, _state: &[f32], action: u32, rng: &mut SampleRng) -> u32 {
+        // Symmetric noise: flip with probability ε to a uniformly drawn other action.
+        if rng.next_f64() < f64::from(cfg.epsilon) { rng.other_than(action, cfg.num_actions) } else { action }
+    }
+}
+
+export_noise_model!(MyNoise);
+"#,
+    )?;
+    std::fs::write(
+        dir.join("README.md"),
+        format!(
+            "# {name}\n\nA usn noise-model plugin. Build it:\n\n    rustup target add wasm32-unknown-unknown\n    cargo build --release --target wasm32-unknown-unknown\n\nCheck it:\n\n    usn noise inspect target/wasm32-unknown-unknown/release/{lib}.wasm --actions 4 --state-dim 8 --epsilon 0.3\n\nUse it in a recipe:\n\n    [[noise]]\n    kind = \"wasm\"\n    path = \"{name}/target/wasm32-unknown-unknown/release/{lib}.wasm\"\n    rates = [0.2, 0.4]\n    params = {{}}\n"
+        ),
+    )?;
+    std::fs::write(dir.join(".gitignore"), "target/\nCargo.lock\n")?;
+    Ok(dir)
+}
+
+/// Options of `usn noise inspect`.
+#[derive(Debug, Clone)]
+pub struct Inspect {
+    /// The plugin.
+    pub path: PathBuf,
+    /// |A|.
+    pub actions: usize,
+    /// |S|.
+    pub state_dim: usize,
+    /// ε.
+    pub epsilon: f64,
+    /// Synthetic samples.
+    pub samples: usize,
+    /// Seed of the data and of the noise instance.
+    pub seed: u64,
+    /// Params as JSON.
+    pub params: String,
+}
+
+/// Load the plugin, run it on synthetic states (uniform in [−1, 1]) with uniform actions, and
+/// describe what it did.
+pub fn inspect(o: &Inspect) -> anyhow::Result<String> {
+    if o.actions < 2 {
+        bail!("--actions must be at least 2");
+    }
+    let params: serde_json::Value = serde_json::from_str(&o.params)
+        .context("--params must be JSON (e.g. '{\"width\": 0.1}')")?;
+    let start = std::time::Instant::now();
+    let plugin = WasmNoise::load(
+        &o.path,
+        serde_json::to_vec(&params)?,
+        Limits::default(),
+        Some(&usn_wasm_noise::cache_dir()),
+    )?;
+    let load = start.elapsed();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(o.seed);
+    let states: Vec<f32> = (0..o.samples * o.state_dim)
+        .map(|_| rng.gen_range(-1.0..1.0))
+        .collect();
+    let actions: Vec<u32> = (0..o.samples)
+        .map(|_| rng.gen_range(0..o.actions as u32))
+        .collect();
+    let input = NoiseInput {
+        states: &states,
+        state_dim: o.state_dim,
+        actions: &actions,
+        num_actions: o.actions,
+        epsilon: o.epsilon,
+        seed: o.seed,
+    };
+    let start = std::time::Instant::now();
+    let (_, report) = corrupt(&plugin, &input)?;
+    let run = start.elapsed();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}: ABI v{} ok, no imports, sha256 {}",
+        o.path.display(),
+        usn_wasm_noise::ABI_VERSION,
+        &plugin.hash()[..16]
+    );
+    let _ = writeln!(
+        s,
+        "loaded in {:.1} ms ({}), {} samples in {:.1} ms",
+        load.as_secs_f64() * 1e3,
+        if plugin.from_cache() {
+            "compiled module from the cache"
+        } else {
+            "compiled"
+        },
+        o.samples,
+        run.as_secs_f64() * 1e3
+    );
+    let sigma = (o.epsilon * (1.0 - o.epsilon) / o.samples as f64).sqrt();
+    let _ = writeln!(
+        s,
+        "realised flip rate: {:.4} (ε = {}, binomial σ = {:.4})",
+        report.flip_rate, o.epsilon, sigma
+    );
+    let _ = writeln!(
+        s,
+        "empirical transition matrix M[a][ã] (rows: clean action, columns: noisy action):"
+    );
+    let _ = write!(s, "       ");
+    for q in 0..o.actions {
+        let _ = write!(s, " {q:>7}");
+    }
+    s.push('\n');
+    for (p, row) in report.transition.iter().enumerate() {
+        let _ = write!(s, "  {p:>4} ");
+        for v in row {
+            let _ = write!(s, " {v:>7.4}");
+        }
+        let _ = writeln!(s, "   (n = {})", report.counts[p].iter().sum::<u64>());
+    }
+    Ok(s)
+}

@@ -1,0 +1,238 @@
+//! WebAssembly noise plugins end to end through the CLI: the Rust example plugins are built
+//! for wasm32-unknown-unknown (`rustup target add wasm32-unknown-unknown`), inspected, compared
+//! with their native twin, used in recipes — a faulty one fails only its own trials — and
+//! `usn noise new` scaffolds a crate that builds.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+use usn::framework::noise::{NoiseInput, NoiseModel};
+use usn_wasm_noise::twin::CounterSymmetric;
+use usn_wasm_noise::{Limits, WasmNoise};
+
+/// One cargo build at a time (they share a target folder).
+static BUILD: Mutex<()> = Mutex::new(());
+
+/// Build the plugin crate at `dir` for wasm32 and return its `.wasm`.
+fn build(dir: &Path, lib: &str) -> PathBuf {
+    let _guard = BUILD.lock().unwrap_or_else(|e| e.into_inner());
+    let target = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/wasm-plugins");
+    let out = Command::new(env!("CARGO"))
+        .args([
+            "build",
+            "--release",
+            "--target",
+            "wasm32-unknown-unknown",
+            "--manifest-path",
+        ])
+        .arg(dir.join("Cargo.toml"))
+        .env("CARGO_TARGET_DIR", &target)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "building {} failed (is the target installed? `rustup target add wasm32-unknown-unknown`):\n{}",
+        dir.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    target.join(format!("wasm32-unknown-unknown/release/{lib}.wasm"))
+}
+
+fn example(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/noise-plugins")
+        .join(name)
+}
+
+fn usn(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_usn"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn rust_symmetric_plugin_equals_its_native_twin_and_the_wat_version() {
+    let wasm = build(&example("symmetric"), "symmetric_noise");
+    let rust = WasmNoise::load(&wasm, b"{}".to_vec(), Limits::default(), None).unwrap();
+    let wat = WasmNoise::load(
+        &example("symmetric.wat"),
+        b"{}".to_vec(),
+        Limits::default(),
+        None,
+    )
+    .unwrap();
+    let n = 50_000;
+    let states: Vec<f32> = (0..n * 8)
+        .map(|i| ((i * 7919) % 1000) as f32 / 500.0 - 1.0)
+        .collect();
+    let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 4).collect();
+    let input = NoiseInput {
+        states: &states,
+        state_dim: 8,
+        actions: &actions,
+        num_actions: 4,
+        epsilon: 0.35,
+        seed: 2024,
+    };
+    let twin = CounterSymmetric.corrupt(&input).unwrap();
+    assert_eq!(rust.corrupt(&input).unwrap(), twin);
+    assert_eq!(
+        rust.run(&input, 999).unwrap(),
+        twin,
+        "chunking changed the result"
+    );
+    assert_eq!(wat.corrupt(&input).unwrap(), twin);
+    assert!(twin.iter().zip(&actions).any(|(a, b)| a != b));
+
+    let (ok, stdout, stderr) = usn(&[
+        "noise",
+        "inspect",
+        wasm.to_str().unwrap(),
+        "--actions",
+        "4",
+        "--state-dim",
+        "8",
+        "--epsilon",
+        "0.3",
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("ABI v1 ok") && stdout.contains("realised flip rate: 0.30"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("empirical transition matrix"), "{stdout}");
+}
+
+#[test]
+fn a_panicking_plugin_fails_its_own_trials_and_the_others_still_run() {
+    let wasm = build(&example("symmetric"), "symmetric_noise");
+    let boundary = build(&example("boundary"), "boundary_noise");
+    let dir = tempfile::tempdir().unwrap();
+    let extra = format!(
+        "\n[[noise]]\nkind = \"wasm\"\nname = \"faulty\"\npath = \"{}\"\nrates = [0.2]\nparams = {{ panic = true }}\n\n[[noise]]\nkind = \"wasm\"\nname = \"boundary\"\npath = \"{}\"\nrates = [0.3]\nparams = {{ width = 0.05 }}\n",
+        wasm.display(),
+        boundary.display()
+    );
+    let path = common::write_recipe(dir.path(), &common::small_recipe(dir.path(), &extra));
+    let (ok, stdout, stderr) = usn(&["run", "--no-progress", path.to_str().unwrap()]);
+    assert!(!ok, "a run with failed trials must exit non-zero");
+    assert!(stderr.contains("4 trials failed"), "{stderr}");
+    assert!(
+        stdout.contains("## Noise: boundary") && stdout.contains("## Noise: faulty"),
+        "{stdout}"
+    );
+    let journal = std::fs::read_to_string(dir.path().join("out/trials.jsonl")).unwrap();
+    let records: Vec<serde_json::Value> = journal
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(records.len(), 24);
+    let failed: Vec<_> = records.iter().filter(|r| r["status"] == "failed").collect();
+    assert_eq!(failed.len(), 4);
+    for r in &failed {
+        assert_eq!(r["noise"], "faulty");
+        let e = r["error"].as_str().unwrap();
+        assert!(
+            e.contains("symmetric_noise.wasm")
+                && e.contains("`usn_noise_batch` aborted: the plugin panicked")
+                && e.contains("injected fault"),
+            "{e}"
+        );
+    }
+    // The boundary plugin flips labels near CartPole's decision boundary only: fewer than ε.
+    let flips: Vec<f64> = records
+        .iter()
+        .filter(|r| r["noise"] == "boundary")
+        .map(|r| r["flip_rate"].as_f64().unwrap())
+        .collect();
+    assert!(flips.iter().all(|&f| f > 0.0 && f < 0.3), "{flips:?}");
+}
+
+#[test]
+fn bad_plugin_settings_are_rejected_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.wasm");
+    std::fs::write(&bad, "nope").unwrap();
+    let extra = format!(
+        "\n[[noise]]\nkind = \"wasm\"\npath = \"{}\"\nrates = [0.2]\n",
+        bad.display()
+    );
+    let path = common::write_recipe(dir.path(), &common::small_recipe(dir.path(), &extra));
+    let (ok, _, stderr) = usn(&["validate", path.to_str().unwrap()]);
+    assert!(
+        !ok && stderr.contains("`noise[2].path`") && stderr.contains("not a WebAssembly module"),
+        "{stderr}"
+    );
+    let extra = format!("\n[[noise]]\nkind = \"wasm\"\npath = \"{}\"\nrates = [0.2]\nsandbox = {{ memory_mb = 4 }}\n", example("symmetric.wat").display());
+    let path = common::write_recipe(dir.path(), &common::small_recipe(dir.path(), &extra));
+    let (ok, _, stderr) = usn(&["validate", path.to_str().unwrap()]);
+    assert!(
+        !ok && stderr.contains("unknown key `sandbox.memory_mb`"),
+        "{stderr}"
+    );
+    let path = common::write_recipe(
+        dir.path(),
+        &common::small_recipe(dir.path(), "").replacen(
+            "kind = \"symmetric\"",
+            "kind = \"symmetric\"\npath = \"x.wasm\"",
+            1,
+        ),
+    );
+    let (ok, _, stderr) = usn(&["validate", path.to_str().unwrap()]);
+    assert!(
+        !ok && stderr.contains("symmetric noise takes no `path`"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn a_scaffolded_plugin_builds_and_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ok, stdout, stderr) = usn(&[
+        "noise",
+        "new",
+        "my-noise",
+        "--dir",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("cargo build --release --target wasm32-unknown-unknown"),
+        "{stdout}"
+    );
+    let lib = std::fs::read_to_string(dir.path().join("my-noise/src/lib.rs")).unwrap();
+    assert!(lib.lines().count() <= 30, "the scaffold should stay short");
+    let wasm = build(&dir.path().join("my-noise"), "my_noise");
+    let (ok, stdout, stderr) = usn(&[
+        "noise",
+        "inspect",
+        wasm.to_str().unwrap(),
+        "--actions",
+        "3",
+        "--state-dim",
+        "2",
+        "--epsilon",
+        "0.2",
+    ]);
+    assert!(ok, "{stderr}");
+    assert!(
+        stdout.contains("realised flip rate: 0.2") || stdout.contains("realised flip rate: 0.19"),
+        "{stdout}"
+    );
+    let (ok, _, stderr) = usn(&[
+        "noise",
+        "new",
+        "my-noise",
+        "--dir",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(!ok && stderr.contains("already exists"), "{stderr}");
+}

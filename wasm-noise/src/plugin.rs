@@ -1,0 +1,502 @@
+//! The host side of ABI v1 (`wasm-noise/ABI.md`): load and check a plugin, run it in a fresh
+//! sandboxed instance per noise instance, and explain every fault.
+
+use anyhow::{anyhow, bail, Context};
+use sha2::{Digest, Sha256};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use usn_framework::noise::{NoiseInput, NoiseModel};
+use wasmtime::{
+    Config, Engine, ExternType, Instance, Memory, Module, Store, StoreLimits, StoreLimitsBuilder,
+    Trap, TypedFunc,
+};
+
+/// The ABI version this host supports.
+pub const ABI_VERSION: i32 = 1;
+
+/// The wasm stack limit (fixed: part of the engine settings that compiled modules depend on).
+const MAX_WASM_STACK: usize = 512 * 1024;
+const ENGINE_SETTINGS: &str = "fuel=1;max_wasm_stack=524288;opt=speed";
+
+/// The sandbox's limits (a recipe entry's `sandbox` table).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Memory cap in bytes (`memory_mib`, default 16).
+    pub memory_bytes: usize,
+    /// Fuel per call, plus `fuel_per_sample` per sample of a batch (`fuel_base`).
+    pub fuel_base: u64,
+    /// Fuel per sample of a batch (`fuel_per_sample`, default 100 000).
+    pub fuel_per_sample: u64,
+    /// Samples per `usn_noise_batch` call (`chunk`, default 4096).
+    pub chunk: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            memory_bytes: 16 << 20,
+            fuel_base: 10_000_000,
+            fuel_per_sample: 100_000,
+            chunk: 4096,
+        }
+    }
+}
+
+impl Limits {
+    /// Read a `sandbox` table: `memory_mib`, `fuel_base`, `fuel_per_sample`, `chunk`.
+    pub fn from_table(t: &toml::Table) -> Result<Self, String> {
+        let mut l = Limits::default();
+        for (k, v) in t {
+            let n = v
+                .as_integer()
+                .filter(|&n| n > 0)
+                .ok_or_else(|| format!("`sandbox.{k}` must be a positive integer, got {v}"))?
+                as u64;
+            match k.as_str() {
+                "memory_mib" if n <= 4096 => l.memory_bytes = (n as usize) << 20,
+                "memory_mib" => return Err(format!("`sandbox.memory_mib` must be at most 4096, got {n}")),
+                "fuel_base" => l.fuel_base = n,
+                "fuel_per_sample" => l.fuel_per_sample = n,
+                "chunk" => l.chunk = n as usize,
+                other => return Err(format!("unknown key `sandbox.{other}`; expected `memory_mib`, `fuel_base`, `fuel_per_sample` or `chunk`")),
+            }
+        }
+        Ok(l)
+    }
+}
+
+/// The engine every plugin runs on: fuel metering and a fixed stack limit.
+fn engine() -> &'static Engine {
+    static ENGINE: OnceLock<Engine> = OnceLock::new();
+    ENGINE.get_or_init(|| {
+        let mut c = Config::new();
+        c.consume_fuel(true)
+            .max_wasm_stack(MAX_WASM_STACK)
+            .cranelift_opt_level(wasmtime::OptLevel::Speed);
+        Engine::new(&c).expect("the wasmtime engine configuration is valid")
+    })
+}
+
+/// A loaded, checked noise-model plugin.
+pub struct WasmNoise {
+    path: PathBuf,
+    name: String,
+    module: Module,
+    params: Vec<u8>,
+    limits: Limits,
+    hash: String,
+    has_last_error: bool,
+    from_cache: bool,
+}
+
+/// The exports of an instance.
+struct Exports {
+    memory: Memory,
+    alloc: TypedFunc<i32, i32>,
+    init: TypedFunc<(i32, i32, f32, i64, i32, i32), i32>,
+    batch: TypedFunc<(i32, i32, i32, i32, i32, i64), i32>,
+    last_error: Option<TypedFunc<(), i64>>,
+}
+
+const REQUIRED: [(&str, &[&str], &[&str]); 4] = [
+    ("usn_abi_version", &[], &["i32"]),
+    ("usn_alloc", &["i32"], &["i32"]),
+    (
+        "usn_init",
+        &["i32", "i32", "f32", "i64", "i32", "i32"],
+        &["i32"],
+    ),
+    (
+        "usn_noise_batch",
+        &["i32", "i32", "i32", "i32", "i32", "i64"],
+        &["i32"],
+    ),
+];
+
+fn signature(params: &[&str], results: &[&str]) -> String {
+    format!("({}) -> ({})", params.join(", "), results.join(", "))
+}
+
+impl WasmNoise {
+    /// Load the plugin at `path` (compiling it, or reusing the compiled module cached in
+    /// `cache_dir`), check its imports, exports and ABI version. `params` is the JSON given to
+    /// `usn_init`.
+    pub fn load(
+        path: &Path,
+        params: Vec<u8>,
+        limits: Limits,
+        cache_dir: Option<&Path>,
+    ) -> anyhow::Result<Self> {
+        let file = path.display().to_string();
+        let bytes =
+            std::fs::read(path).with_context(|| format!("{file}: cannot read the plugin"))?;
+        if !bytes.starts_with(b"\0asm") && !file.ends_with(".wat") {
+            bail!("{file}: not a WebAssembly module (no `\\0asm` header); build the plugin with `cargo build --release --target wasm32-unknown-unknown` and point `path` at target/wasm32-unknown-unknown/release/<name>.wasm");
+        }
+        let hash: String = Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        let cache_file = cache_dir.map(|d| crate::cache::path(d, &hash, ENGINE_SETTINGS));
+        let (module, from_cache) = crate::cache::load_or_compile(engine(), &bytes, cache_file)
+            .map_err(|e| anyhow!("{file}: not a valid WebAssembly module: {e:#}"))?;
+        if let Some(import) = module.imports().next() {
+            bail!(
+                "{file}: the plugin imports `{}.{}`; usn plugins may import nothing (no WASI: no files, clock or network). Build for wasm32-unknown-unknown with usn-noise-sdk and do not use I/O",
+                import.module(),
+                import.name()
+            );
+        }
+        match module.get_export("memory") {
+            Some(ExternType::Memory(m)) => {
+                if m.is_64() {
+                    bail!("{file}: exports a 64-bit memory; ABI v1 needs a 32-bit memory (target wasm32)");
+                }
+                let initial = m.minimum().saturating_mul(65536);
+                if initial > limits.memory_bytes as u64 {
+                    bail!(
+                        "{file}: declares {} MiB of initial memory, more than the sandbox cap of {} MiB; shrink the plugin's memory or raise `sandbox.memory_mib`",
+                        initial >> 20,
+                        limits.memory_bytes >> 20
+                    );
+                }
+            }
+            _ => bail!("{file}: does not export `memory`; ABI v1 (wasm-noise/ABI.md) requires it"),
+        }
+        for (name, p, r) in REQUIRED {
+            match module.get_export(name) {
+                Some(ExternType::Func(f)) => {
+                    let got_p: Vec<String> = f.params().map(|t| t.to_string()).collect();
+                    let got_r: Vec<String> = f.results().map(|t| t.to_string()).collect();
+                    if got_p != p || got_r != r {
+                        bail!(
+                            "{file}: export `{name}` has signature {}, ABI v1 expects {}; rebuild against usn-noise-sdk (see wasm-noise/ABI.md)",
+                            signature(&got_p.iter().map(String::as_str).collect::<Vec<_>>(), &got_r.iter().map(String::as_str).collect::<Vec<_>>()),
+                            signature(p, r)
+                        );
+                    }
+                }
+                Some(_) => bail!("{file}: export `{name}` is not a function"),
+                None => bail!("{file}: missing export `{name}`; ABI v1 (wasm-noise/ABI.md) requires `usn_abi_version`, `usn_alloc`, `usn_init`, `usn_noise_batch` and `memory` — use `export_noise_model!` from usn-noise-sdk"),
+            }
+        }
+        let has_last_error = matches!(module.get_export("usn_last_error"), Some(ExternType::Func(f)) if f.params().len() == 0 && f.results().map(|t| t.to_string()).collect::<Vec<_>>() == ["i64"]);
+        let name = format!(
+            "wasm:{}",
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        );
+        let plugin = Self {
+            path: path.to_path_buf(),
+            name,
+            module,
+            params,
+            limits,
+            hash,
+            has_last_error,
+            from_cache,
+        };
+        // Instantiate once now, so a wrong ABI version or a trapping start is reported at load.
+        plugin.instantiate()?;
+        Ok(plugin)
+    }
+
+    /// Whether the compiled module came from the cache.
+    pub fn from_cache(&self) -> bool {
+        self.from_cache
+    }
+
+    /// SHA-256 of the module's bytes.
+    pub fn hash(&self) -> &str {
+        &self.hash
+    }
+
+    /// The plugin file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn file(&self) -> String {
+        self.path.display().to_string()
+    }
+
+    /// A fresh, limited instance with its exports, its ABI version checked.
+    fn instantiate(&self) -> anyhow::Result<(Store<StoreLimits>, Exports)> {
+        let file = self.file();
+        let limits = StoreLimitsBuilder::new()
+            .memory_size(self.limits.memory_bytes)
+            .instances(1)
+            .tables(4)
+            .table_elements(1 << 20)
+            .memories(1)
+            .trap_on_grow_failure(true)
+            .build();
+        let mut store = Store::new(engine(), limits);
+        store.limiter(|l| l);
+        store.set_fuel(self.limits.fuel_base)?;
+        let instance = Instance::new(&mut store, &self.module, &[])
+            .map_err(|e| self.explain("instantiation", e, None, &mut store))?;
+        let exports = Exports {
+            memory: instance
+                .get_memory(&mut store, "memory")
+                .context("memory")?,
+            alloc: instance.get_typed_func(&mut store, "usn_alloc")?,
+            init: instance.get_typed_func(&mut store, "usn_init")?,
+            batch: instance.get_typed_func(&mut store, "usn_noise_batch")?,
+            last_error: if self.has_last_error {
+                Some(instance.get_typed_func(&mut store, "usn_last_error")?)
+            } else {
+                None
+            },
+        };
+        let version: TypedFunc<(), i32> = instance.get_typed_func(&mut store, "usn_abi_version")?;
+        store.set_fuel(self.limits.fuel_base)?;
+        let v = version
+            .call(&mut store, ())
+            .map_err(|e| self.explain("usn_abi_version", e, Some(&exports), &mut store))?;
+        if v != ABI_VERSION {
+            bail!("{file}: built for ABI v{v}; this usn supports ABI v{ABI_VERSION} only; rebuild the plugin against usn-noise-sdk {}", env!("CARGO_PKG_VERSION"));
+        }
+        Ok((store, exports))
+    }
+
+    /// The plugin's last error message, if it exports `usn_last_error` and set one.
+    fn last_error(&self, exports: &Exports, store: &mut Store<StoreLimits>) -> Option<String> {
+        let f = exports.last_error.as_ref()?;
+        store.set_fuel(self.limits.fuel_base).ok()?;
+        let packed = f.call(&mut *store, ()).ok()?;
+        let (ptr, len) = (
+            (packed as u64 >> 32) as usize,
+            (packed as u64 & 0xffff_ffff) as usize,
+        );
+        if len == 0 {
+            return None;
+        }
+        let data = exports.memory.data(&*store);
+        let bytes = data.get(ptr..ptr.checked_add(len)?)?;
+        Some(String::from_utf8_lossy(bytes).into_owned())
+    }
+
+    /// Turn a failed call into an error naming the file, the call and what to do.
+    fn explain(
+        &self,
+        call: &str,
+        err: wasmtime::Error,
+        exports: Option<&Exports>,
+        store: &mut Store<StoreLimits>,
+    ) -> anyhow::Error {
+        let file = self.file();
+        let message = exports.and_then(|x| self.last_error(x, store));
+        let detail = message.map(|m| format!(": {m}")).unwrap_or_default();
+        let what = match err.downcast_ref::<Trap>() {
+            Some(Trap::OutOfFuel) => format!(
+                "ran out of fuel (its deterministic instruction budget) — an infinite loop, or a model more expensive than the budget allows; raise `sandbox.fuel_per_sample` (now {}) if it is legitimately expensive",
+                self.limits.fuel_per_sample
+            ),
+            Some(Trap::StackOverflow) => format!("overflowed its {} KiB wasm stack — unbounded recursion?", MAX_WASM_STACK >> 10),
+            Some(Trap::MemoryOutOfBounds) => "accessed memory out of bounds — a bug in the plugin (a bad pointer or index)".to_string(),
+            Some(Trap::UnreachableCodeReached) if !detail.is_empty() => format!("aborted{detail}"),
+            Some(Trap::UnreachableCodeReached) => "hit `unreachable` (a panic or abort in the plugin; export `usn_last_error` via usn-noise-sdk to see its message)".to_string(),
+            Some(t) => format!("trapped: {t}{detail}"),
+            None => {
+                let text = format!("{err:#}");
+                if text.contains("grow") || text.contains("memory") && text.contains("limit") {
+                    format!("tried to grow its memory past the sandbox cap of {} MiB; raise `sandbox.memory_mib` if it needs more", self.limits.memory_bytes >> 20)
+                } else {
+                    format!("failed: {text}{detail}")
+                }
+            }
+        };
+        anyhow!("{file}: `{call}` {what}")
+    }
+
+    fn error_code(
+        &self,
+        call: &str,
+        code: i32,
+        exports: &Exports,
+        store: &mut Store<StoreLimits>,
+    ) -> anyhow::Error {
+        let meaning = match code {
+            -1 => " (the plugin rejected its configuration or parameters)",
+            -2 => " (batch before a successful init)",
+            -3 => " (arguments that do not fit)",
+            _ => "",
+        };
+        let message = self
+            .last_error(exports, store)
+            .map(|m| format!(": {m}"))
+            .unwrap_or_default();
+        anyhow!(
+            "{}: `{call}` returned error code {code}{meaning}{message}",
+            self.file()
+        )
+    }
+
+    /// Copy `bytes` into a fresh block of guest memory from `usn_alloc`.
+    fn put(
+        &self,
+        exports: &Exports,
+        store: &mut Store<StoreLimits>,
+        bytes: &[u8],
+    ) -> anyhow::Result<i32> {
+        let ptr = self.alloc(exports, store, bytes.len())?;
+        exports
+            .memory
+            .write(&mut *store, ptr as usize, bytes)
+            .map_err(|_| {
+                anyhow!(
+                    "{}: `usn_alloc` returned {ptr}, outside the plugin's memory",
+                    self.file()
+                )
+            })?;
+        Ok(ptr)
+    }
+
+    fn alloc(
+        &self,
+        exports: &Exports,
+        store: &mut Store<StoreLimits>,
+        len: usize,
+    ) -> anyhow::Result<i32> {
+        store.set_fuel(self.limits.fuel_base)?;
+        let len = i32::try_from(len).map_err(|_| {
+            anyhow!(
+                "{}: a block of {len} bytes is too large for a 32-bit plugin",
+                self.file()
+            )
+        })?;
+        exports
+            .alloc
+            .call(&mut *store, len)
+            .map_err(|e| self.explain("usn_alloc", e, Some(exports), store))
+    }
+
+    /// Run the plugin over `input` in calls of `chunk` samples.
+    pub fn run(&self, input: &NoiseInput<'_>, chunk: usize) -> anyhow::Result<Vec<u32>> {
+        let (n, d) = (input.len(), input.state_dim);
+        let (mut store, x) = self.instantiate()?;
+        let store = &mut store;
+        let cfg_ptr = self.put(&x, store, &self.params)?;
+        store.set_fuel(self.limits.fuel_base)?;
+        let code = x
+            .init
+            .call(
+                &mut *store,
+                (
+                    input.num_actions as i32,
+                    d as i32,
+                    input.epsilon as f32,
+                    input.seed as i64,
+                    cfg_ptr,
+                    self.params.len() as i32,
+                ),
+            )
+            .map_err(|e| self.explain("usn_init", e, Some(&x), store))?;
+        if code != 0 {
+            return Err(self.error_code("usn_init", code, &x, store));
+        }
+        let chunk = chunk.clamp(1, n.max(1));
+        let states_ptr = self.alloc(&x, store, chunk * d * 4)?;
+        let actions_ptr = self.alloc(&x, store, chunk * 4)?;
+        let out_ptr = self.alloc(&x, store, chunk * 4)?;
+        let mut noisy = Vec::with_capacity(n);
+        for start in (0..n).step_by(chunk) {
+            let end = (start + chunk).min(n);
+            let m = end - start;
+            let memory = x.memory.data_mut(&mut *store);
+            write_le(
+                memory,
+                states_ptr,
+                input.states[start * d..end * d].iter().map(|v| v.to_bits()),
+            )
+            .map_err(|()| self.bad_block())?;
+            write_le(
+                memory,
+                actions_ptr,
+                input.actions[start..end].iter().copied(),
+            )
+            .map_err(|()| self.bad_block())?;
+            store.set_fuel(self.limits.fuel_base + self.limits.fuel_per_sample * m as u64)?;
+            let code = x
+                .batch
+                .call(
+                    &mut *store,
+                    (
+                        states_ptr,
+                        m as i32,
+                        d as i32,
+                        actions_ptr,
+                        out_ptr,
+                        start as i64,
+                    ),
+                )
+                .map_err(|e| self.explain("usn_noise_batch", e, Some(&x), store))?;
+            if code != 0 {
+                return Err(self.error_code("usn_noise_batch", code, &x, store));
+            }
+            let out = x
+                .memory
+                .data(&*store)
+                .get(out_ptr as usize..out_ptr as usize + m * 4)
+                .ok_or_else(|| self.bad_block())?;
+            for (j, c) in out.chunks_exact(4).enumerate() {
+                let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                if a as usize >= input.num_actions {
+                    bail!(
+                        "{}: `usn_noise_batch` returned action {a} for sample {}, outside 0..{} (|A| = {}); a plugin must return a valid action index",
+                        self.file(),
+                        start + j,
+                        input.num_actions,
+                        input.num_actions
+                    );
+                }
+                noisy.push(a);
+            }
+        }
+        Ok(noisy)
+    }
+}
+
+impl WasmNoise {
+    fn bad_block(&self) -> anyhow::Error {
+        anyhow!(
+            "{}: `usn_alloc` returned a block outside the plugin's memory",
+            self.file()
+        )
+    }
+}
+
+/// Write 32-bit words little-endian into `memory` at `ptr` (Err if out of bounds).
+fn write_le(
+    memory: &mut [u8],
+    ptr: i32,
+    words: impl ExactSizeIterator<Item = u32>,
+) -> Result<(), ()> {
+    let start = ptr as u32 as usize;
+    let dst = memory.get_mut(start..start + words.len() * 4).ok_or(())?;
+    for (d, w) in dst.chunks_exact_mut(4).zip(words) {
+        d.copy_from_slice(&w.to_le_bytes());
+    }
+    Ok(())
+}
+
+impl NoiseModel for WasmNoise {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
+        self.run(input, self.limits.chunk)
+    }
+
+    fn fingerprint(&self) -> String {
+        format!(
+            "wasm:{}:{:?}:{}",
+            self.hash,
+            self.limits,
+            String::from_utf8_lossy(&self.params)
+        )
+    }
+}

@@ -1,0 +1,338 @@
+//! Every fault of a plugin gets a clear error naming the file, the call and what to do; the
+//! host survives. Plugins are WAT fixtures, so no wasm32 toolchain is needed.
+
+use std::path::PathBuf;
+use usn_framework::noise::{NoiseInput, NoiseModel};
+use usn_wasm_noise::{Limits, WasmNoise};
+
+/// A minimal valid plugin (identity noise) with pieces replaceable by name.
+fn plugin(overrides: &[(&str, &str)]) -> String {
+    let mut parts = vec![
+        ("imports", String::new()),
+        ("memory", r#"(memory (export "memory") 1)"#.to_string()),
+        ("version", r#"(func (export "usn_abi_version") (result i32) (i32.const 1))"#.to_string()),
+        ("alloc", r#"(global $heap (mut i32) (i32.const 1024))
+          (func (export "usn_alloc") (param $len i32) (result i32) (local $p i32)
+            (local.set $p (global.get $heap))
+            (global.set $heap (i32.and (i32.add (i32.add (local.get $p) (local.get $len)) (i32.const 7)) (i32.const -8)))
+            (if (i32.gt_u (global.get $heap) (i32.mul (memory.size) (i32.const 65536)))
+              (then (drop (memory.grow (i32.add (i32.div_u (i32.sub (global.get $heap) (i32.mul (memory.size) (i32.const 65536))) (i32.const 65536)) (i32.const 1))))))
+            (local.get $p))"#
+            .to_string()),
+        ("init", r#"(func (export "usn_init") (param i32 i32 f32 i64 i32 i32) (result i32) (i32.const 0))"#.to_string()),
+        ("batch", r#"(func (export "usn_noise_batch") (param $s i32) (param $n i32) (param $d i32) (param $a i32) (param $o i32) (param $f i64) (result i32)
+            (memory.copy (local.get $o) (local.get $a) (i32.shl (local.get $n) (i32.const 2)))
+            (i32.const 0))"#
+            .to_string()),
+        ("extra", String::new()),
+    ];
+    for (name, text) in overrides {
+        parts
+            .iter_mut()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no part {name}"))
+            .1 = text.to_string();
+    }
+    format!(
+        "(module\n{}\n)",
+        parts
+            .into_iter()
+            .map(|(_, t)| t)
+            .collect::<Vec<_>>()
+            .join("\n")
+    )
+}
+
+struct Fixture {
+    _dir: tempfile::TempDir,
+    path: PathBuf,
+}
+
+fn write(name: &str, text: &str) -> Fixture {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(name);
+    std::fs::write(&path, text).unwrap();
+    Fixture { _dir: dir, path }
+}
+
+fn load(text: &str) -> Result<(WasmNoise, Fixture), String> {
+    let f = write("plugin.wat", text);
+    WasmNoise::load(
+        &f.path,
+        b"{}".to_vec(),
+        Limits {
+            fuel_per_sample: 10_000,
+            ..Limits::default()
+        },
+        None,
+    )
+    .map(|p| (p, f))
+    .map_err(|e| format!("{e:#}"))
+}
+
+fn run(text: &str) -> String {
+    let (p, _f) = load(text).unwrap_or_else(|e| panic!("load failed: {e}"));
+    let states = vec![0.5f32; 64 * 3];
+    let actions: Vec<u32> = (0..64).map(|i| i % 4).collect();
+    let input = NoiseInput {
+        states: &states,
+        state_dim: 3,
+        actions: &actions,
+        num_actions: 4,
+        epsilon: 0.3,
+        seed: 1,
+    };
+    match p.corrupt(&input) {
+        Ok(_) => panic!("the faulty plugin ran without an error"),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
+fn expect(err: &str, parts: &[&str]) {
+    assert!(err.contains("plugin.wat"), "no file named: {err}");
+    for p in parts {
+        assert!(err.contains(p), "`{p}` missing from: {err}");
+    }
+}
+
+#[test]
+fn a_valid_plugin_runs() {
+    let (p, _f) = load(&plugin(&[])).unwrap();
+    let actions: Vec<u32> = (0..10_000).map(|i| i % 4).collect();
+    let states = vec![0.0f32; 10_000 * 2];
+    let input = NoiseInput {
+        states: &states,
+        state_dim: 2,
+        actions: &actions,
+        num_actions: 4,
+        epsilon: 0.1,
+        seed: 0,
+    };
+    assert_eq!(p.corrupt(&input).unwrap(), actions);
+}
+
+#[test]
+fn infinite_loop_runs_out_of_fuel() {
+    let e = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) (loop $l (br $l)) (i32.const 0))"#,
+    )]));
+    expect(
+        &e,
+        &[
+            "`usn_noise_batch`",
+            "ran out of fuel",
+            "infinite loop",
+            "sandbox.fuel_per_sample",
+        ],
+    );
+}
+
+#[test]
+fn memory_growth_past_the_cap_is_stopped() {
+    let e = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) (drop (memory.grow (i32.const 1000))) (i32.const 0))"#,
+    )]));
+    expect(
+        &e,
+        &[
+            "`usn_noise_batch`",
+            "grow its memory past the sandbox cap of 16 MiB",
+            "sandbox.memory_mib",
+        ],
+    );
+}
+
+#[test]
+fn huge_initial_memory_is_rejected_at_load() {
+    let e = load(&plugin(&[("memory", r#"(memory (export "memory") 2048)"#)]))
+        .err()
+        .unwrap();
+    expect(
+        &e,
+        &[
+            "128 MiB of initial memory",
+            "cap of 16 MiB",
+            "sandbox.memory_mib",
+        ],
+    );
+}
+
+#[test]
+fn unreachable_is_reported() {
+    let e = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) unreachable)"#,
+    )]));
+    expect(&e, &["`usn_noise_batch`", "unreachable"]);
+}
+
+#[test]
+fn a_panic_message_reaches_the_user() {
+    // What a Rust panic compiles to: the SDK's hook stores the message, then `unreachable`.
+    let e = run(&plugin(&[
+        (
+            "batch",
+            r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) unreachable)"#,
+        ),
+        (
+            "extra",
+            r#"(data (i32.const 16) "the plugin panicked: index out of bounds")
+                     (func (export "usn_last_error") (result i64) (i64.or (i64.shl (i64.const 16) (i64.const 32)) (i64.const 40)))"#,
+        ),
+    ]));
+    expect(
+        &e,
+        &["`usn_noise_batch` aborted: the plugin panicked: index out of bounds"],
+    );
+}
+
+#[test]
+fn out_of_bounds_memory_access_is_reported() {
+    let e = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) (i32.load (i32.const 0x7ffffff0)))"#,
+    )]));
+    expect(&e, &["`usn_noise_batch`", "out of bounds"]);
+}
+
+#[test]
+fn stack_overflow_is_reported() {
+    let e = run(&plugin(&[
+        (
+            "batch",
+            r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) (call $r (i32.const 0)))"#,
+        ),
+        (
+            "extra",
+            r#"(func $r (param i32) (result i32) (i32.add (call $r (i32.add (local.get 0) (i32.const 1))) (i32.const 1)))"#,
+        ),
+    ]));
+    expect(
+        &e,
+        &["`usn_noise_batch`", "overflowed its 512 KiB wasm stack"],
+    );
+}
+
+#[test]
+fn any_import_is_rejected() {
+    let e = load(&plugin(&[("imports", r#"(import "wasi_snapshot_preview1" "fd_write" (func (param i32 i32 i32 i32) (result i32)))"#)])).err().unwrap();
+    expect(
+        &e,
+        &[
+            "imports `wasi_snapshot_preview1.fd_write`",
+            "may import nothing",
+        ],
+    );
+}
+
+#[test]
+fn wrong_abi_version_is_rejected() {
+    let e = load(&plugin(&[(
+        "version",
+        r#"(func (export "usn_abi_version") (result i32) (i32.const 2))"#,
+    )]))
+    .err()
+    .unwrap();
+    expect(
+        &e,
+        &["built for ABI v2", "supports ABI v1", "rebuild the plugin"],
+    );
+}
+
+#[test]
+fn missing_export_is_rejected() {
+    let e = load(&plugin(&[("batch", "")])).err().unwrap();
+    expect(
+        &e,
+        &["missing export `usn_noise_batch`", "export_noise_model!"],
+    );
+    let e = load(&plugin(&[("memory", "(memory 1)")])).err().unwrap();
+    expect(&e, &["does not export `memory`"]);
+}
+
+#[test]
+fn wrong_signature_is_rejected() {
+    let e = load(&plugin(&[(
+        "init",
+        r#"(func (export "usn_init") (param i32 i32 f64 i64 i32 i32) (result i32) (i32.const 0))"#,
+    )]))
+    .err()
+    .unwrap();
+    expect(
+        &e,
+        &[
+            "export `usn_init` has signature (i32, i32, f64, i64, i32, i32) -> (i32)",
+            "expects (i32, i32, f32, i64, i32, i32) -> (i32)",
+        ],
+    );
+}
+
+#[test]
+fn negative_codes_from_init_and_batch_are_reported_with_the_message() {
+    let message = r#"(data (i32.const 16) "width must be > 0")
+        (func (export "usn_last_error") (result i64) (i64.or (i64.shl (i64.const 16) (i64.const 32)) (i64.const 17)))"#;
+    let e = run(&plugin(&[
+        (
+            "init",
+            r#"(func (export "usn_init") (param i32 i32 f32 i64 i32 i32) (result i32) (i32.const -1))"#,
+        ),
+        ("extra", message),
+    ]));
+    expect(
+        &e,
+        &[
+            "`usn_init` returned error code -1",
+            "rejected its configuration",
+            "width must be > 0",
+        ],
+    );
+    let e = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) (i32.const -7))"#,
+    )]));
+    expect(&e, &["`usn_noise_batch` returned error code -7"]);
+}
+
+#[test]
+fn out_of_range_actions_are_rejected() {
+    let e = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param $s i32) (param $n i32) (param i32 i32) (param $o i32) (param i64) (result i32)
+        (i32.store (i32.add (local.get $o) (i32.const 8)) (i32.const 9)) (i32.const 0))"#,
+    )]));
+    expect(&e, &["returned action 9 for sample 2, outside 0..4"]);
+}
+
+#[test]
+fn a_file_that_is_not_wasm_is_rejected() {
+    let f = write("plugin.wasm", "this is not a module");
+    let e = format!(
+        "{:#}",
+        WasmNoise::load(&f.path, vec![], Limits::default(), None)
+            .err()
+            .unwrap()
+    );
+    assert!(
+        e.contains("plugin.wasm") && e.contains("not a WebAssembly module"),
+        "{e}"
+    );
+    let f = write("plugin.wasm", "\0asm\x01\0\0\0garbage");
+    let e = format!(
+        "{:#}",
+        WasmNoise::load(&f.path, vec![], Limits::default(), None)
+            .err()
+            .unwrap()
+    );
+    assert!(e.contains("not a valid WebAssembly module"), "{e}");
+}
+
+#[test]
+fn the_host_survives_a_fault_and_runs_the_next_plugin() {
+    let _ = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) unreachable)"#,
+    )]));
+    a_valid_plugin_runs();
+}
