@@ -1,19 +1,18 @@
 //! The compiled-module cache: `Module::serialize` output stored under a key made of the SHA-256
-//! of the wasm bytes, the wasmtime version and the engine settings, so a second load skips
-//! compilation.
+//! of the wasm bytes and the engine's `precompile_compatibility_hash` (the wasmtime version
+//! and every engine setting that affects compiled code), so a second load skips compilation.
 
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 use wasmtime::{Engine, Module};
 
 /// The cache file of a module.
-pub(crate) fn path(dir: &Path, wasm_hash: &str, engine_settings: &str) -> PathBuf {
+pub(crate) fn path(dir: &Path, engine: &Engine, wasm_hash: &str, engine_settings: &str) -> PathBuf {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    engine.precompile_compatibility_hash().hash(&mut h);
     let key = Sha256::digest(
-        format!(
-            "{wasm_hash}/wasmtime-{}/{engine_settings}",
-            wasmtime_version()
-        )
-        .as_bytes(),
+        format!("{wasm_hash}/wasmtime-{:016x}/{engine_settings}", h.finish()).as_bytes(),
     );
     dir.join(format!(
         "{}.cwasm",
@@ -22,12 +21,6 @@ pub(crate) fn path(dir: &Path, wasm_hash: &str, engine_settings: &str) -> PathBu
             .map(|b| format!("{b:02x}"))
             .collect::<String>()
     ))
-}
-
-fn wasmtime_version() -> &'static str {
-    // The version we build against (Cargo.toml pins 48.x); a different wasmtime refuses to
-    // deserialize an incompatible artefact anyway, this keeps the files apart.
-    "48"
 }
 
 /// Load a cached module, or compile `bytes` and store the result (best effort: a cache that

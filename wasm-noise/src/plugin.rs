@@ -137,7 +137,7 @@ impl WasmNoise {
             .iter()
             .map(|b| format!("{b:02x}"))
             .collect();
-        let cache_file = cache_dir.map(|d| crate::cache::path(d, &hash, ENGINE_SETTINGS));
+        let cache_file = cache_dir.map(|d| crate::cache::path(d, engine(), &hash, ENGINE_SETTINGS));
         let (module, from_cache) = crate::cache::load_or_compile(engine(), &bytes, cache_file)
             .map_err(|e| anyhow!("{file}: not a valid WebAssembly module: {e:#}"))?;
         if let Some(import) = module.imports().next() {

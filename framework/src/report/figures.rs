@@ -5,6 +5,8 @@
 use super::ResultSet;
 use crate::eval::mean_std;
 use anyhow::Context;
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -127,34 +129,71 @@ fn rate_label(r: &ResultSet, ni: usize, x: f64) -> String {
     }
 }
 
+type RateChart<'a, 'b> =
+    ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A white canvas with a chart whose x axis is the noise rates of entry `ni` and whose y axis
+/// spans `lo..hi`, labelled.
+fn rate_chart<'a, 'b>(
+    root: &'a DrawingArea<SVGBackend<'b>, Shift>,
+    caption: String,
+    r: &ResultSet,
+    ni: usize,
+    (lo, hi): (f64, f64),
+    y_desc: &str,
+) -> anyhow::Result<RateChart<'a, 'b>> {
+    root.fill(&WHITE).map_err(draw_err)?;
+    let rates = r.noise[ni].rates.len();
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.5f64..(rates as f64 - 0.5), lo..hi)
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_labels(rates * 2 + 1)
+        .x_label_formatter(&|x| rate_label(r, ni, *x))
+        .x_desc("noise rate ε")
+        .y_desc(y_desc)
+        .axis_desc_style(("sans-serif", 18))
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(draw_err)?;
+    Ok(chart)
+}
+
+/// The methods' legend in the upper right corner.
+fn legend<'a, 'b: 'a>(chart: &mut RateChart<'a, 'b>) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)
+}
+
 /// Box plots of the per-seed returns: one group per noise rate, one box per method.
 pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
     let n = &r.noise[ni];
     let (lo, hi) = value_range(n.returns.iter().flatten().flatten().copied());
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(draw_err)?;
     let caption = format!(
         "{} — {} noise: return per method (box plots over seeds)",
         r.title, n.label
     );
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 22))
-        .margin(16)
-        .x_label_area_size(50)
-        .y_label_area_size(70)
-        .build_cartesian_2d(-0.5f64..(n.rates.len() as f64 - 0.5), lo..hi)
-        .map_err(draw_err)?;
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(n.rates.len() * 2 + 1)
-        .x_label_formatter(&|x| rate_label(r, ni, *x))
-        .x_desc("noise rate ε")
-        .y_desc("mean evaluation return per seed")
-        .axis_desc_style(("sans-serif", 18))
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(draw_err)?;
+    let mut chart = rate_chart(
+        &root,
+        caption,
+        r,
+        ni,
+        (lo, hi),
+        "mean evaluation return per seed",
+    )?;
     let m = r.methods.len() as f64;
     let slot = 0.8 / m;
     for (mi, method) in r.methods.iter().enumerate() {
@@ -199,14 +238,7 @@ pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
             .draw_series(dots.into_iter().map(|p| Circle::new(p, 3, c.filled())))
             .map_err(draw_err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(draw_err)?;
+    legend(&mut chart)?;
     root.present().map_err(draw_err)?;
     Ok(())
 }
@@ -231,29 +263,11 @@ pub fn bar_chart(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
             .flat_map(|&(m, s)| [m - s, m + s, 0.0]),
     );
     let root = SVGBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(draw_err)?;
     let caption = format!(
         "{} — {} noise: mean return ± std over seeds",
         r.title, n.label
     );
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 22))
-        .margin(16)
-        .x_label_area_size(50)
-        .y_label_area_size(70)
-        .build_cartesian_2d(-0.5f64..(n.rates.len() as f64 - 0.5), lo..hi)
-        .map_err(draw_err)?;
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_labels(n.rates.len() * 2 + 1)
-        .x_label_formatter(&|x| rate_label(r, ni, *x))
-        .x_desc("noise rate ε")
-        .y_desc("mean evaluation return")
-        .axis_desc_style(("sans-serif", 18))
-        .label_style(("sans-serif", 15))
-        .draw()
-        .map_err(draw_err)?;
+    let mut chart = rate_chart(&root, caption, r, ni, (lo, hi), "mean evaluation return")?;
     let base = if lo < 0.0 && hi > 0.0 { 0.0 } else { lo };
     let slot = 0.8 / r.methods.len() as f64;
     for (mi, method) in r.methods.iter().enumerate() {
@@ -278,14 +292,7 @@ pub fn bar_chart(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
             }))
             .map_err(draw_err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(draw_err)?;
+    legend(&mut chart)?;
     root.present().map_err(draw_err)?;
     Ok(())
 }
