@@ -61,6 +61,24 @@ fn bench(c: &mut Criterion) {
     g.bench_function("cached", |b| {
         b.iter(|| WasmNoise::load(&wat, vec![], Limits::default(), Some(cache.path())).unwrap())
     });
+    // The Rust example plugin (SDK + serde_json), when `cargo test --test wasm_plugins` has
+    // built it.
+    let rust = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("target/wasm-plugins/wasm32-unknown-unknown/release/symmetric_noise.wasm");
+    if rust.exists() {
+        let load = |cache: Option<&Path>| {
+            WasmNoise::load(&rust, b"{}".to_vec(), Limits::default(), cache).unwrap()
+        };
+        g.bench_function("rust_sdk_plugin_cold", |b| b.iter(|| load(None)));
+        load(Some(cache.path()));
+        g.bench_function("rust_sdk_plugin_cached", |b| {
+            b.iter(|| load(Some(cache.path())))
+        });
+        let plugin = load(None);
+        g.bench_function("rust_sdk_plugin_corrupt_50k", |b| {
+            b.iter(|| plugin.corrupt(&input).unwrap())
+        });
+    }
     g.finish();
 }
 

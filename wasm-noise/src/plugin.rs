@@ -16,7 +16,7 @@ pub const ABI_VERSION: i32 = 1;
 
 /// The wasm stack limit (fixed: part of the engine settings that compiled modules depend on).
 const MAX_WASM_STACK: usize = 512 * 1024;
-const ENGINE_SETTINGS: &str = "fuel=1;max_wasm_stack=524288;opt=speed";
+const ENGINE_SETTINGS: &str = "fuel=1;max_wasm_stack=524288;opt=none";
 
 /// The sandbox's limits (a recipe entry's `sandbox` table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -65,14 +65,17 @@ impl Limits {
     }
 }
 
-/// The engine every plugin runs on: fuel metering and a fixed stack limit.
+/// The engine every plugin runs on: fuel metering and a fixed stack limit. Cranelift runs
+/// without its optimiser: measured on the Rust SDK example (`benches/wasm_noise.rs`), that
+/// cuts a cold load from ≈ 185 ms to ≈ 75 ms while 50K samples take ≈ 1.6 ms instead of
+/// ≈ 1.4 ms (native: ≈ 0.6 ms) — noise models are cheap, compilation is the larger cost.
 fn engine() -> &'static Engine {
     static ENGINE: OnceLock<Engine> = OnceLock::new();
     ENGINE.get_or_init(|| {
         let mut c = Config::new();
         c.consume_fuel(true)
             .max_wasm_stack(MAX_WASM_STACK)
-            .cranelift_opt_level(wasmtime::OptLevel::Speed);
+            .cranelift_opt_level(wasmtime::OptLevel::None);
         Engine::new(&c).expect("the wasmtime engine configuration is valid")
     })
 }
