@@ -183,8 +183,8 @@ impl TargetModel for Mlp {
         self.dropout > 0.0
     }
 
-    fn probs(&self, states: &[f32], n: usize) -> Vec<f32> {
-        super::softmax_rows(&self.logits(states, n, false), self.output_dim())
+    fn batch_logits(&self, states: &[f32], n: usize) -> Vec<f32> {
+        self.logits(states, n, false)
     }
 
     fn stochastic_probs(&self, states: &[f32], n: usize) -> Vec<f32> {
@@ -195,6 +195,25 @@ impl TargetModel for Mlp {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn per_sample_loss_matches_the_training_loss() {
+        use crate::nn::{LossGraph, PositiveKind};
+        let mlp = Mlp::new(&[3, 6, 4], 0.0, 2);
+        let states: Vec<f32> = (0..15).map(|i| (i as f32 * 0.7).cos()).collect();
+        let labels = [0, 3, 1, 2, 2];
+        for kind in [PositiveKind::Ce, PositiveKind::Gce { q: 0.7 }] {
+            let graph = LossGraph::new(mlp.forward_taped(&states, 5, false), &labels, kind);
+            let reference = mlp.per_sample_loss(&states, &labels, kind);
+            for (a, b) in graph.per_sample_positive().iter().zip(&reference) {
+                assert!((f64::from(*a) - b).abs() < 1e-5, "{kind:?}: {a} vs {b}");
+            }
+        }
+        let p = mlp.probs(&states, 5);
+        assert!(p
+            .chunks(4)
+            .all(|r| (r.iter().sum::<f32>() - 1.0).abs() < 1e-5));
+    }
 
     #[test]
     fn inference_copy_matches_the_tensor_forward() {

@@ -116,10 +116,9 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
                     labels.push(noisy[i]);
                 }
                 let probs = model.probs(&states, chunk.len());
-                let l_pos = labels
+                let l_pos = model
+                    .per_sample_loss(&states, &labels, PositiveKind::Ce)
                     .iter()
-                    .enumerate()
-                    .map(|(j, &a)| -f64::from(probs[j * k + a as usize]).max(1e-12).ln())
                     .sum::<f64>()
                     / chunk.len() as f64;
                 let eb = EstimatorBatch {

@@ -88,8 +88,8 @@ pub(crate) mod test_support {
         fn has_dropout(&self) -> bool {
             true
         }
-        fn probs(&self, _: &[f32], _: usize) -> Vec<f32> {
-            self.passes[0].clone()
+        fn batch_logits(&self, _: &[f32], _: usize) -> Vec<f32> {
+            self.passes[0].iter().map(|p| p.ln()).collect()
         }
         fn stochastic_probs(&self, _: &[f32], _: usize) -> Vec<f32> {
             let t = self.calls.get();
