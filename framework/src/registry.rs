@@ -15,6 +15,10 @@ use std::sync::Arc;
 
 /// Builds an environment from its recipe parameters.
 pub type EnvFactory = Arc<dyn Fn(&toml::Table) -> anyhow::Result<Box<dyn Env>> + Send + Sync>;
+/// Builds an environment of a family of ids sharing a prefix (e.g. `gym:`) from its full id and
+/// its recipe parameters.
+pub type EnvFamilyFactory =
+    Arc<dyn Fn(&str, &toml::Table) -> anyhow::Result<Box<dyn Env>> + Send + Sync>;
 /// Builds an expert for an environment id from its recipe parameters.
 pub type ExpertFactory =
     Arc<dyn Fn(&str, &toml::Table) -> Result<Box<dyn Policy>, String> + Send + Sync>;
@@ -77,6 +81,7 @@ pub struct ExpertEntry {
 #[derive(Clone, Default)]
 pub struct Registry {
     envs: BTreeMap<String, Entry<EnvFactory>>,
+    env_prefixes: Vec<Entry<EnvFamilyFactory>>,
     experts: Vec<ExpertEntry>,
     noise: BTreeMap<String, Entry<NoiseFactory>>,
     estimators: BTreeMap<String, Entry<EstimatorFactory>>,
@@ -228,6 +233,21 @@ impl Registry {
         );
     }
 
+    /// Register a family of environments: every id that starts with `prefix` (and is longer)
+    /// and is not registered exactly is built by `make`, which receives the full id.
+    pub fn register_env_prefix(
+        &mut self,
+        prefix: &str,
+        summary: &str,
+        make: impl Fn(&str, &toml::Table) -> anyhow::Result<Box<dyn Env>> + Send + Sync + 'static,
+    ) {
+        self.env_prefixes.push(Entry {
+            name: prefix.into(),
+            summary: summary.into(),
+            make: Arc::new(make),
+        });
+    }
+
     /// Register an expert for some environments.
     pub fn register_expert(
         &mut self,
@@ -289,9 +309,22 @@ impl Registry {
             .insert(plugin.name().to_string(), Arc::new(plugin));
     }
 
-    /// The environment registered as `id`.
-    pub fn env(&self, id: &str) -> Option<&Entry<EnvFactory>> {
-        self.envs.get(id)
+    /// The environment registered as `id`, exactly or through a prefix
+    /// ([`Registry::register_env_prefix`]; exact ids win).
+    pub fn env(&self, id: &str) -> Option<Entry<EnvFactory>> {
+        if let Some(e) = self.envs.get(id) {
+            return Some(e.clone());
+        }
+        let family = self
+            .env_prefixes
+            .iter()
+            .find(|p| id.len() > p.name.len() && id.starts_with(&p.name))?;
+        let (make, full_id) = (family.make.clone(), id.to_string());
+        Some(Entry {
+            name: id.into(),
+            summary: family.summary.clone(),
+            make: Arc::new(move |params| make(&full_id, params)),
+        })
     }
 
     /// The expert `name` for environment `env_id`.
@@ -328,7 +361,12 @@ impl Registry {
     /// Names per category, for error messages.
     pub fn names(&self, category: Category) -> Vec<String> {
         match category {
-            Category::Env => self.envs.keys().cloned().collect(),
+            Category::Env => self
+                .envs
+                .keys()
+                .cloned()
+                .chain(self.env_prefixes.iter().map(|p| format!("{}<id>", p.name)))
+                .collect(),
             Category::Expert => self.experts.iter().map(|e| e.entry.name.clone()).collect(),
             Category::Noise => self.noise.keys().cloned().collect(),
             Category::Estimator => self.estimators.keys().cloned().collect(),
@@ -343,6 +381,11 @@ impl Registry {
             self.envs
                 .values()
                 .map(|e| (Category::Env, e.name.clone(), e.summary.clone())),
+        );
+        out.extend(
+            self.env_prefixes
+                .iter()
+                .map(|p| (Category::Env, format!("{}<id>", p.name), p.summary.clone())),
         );
         out.extend(self.experts.iter().map(|e| {
             (
@@ -436,5 +479,41 @@ mod tests {
         let mut passes = toml::Table::new();
         passes.insert("passes".into(), toml::Value::Integer(1));
         assert!((r.estimator("mc-dropout").unwrap().make)(&passes).is_err());
+    }
+
+    #[test]
+    fn prefix_envs_receive_the_full_id_and_exact_ids_win() {
+        let mut r = Registry::builtin();
+        r.register_env_prefix("fam:", "a family", |id, _| {
+            assert!(id.starts_with("fam:"), "{id}");
+            if id == "fam:bad" {
+                anyhow::bail!("no such member");
+            }
+            let mut env = CartPole::new();
+            env.reset(id.len() as u64)?;
+            Ok(Box::new(env))
+        });
+        r.register_env("fam:exact", "exact", |_| Ok(Box::new(Acrobot::new())));
+        let none = toml::Table::new();
+        let e = r.env("fam:CartPole-v1").unwrap();
+        assert_eq!(
+            (e.name.as_str(), e.summary.as_str()),
+            ("fam:CartPole-v1", "a family")
+        );
+        assert_eq!((e.make)(&none).unwrap().num_actions(), 2);
+        assert_eq!(
+            (r.env("fam:exact").unwrap().make)(&none)
+                .unwrap()
+                .num_actions(),
+            3
+        );
+        assert!((r.env("fam:bad").unwrap().make)(&none).is_err());
+        assert!(r.env("fam:").is_none());
+        assert!(r.env("other:x").is_none());
+        assert!(r.names(Category::Env).contains(&"fam:<id>".to_string()));
+        assert!(r
+            .listing()
+            .iter()
+            .any(|(c, n, _)| *c == Category::Env && n == "fam:<id>"));
     }
 }

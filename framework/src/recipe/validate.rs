@@ -122,6 +122,9 @@ pub(super) fn validate(
             );
             None
         }
+        // The environment failed to build (its error is reported): an expert for it would
+        // mostly repeat that error (e.g. a missing Python package), so it is not built.
+        Some(_) if env.is_none() => None,
         Some(e) => match (e.entry.make)(&env_id, &expert_params) {
             Err(msg) => {
                 let span = raw
