@@ -1,7 +1,8 @@
 //! # usn — the command-line front of the usn framework
 //!
 //! [`registry`] is the framework's built-in registry plus every learner plugin this build
-//! includes; the `usn` binary (`src/main.rs`) and the end-to-end tests (`tests/`) use it.
+//! includes (with the `gym` feature, also the gymnasium bridge's `gym:<id>` environments); the
+//! `usn` binary (`src/main.rs`) and the end-to-end tests (`tests/`) use it.
 
 pub use usn_framework as framework;
 
@@ -14,5 +15,7 @@ pub fn registry() -> Registry {
     let mut r = Registry::builtin();
     r.register_learner(usn_bc::BcPlugin);
     usn_wasm_noise::register(&mut r);
+    #[cfg(feature = "gym")]
+    usn_gym::register(&mut r);
     r
 }

@@ -1,0 +1,43 @@
+//! # usn-gym — the gymnasium bridge
+//!
+//! Any gymnasium environment with a Discrete action space, as `env.id = "gym:<id>"`, through
+//! pyo3; and gymnasium's own experts (`heuristic` for `gym:LunarLander-v3`). Python is found in
+//! a venv: `USN_PYTHON_VENV`, then `VIRTUAL_ENV`, then `./.venv` (see [`python`]); it must have
+//! the packages of the repository's `requirements.txt`.
+//!
+//! The root package `usn` includes this crate behind its `gym` feature; the default build needs
+//! no Python.
+
+pub mod env;
+pub mod expert;
+pub mod python;
+
+pub use env::GymEnv;
+pub use expert::LunarLanderHeuristic;
+/// The pyo3 this crate is built with (for tests and tools that reach into the Python objects).
+pub use pyo3;
+
+use usn_framework::registry::Registry;
+
+/// Register the `gym:` environments and gymnasium's experts.
+pub fn register(r: &mut Registry) {
+    r.register_env_prefix(
+        env::PREFIX,
+        "any gymnasium environment with a Discrete action space, through Python \
+         (gymnasium.make(id, **params); needs the venv of requirements.txt)",
+        |id, params| Ok(Box::new(GymEnv::make(id, params)?)),
+    );
+    r.register_expert(
+        "heuristic",
+        "LunarLander: gymnasium's own lunar_lander.heuristic (PID on angle and hover height)",
+        &["gym:LunarLander-v3"],
+        |_, p| {
+            if let Some(k) = p.keys().next() {
+                return Err(format!(
+                    "the LunarLander heuristic takes no parameters, got `{k}`"
+                ));
+            }
+            Ok(Box::new(LunarLanderHeuristic::new()?))
+        },
+    );
+}

@@ -1,0 +1,250 @@
+//! The gymnasium bridge (`--features gym`): `gym:<id>` environments, gymnasium's LunarLander
+//! heuristic, the messages for a missing package or a mismatched venv, and the step rate.
+//!
+//! Needs a venv with `requirements.txt` installed: `VIRTUAL_ENV`, `USN_PYTHON_VENV` or `./.venv`
+//! (`tests/run-all.sh` creates it).
+#![cfg(feature = "gym")]
+
+use std::path::Path;
+use std::process::Command;
+use usn::framework::env::{CartPole, Env};
+use usn::framework::eval::{episode_return, mean_std};
+use usn_gym::pyo3::prelude::*;
+use usn_gym::GymEnv;
+
+fn make(id: &str) -> Box<dyn Env> {
+    let r = usn::registry();
+    let entry = r.env(id).unwrap_or_else(|| panic!("{id} not registered"));
+    (entry.make)(&toml::Table::new()).unwrap_or_else(|e| panic!("{id}: {e:#}"))
+}
+
+#[test]
+fn cartpole_through_the_bridge_follows_the_native_dynamics() {
+    let mut gym = GymEnv::make("gym:CartPole-v1", &toml::Table::new()).unwrap();
+    assert_eq!(
+        (gym.id(), gym.observation_dim(), gym.num_actions()),
+        ("gym:CartPole-v1", 4, 2)
+    );
+    let mut native = CartPole::new();
+    let mut expert = usn::framework::expert::CartPoleHeuristic;
+    for seed in [0, 7] {
+        gym.reset(seed).unwrap();
+        // Start the native CartPole from gymnasium's float64 state.
+        let state: [f64; 4] = Python::attach(|py| {
+            let s = gym
+                .py_env()
+                .bind(py)
+                .getattr("unwrapped")?
+                .getattr("state")?;
+            s.call_method0("tolist")?.extract::<Vec<f64>>()
+        })
+        .unwrap()
+        .try_into()
+        .unwrap();
+        native.set_state(state);
+        assert_eq!(gym.observation(), native.observation());
+        let mut steps = 0;
+        loop {
+            use usn::framework::expert::Policy;
+            let a = expert.act(gym.observation());
+            let (g, n) = (gym.step(a).unwrap(), native.step(a).unwrap());
+            steps += 1;
+            assert_eq!(
+                (g.reward, g.terminated),
+                (n.reward, n.terminated),
+                "step {steps}"
+            );
+            for (x, y) in gym.observation().iter().zip(native.observation()) {
+                assert!(
+                    (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                    "step {steps}: {x} vs {y}"
+                );
+            }
+            if g.done() {
+                assert_eq!(g.truncated, n.truncated);
+                break;
+            }
+        }
+        assert_eq!(
+            steps, 500,
+            "the heuristic balances the pole for the full episode"
+        );
+    }
+}
+
+#[test]
+fn lunarlander_makes_resets_and_runs_an_episode() {
+    let mut env = make("gym:LunarLander-v3");
+    assert_eq!((env.observation_dim(), env.num_actions()), (8, 4));
+    env.reset(3).unwrap();
+    let first = env.observation().to_vec();
+    env.reset(3).unwrap();
+    assert_eq!(
+        env.observation(),
+        first.as_slice(),
+        "reset is a function of the seed"
+    );
+    let mut steps = 0;
+    while !env.step(0).unwrap().done() {
+        steps += 1;
+        assert!(steps < 1000, "a free fall ends");
+    }
+    assert!(env.step(4).is_err(), "action 4 is out of range");
+}
+
+#[test]
+fn lunarlander_heuristic_lands() {
+    let r = usn::registry();
+    let mut env = make("gym:LunarLander-v3");
+    let expert = r.expert("heuristic", "gym:LunarLander-v3").unwrap();
+    let mut policy = (expert.entry.make)("gym:LunarLander-v3", &toml::Table::new()).unwrap();
+    let seeds: Vec<u64> = match std::env::var("USN_GYM_HEURISTIC_SEEDS") {
+        Ok(n) => (0..n.parse().unwrap()).collect(),
+        Err(_) => vec![0, 1, 2],
+    };
+    let returns: Vec<f64> = seeds
+        .iter()
+        .map(|&s| episode_return(env.as_mut(), policy.as_mut(), s).unwrap())
+        .collect();
+    let (mean, std) = mean_std(&returns);
+    eprintln!("LunarLander heuristic over seeds {seeds:?}: {mean:.1} ± {std:.1} ({returns:.1?})");
+    for (s, ret) in seeds.iter().zip(&returns).take(3) {
+        assert!(*ret > 200.0, "seed {s}: return {ret}");
+    }
+}
+
+#[test]
+fn non_discrete_action_spaces_are_rejected() {
+    let r = usn::registry();
+    let err = (r.env("gym:Pendulum-v1").unwrap().make)(&toml::Table::new())
+        .err()
+        .expect("Pendulum has a Box action space");
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains("supports only Discrete action spaces"),
+        "{msg}"
+    );
+    assert!(msg.contains("Box("), "{msg}");
+}
+
+fn validate_with_venv(venv: &Path) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = dir.path().join("r.toml");
+    std::fs::write(
+        &recipe,
+        include_str!("../examples/recipes/lunarlander-bc-symmetric.toml"),
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_usn"))
+        .args(["validate", recipe.to_str().unwrap()])
+        .env("USN_PYTHON_VENV", venv)
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    String::from_utf8(out.stderr).unwrap()
+}
+
+#[test]
+fn a_venv_without_gymnasium_gets_one_message_with_the_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let venv = dir.path().join("bare");
+    let linked = usn_gym::python::LINKED_PYTHON;
+    // The venv must be of the linked Python; the one the tests run in is.
+    usn_gym::python::python().unwrap();
+    let base = Python::attach(|py| -> PyResult<String> {
+        py.import("sys")?.getattr("_base_executable")?.extract()
+    })
+    .unwrap();
+    let made = Command::new(&base)
+        .args(["-m", "venv", "--without-pip", venv.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(made.success(), "{base} -m venv failed");
+    let err = validate_with_venv(&venv);
+    assert_eq!(err.matches("needs the Python package").count(), 1, "{err}");
+    assert!(err.contains("Python package `gymnasium`"), "{err}");
+    assert!(
+        err.contains(&format!("{}/bin/python", venv.display())),
+        "{err}"
+    );
+    assert!(err.contains(&format!("Python {linked}")), "{err}");
+    assert!(
+        err.contains(&format!(
+            "`{}/bin/pip install -r requirements.txt`",
+            venv.display()
+        )),
+        "{err}"
+    );
+    assert!(err.contains("from USN_PYTHON_VENV"), "{err}");
+}
+
+#[test]
+fn a_venv_of_another_python_version_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("pyvenv.cfg"),
+        "home = /x\nversion = 2.7.18\n",
+    )
+    .unwrap();
+    let err = validate_with_venv(dir.path());
+    assert!(
+        err.contains("is Python 2.7, but usn was built against Python 3."),
+        "{err}"
+    );
+    let err = validate_with_venv(&dir.path().join("missing"));
+    assert!(
+        err.contains("is not a Python venv (no pyvenv.cfg)"),
+        "{err}"
+    );
+}
+
+/// Steps per second of `gym:CartPole-v1` through the bridge and in a pure Python loop (the same
+/// interpreter, the same policy: alternate actions, reset when done); the best of 3 alternating
+/// rounds each, as the machine may be loaded. Run with
+/// `cargo test --release --features gym --test gym_bridge -- --ignored --nocapture step_rate`.
+#[test]
+#[ignore]
+fn step_rate() {
+    const STEPS: usize = 100_000;
+    let mut env = GymEnv::make("gym:CartPole-v1", &toml::Table::new()).unwrap();
+    let python_loop = Python::attach(|py| -> PyResult<Py<PyAny>> {
+        let code = c"
+import gymnasium, time
+def rate(n):
+    env = gymnasium.make('CartPole-v1')
+    env.reset(seed=0)
+    seed = 0
+    t = time.perf_counter()
+    for i in range(n):
+        obs, r, term, trunc, info = env.step(i % 2)
+        if term or trunc:
+            seed += 1
+            env.reset(seed=seed)
+    return n / (time.perf_counter() - t)
+";
+        let globals = usn_gym::pyo3::types::PyDict::new(py);
+        py.run(code, Some(&globals), None)?;
+        Ok(globals.get_item("rate")?.unwrap().unbind())
+    })
+    .unwrap();
+    let (mut bridge, mut python) = (0f64, 0f64);
+    for _ in 0..3 {
+        env.reset(0).unwrap();
+        let t = std::time::Instant::now();
+        let mut seed = 0;
+        for i in 0..STEPS {
+            if env.step((i % 2) as u32).unwrap().done() {
+                seed += 1;
+                env.reset(seed).unwrap();
+            }
+        }
+        bridge = bridge.max(STEPS as f64 / t.elapsed().as_secs_f64());
+        let p: f64 = Python::attach(|py| python_loop.bind(py).call1((STEPS,))?.extract()).unwrap();
+        python = python.max(p);
+    }
+    eprintln!(
+        "gym:CartPole-v1 steps/s: bridge {bridge:.0}, pure Python {python:.0}, ratio {:.3}",
+        bridge / python
+    );
+}

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Every test: the default build (no Python) and the gymnasium bridge (`--features gym`) against
+# the repository's venv `.venv`, created from requirements.txt when missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ ! -x .venv/bin/python ]; then
+    python3 -m venv .venv
+    .venv/bin/pip install -r requirements.txt
+fi
+export VIRTUAL_ENV="$PWD/.venv"
+# Build against the venv's Python, so that its version is the linked one.
+export PYO3_PYTHON="$VIRTUAL_ENV/bin/python"
+cargo test --workspace --release
+cargo test --release --features gym --test gym_bridge
