@@ -231,6 +231,34 @@ mod tests {
         drop(value);
     }
 
+    /// GCE's gradient stays finite when the label's probability underflows to 0.
+    #[test]
+    fn gce_gradient_is_finite_for_a_vanishing_label_probability() {
+        let mut mlp = Mlp::new(&[2, 3], 0.0, 9);
+        let values: Vec<Vec<f32>> = mlp
+            .named_parameters()
+            .iter()
+            .map(|(_, _, v)| {
+                v.iter()
+                    .enumerate()
+                    .map(|(i, _)| 400.0 * i as f32)
+                    .collect()
+            })
+            .collect();
+        mlp.set_parameters(values);
+        // Logit gaps of hundreds: the probability of action 0 is below f32's range.
+        let loss = LossGraph::new(
+            mlp.forward_taped(&[1.0, 1.0], 1, false),
+            &[0],
+            PositiveKind::Gce { q: 0.7 },
+        )
+        .finish(None);
+        assert!((loss.value() - 1.0 / 0.7).abs() < 1e-5, "{}", loss.value());
+        let grads = loss.backward();
+        let g = grads.0.get(&mlp.layers[0].w).as_vec();
+        assert!(g.iter().all(|x| x.is_finite()), "{g:?}");
+    }
+
     /// Back-propagation through both terms agrees with finite differences.
     #[test]
     fn gradient_matches_finite_differences() {

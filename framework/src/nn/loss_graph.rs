@@ -103,7 +103,9 @@ impl LossGraph {
         let log_p_label = (logits.0.log_softmax::<Axis<1>>() * onehot).sum::<(usize,), Axis<1>>();
         let per = match kind {
             PositiveKind::Ce => log_p_label.negate(),
-            PositiveKind::Gce { q } => (log_p_label.exp().powf(q).negate() + 1.0) * (1.0 / q),
+            // p^q as exp(q·ln p): `exp(ln p).powf(q)` has the gradient q·p^(q−1)·p, which is
+            // ∞·0 = NaN once p underflows to 0 (a confidently wrong label, e.g. on LunarLander).
+            PositiveKind::Gce { q } => ((log_p_label * q).exp().negate() + 1.0) * (1.0 / q),
         };
         let per_sample = per.as_vec();
         let positive_sum = per.sum::<Rank0, Axis<0>>();
