@@ -17,5 +17,17 @@ pub fn registry() -> Registry {
     usn_wasm_noise::register(&mut r);
     #[cfg(feature = "gym")]
     usn_gym::register(&mut r);
+    #[cfg(not(feature = "gym"))]
+    r.register_env_prefix(
+        "gym:",
+        "gymnasium environments: not in this build (needs `--features gym`)",
+        |id, _| {
+            anyhow::bail!(
+                "`{id}` needs the gymnasium bridge, which this build of usn does not include; \
+                 build with `cargo build --release --features gym` (and install the Python \
+                 packages: `python3 -m venv .venv && .venv/bin/pip install -r requirements.txt`)"
+            )
+        },
+    );
     r
 }

@@ -180,3 +180,18 @@ fn the_cli_rejects_a_bad_recipe_before_any_work() {
     );
     assert!(!dir.path().join("cache").exists());
 }
+
+#[cfg(not(feature = "gym"))]
+#[test]
+fn gym_environments_in_a_build_without_the_bridge_say_how_to_get_it() {
+    let e = error_of("id = \"CartPole-v1\"", "id = \"gym:LunarLander-v3\"");
+    assert!(
+        e.contains("`gym:LunarLander-v3` needs the gymnasium bridge")
+            && e.contains("cargo build --release --features gym"),
+        "{e}"
+    );
+    assert!(
+        !e.contains("expert.kind"),
+        "one problem, not a second about the expert: {e}"
+    );
+}

@@ -111,6 +111,9 @@ pub(super) fn validate(
     let kind = raw.expert.kind.get_ref().clone();
     let expert_params = table(&raw.expert.params);
     let expert = match registry.expert(&kind, &env_id) {
+        // The environment is unknown or failed to build (reported above): its experts are not
+        // looked up or built, which would mostly repeat that error (e.g. a missing package).
+        _ if env.is_none() => None,
         None => {
             v.at(
                 &raw.expert.kind.span(),
@@ -122,9 +125,6 @@ pub(super) fn validate(
             );
             None
         }
-        // The environment failed to build (its error is reported): an expert for it would
-        // mostly repeat that error (e.g. a missing Python package), so it is not built.
-        Some(_) if env.is_none() => None,
         Some(e) => match (e.entry.make)(&env_id, &expert_params) {
             Err(msg) => {
                 let span = raw
