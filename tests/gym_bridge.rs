@@ -54,12 +54,7 @@ fn cartpole_through_the_bridge_follows_the_native_dynamics() {
                 (n.reward, n.terminated),
                 "step {steps}"
             );
-            for (x, y) in gym.observation().iter().zip(native.observation()) {
-                assert!(
-                    (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
-                    "step {steps}: {x} vs {y}"
-                );
-            }
+            assert_eq!(gym.observation(), native.observation(), "step {steps}");
             if g.done() {
                 assert_eq!(g.truncated, n.truncated);
                 break;
