@@ -175,6 +175,51 @@ fn a_venv_without_gymnasium_gets_one_message_with_the_fix() {
 }
 
 #[test]
+fn a_venv_without_box2d_names_box2d() {
+    // A venv that sees this venv's packages (a .pth file) but whose own `Box2D` is missing
+    // (a stand-in raising the ModuleNotFoundError of a missing module shadows the real one).
+    usn_gym::python::python().unwrap();
+    let (base, site) = Python::attach(|py| -> PyResult<(String, String)> {
+        let sys = py.import("sys")?;
+        let site: Vec<String> = py
+            .import("site")?
+            .call_method0("getsitepackages")?
+            .extract()?;
+        Ok((sys.getattr("_base_executable")?.extract()?, site[0].clone()))
+    })
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let venv = dir.path().join("nobox");
+    let made = Command::new(&base)
+        .args(["-m", "venv", "--without-pip", venv.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let linked = usn_gym::python::LINKED_PYTHON;
+    let own_site = venv.join(format!("lib/python{linked}/site-packages"));
+    std::fs::write(own_site.join("parent.pth"), format!("{site}\n")).unwrap();
+    std::fs::create_dir(own_site.join("Box2D")).unwrap();
+    std::fs::write(
+        own_site.join("Box2D/__init__.py"),
+        "raise ModuleNotFoundError(\"No module named 'Box2D'\", name='Box2D')\n",
+    )
+    .unwrap();
+    let err = validate_with_venv(&venv);
+    assert_eq!(err.matches("needs the Python package").count(), 1, "{err}");
+    assert!(
+        err.contains("Python package `Box2D (gymnasium[box2d])`"),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!(
+            "`{}/bin/pip install -r requirements.txt`",
+            venv.display()
+        )),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_venv_of_another_python_version_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(
