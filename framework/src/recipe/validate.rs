@@ -111,6 +111,9 @@ pub(super) fn validate(
     let kind = raw.expert.kind.get_ref().clone();
     let expert_params = table(&raw.expert.params);
     let expert = match registry.expert(&kind, &env_id) {
+        // The environment is unknown or failed to build (reported above): its experts are not
+        // looked up or built, which would mostly repeat that error (e.g. a missing package).
+        _ if env.is_none() => None,
         None => {
             v.at(
                 &raw.expert.kind.span(),
