@@ -2,29 +2,15 @@
 //! (`tests/fixtures/make_cartpole_fixture.py`): same initial state, same actions ⇒ the same
 //! states, observations, rewards and termination/truncation flags at every step.
 
+mod common;
+
+use common::floats;
 use usn::framework::env::{CartPole, Env};
 use usn::framework::expert::{CartPoleHeuristic, Policy};
 
-fn fixture() -> serde_json::Value {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/cartpole_gymnasium.json"
-    ))
-    .unwrap();
-    serde_json::from_str(&text).unwrap()
-}
-
-fn floats(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 #[test]
 fn replays_gymnasium_trajectories_exactly() {
-    let fx = fixture();
+    let fx = common::fixture("cartpole_gymnasium.json");
     let episodes = fx["episodes"].as_array().unwrap();
     let (mut steps, mut truncations, mut terminations) = (0, 0, 0);
     for ep in episodes {

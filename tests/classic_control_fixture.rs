@@ -12,25 +12,11 @@
 //! numpy's `x**2` (libm `pow`, not always correctly rounded) and `x * x` lead to different next
 //! states, so squaring with `x * x` natively would fail here.
 
+mod common;
+
+use common::floats;
 use usn::framework::env::{Acrobot, Env, MountainCar, StepOutcome};
 use usn::framework::expert::{AcrobotHeuristic, MountainCarHeuristic, Policy};
-
-fn fixture() -> serde_json::Value {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/classic_control_gymnasium.json"
-    ))
-    .unwrap();
-    serde_json::from_str(&text).unwrap()
-}
-
-fn floats(v: &serde_json::Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
 
 fn f32s(v: &serde_json::Value) -> Vec<f32> {
     floats(v).iter().map(|&x| x as f32).collect()
@@ -161,7 +147,7 @@ fn covered(fx: &serde_json::Value, env: &str, what: &str) -> u64 {
 
 #[test]
 fn acrobot_replays_gymnasium_trajectories_exactly() {
-    let fx = fixture();
+    let fx = common::fixture("classic_control_gymnasium.json");
     let c = replay::<Acrobot>(&fx["acrobot"], 1);
     println!("Acrobot-v1: {c:?}");
     // Both ways an episode ends, both velocity bounds and angle wrapping are exercised.
@@ -176,7 +162,7 @@ fn acrobot_replays_gymnasium_trajectories_exactly() {
 
 #[test]
 fn mountain_car_replays_gymnasium_trajectories_exactly() {
-    let fx = fixture();
+    let fx = common::fixture("classic_control_gymnasium.json");
     let c = replay::<MountainCar>(&fx["mountain_car"], 0);
     println!("MountainCar-v0: {c:?}");
     // Both ways an episode ends, velocity clipping and the left wall are exercised.
