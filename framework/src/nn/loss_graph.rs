@@ -6,6 +6,8 @@
 use super::{Tape, TapedMatrix};
 use dfdx::shapes::{Axis, HasShape, Rank0};
 use dfdx::tensor::{Cpu, Gradients, Tensor, TensorFromVec, WithEmptyTape};
+#[cfg(test)]
+use dfdx::tensor::Trace;
 use dfdx::tensor_ops::{Backward, SumTo};
 
 /// The positive (per-sample) loss on the noisy label.
@@ -174,6 +176,38 @@ impl LossGraph {
     }
 }
 
+/// The DQN temporal-difference loss (Mnih et al. 2015): the mean over the batch of the Huber
+/// loss (δ = 1, i.e. PyTorch's `smooth_l1_loss`) of `Q(s_i, a_i) − y_i`, where `q` holds the
+/// Q-values of every action (row `i` = state `i`), `actions` the taken actions and `targets`
+/// the TD targets `y_i` (computed outside, without gradient).
+///
+/// Like [`LossGraph::finish`]'s negative term it enters the graph through its exact gradient
+/// with respect to `q`, `G_ij = [j = a_i]·clamp(Q(s_i, a_i) − y_i, −1, 1)/B`, as the surrogate
+/// `Σ G ⊙ q`; the value is computed alongside.
+pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
+    let (rows, cols) = q.shape();
+    assert_eq!(actions.len(), rows, "{} actions for a batch of {rows}", actions.len());
+    assert_eq!(targets.len(), rows, "{} targets for a batch of {rows}", targets.len());
+    let values = q.values();
+    let scale = 1.0 / rows as f64;
+    let mut value = 0.0;
+    let mut grad = vec![0.0f32; rows * cols];
+    for (i, (&a, &y)) in actions.iter().zip(targets).enumerate() {
+        let a = a as usize;
+        assert!(a < cols, "action {a} out of range for {cols} Q-values");
+        let d = f64::from(values[i * cols + a]) - f64::from(y);
+        value += if d.abs() <= 1.0 { 0.5 * d * d } else { d.abs() - 0.5 };
+        grad[i * cols + a] = (d.clamp(-1.0, 1.0) * scale) as f32;
+    }
+    let dev = q.0.device().clone();
+    let g = dev.tensor_from_vec(grad, (rows, cols));
+    Loss {
+        graph: (q.0 * g).sum::<Rank0, _>(),
+        value: value * scale,
+        negative_sum: 0.0,
+    }
+}
+
 /// `Σ_i Σ_k −y_ik ln max(1 − p_ik, 1e-7)` and its gradient with respect to the logits,
 /// multiplied by `weight`.
 fn negative_term(probs: &[f32], targets: &[f32], cols: usize, weight: f32) -> (f64, Vec<f32>) {
@@ -203,4 +237,56 @@ fn negative_term(probs: &[f32], targets: &[f32], cols: usize, weight: f32) -> (f
         }
     }
     (value, grad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::Mlp;
+
+    /// Known answer: Q = [[1, 3], [0, -2]], actions [1, 0], targets [2.5, 2]: errors 0.5
+    /// (quadratic, 0.125) and −2 (linear, 1.5), mean 0.8125; the gradient flows only into the
+    /// taken actions, clamped to ±1, divided by B.
+    #[test]
+    fn td_huber_known_answer() {
+        let dev = crate::nn::Device::default();
+        let q: crate::nn::Matrix = dev.tensor_from_vec(vec![1.0, 3.0, 0.0, -2.0], (2, 2));
+        let taped = q.clone().leaky_traced();
+        let loss = td_huber_loss(Logits::new(taped), &[1, 0], &[2.5, 2.0]);
+        assert!((loss.value() - 0.8125).abs() < 1e-9, "{}", loss.value());
+        let g = loss.backward().0.get(&q).as_vec();
+        assert_eq!(g, vec![0.0, 0.25, -0.5, 0.0]);
+    }
+
+    /// Back-propagation through an MLP agrees with finite differences.
+    #[test]
+    fn td_huber_gradient_matches_finite_differences() {
+        let mlp = Mlp::new(&[2, 4, 3], 0.0, 5);
+        let states = [0.5f32, -1.0, 1.5, 0.25, -0.3, 0.8];
+        let actions = [2u32, 0, 1];
+        // One small error (quadratic branch) and two large ones (linear branch).
+        let targets = [0.1f32, 3.0, -2.5];
+        let loss_at = |m: &Mlp| td_huber_loss(m.forward_taped(&states, 3, false), &actions, &targets);
+        let grads = loss_at(&mlp).backward();
+        let base = mlp.named_parameters();
+        let h = 1e-2f32;
+        for layer in [0usize, 2] {
+            let analytic = grads.0.get(if layer == 0 { &mlp.layers[0].w } else { &mlp.layers[1].w }).as_vec();
+            for idx in 0..analytic.len() {
+                let value_with = |delta: f32| {
+                    let mut m = mlp.clone();
+                    let mut values: Vec<Vec<f32>> = base.iter().map(|(_, _, v)| v.clone()).collect();
+                    values[layer][idx] += delta;
+                    m.set_parameters(values);
+                    loss_at(&m).value()
+                };
+                let numeric = (value_with(h) - value_with(-h)) / (2.0 * f64::from(h));
+                assert!(
+                    (numeric - f64::from(analytic[idx])).abs() < 2e-3,
+                    "param {layer}[{idx}]: {numeric} vs {}",
+                    analytic[idx]
+                );
+            }
+        }
+    }
 }

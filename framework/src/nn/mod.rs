@@ -14,7 +14,7 @@ mod mlp;
 
 pub use adam::{Adam, AdamConfig};
 pub use inference::InferenceMlp;
-pub use loss_graph::{Grads, Logits, Loss, LossGraph, PositiveKind};
+pub use loss_graph::{td_huber_loss, Grads, Logits, Loss, LossGraph, PositiveKind};
 pub use mlp::{Activation, Mlp};
 
 use dfdx::tensor::{Cpu, OwnedTape, Tensor};
