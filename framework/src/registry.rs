@@ -213,6 +213,7 @@ impl Registry {
                 Ok(Arc::new(est))
             },
         );
+        crate::expert::dqn::register(&mut r);
         r
     }
 
@@ -459,10 +460,17 @@ mod tests {
         );
         assert!(r.expert("heuristic", "CartPole-v1").is_some());
         assert!(r.expert("heuristic", "Other-v0").is_none());
+        assert!(r.expert("dqn", "CartPole-v1").is_some());
+        let mut typo = toml::Table::new();
+        typo.insert("gama".into(), toml::Value::Float(0.9));
+        let err = (r.expert("dqn", "CartPole-v1").unwrap().entry.make)("CartPole-v1", &typo)
+            .err()
+            .unwrap();
+        assert!(err.contains("unknown field `gama`"), "{err}");
         for id in ["Acrobot-v1", "MountainCar-v0"] {
             let env = (r.env(id).unwrap().make)(&toml::Table::new()).unwrap();
             assert_eq!((env.id(), env.num_actions()), (id, 3));
-            assert_eq!(r.experts_for(id), vec!["heuristic"]);
+            assert_eq!(r.experts_for(id), vec!["heuristic", "dqn"]);
         }
         let mut bad = toml::Table::new();
         bad.insert("sharedweights".into(), toml::Value::Boolean(true));

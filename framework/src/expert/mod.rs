@@ -2,6 +2,7 @@
 
 pub mod acrobot_heuristic;
 pub mod cartpole_heuristic;
+pub mod dqn;
 pub mod mountain_car_heuristic;
 
 pub use acrobot_heuristic::AcrobotHeuristic;

@@ -5,9 +5,9 @@
 
 use super::{Tape, TapedMatrix};
 use dfdx::shapes::{Axis, HasShape, Rank0};
-use dfdx::tensor::{Cpu, Gradients, Tensor, TensorFromVec, WithEmptyTape};
 #[cfg(test)]
 use dfdx::tensor::Trace;
+use dfdx::tensor::{Cpu, Gradients, Tensor, TensorFromVec, WithEmptyTape};
 use dfdx::tensor_ops::{Backward, SumTo};
 
 /// The positive (per-sample) loss on the noisy label.
@@ -186,8 +186,18 @@ impl LossGraph {
 /// `Σ G ⊙ q`; the value is computed alongside.
 pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
     let (rows, cols) = q.shape();
-    assert_eq!(actions.len(), rows, "{} actions for a batch of {rows}", actions.len());
-    assert_eq!(targets.len(), rows, "{} targets for a batch of {rows}", targets.len());
+    assert_eq!(
+        actions.len(),
+        rows,
+        "{} actions for a batch of {rows}",
+        actions.len()
+    );
+    assert_eq!(
+        targets.len(),
+        rows,
+        "{} targets for a batch of {rows}",
+        targets.len()
+    );
     let values = q.values();
     let scale = 1.0 / rows as f64;
     let mut value = 0.0;
@@ -196,7 +206,11 @@ pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
         let a = a as usize;
         assert!(a < cols, "action {a} out of range for {cols} Q-values");
         let d = f64::from(values[i * cols + a]) - f64::from(y);
-        value += if d.abs() <= 1.0 { 0.5 * d * d } else { d.abs() - 0.5 };
+        value += if d.abs() <= 1.0 {
+            0.5 * d * d
+        } else {
+            d.abs() - 0.5
+        };
         grad[i * cols + a] = (d.clamp(-1.0, 1.0) * scale) as f32;
     }
     let dev = q.0.device().clone();
@@ -266,16 +280,25 @@ mod tests {
         let actions = [2u32, 0, 1];
         // One small error (quadratic branch) and two large ones (linear branch).
         let targets = [0.1f32, 3.0, -2.5];
-        let loss_at = |m: &Mlp| td_huber_loss(m.forward_taped(&states, 3, false), &actions, &targets);
+        let loss_at =
+            |m: &Mlp| td_huber_loss(m.forward_taped(&states, 3, false), &actions, &targets);
         let grads = loss_at(&mlp).backward();
         let base = mlp.named_parameters();
         let h = 1e-2f32;
         for layer in [0usize, 2] {
-            let analytic = grads.0.get(if layer == 0 { &mlp.layers[0].w } else { &mlp.layers[1].w }).as_vec();
+            let analytic = grads
+                .0
+                .get(if layer == 0 {
+                    &mlp.layers[0].w
+                } else {
+                    &mlp.layers[1].w
+                })
+                .as_vec();
             for idx in 0..analytic.len() {
                 let value_with = |delta: f32| {
                     let mut m = mlp.clone();
-                    let mut values: Vec<Vec<f32>> = base.iter().map(|(_, _, v)| v.clone()).collect();
+                    let mut values: Vec<Vec<f32>> =
+                        base.iter().map(|(_, _, v)| v.clone()).collect();
                     values[layer][idx] += delta;
                     m.set_parameters(values);
                     loss_at(&m).value()
