@@ -195,3 +195,39 @@ fn gym_environments_in_a_build_without_the_bridge_say_how_to_get_it() {
         "one problem, not a second about the expert: {e}"
     );
 }
+
+/// `kind = "dqn"` trains (or loads from the cache) a DQN expert while validating; its
+/// parameters are checked and a policy below `min_return` is an error at `expert.params`.
+#[test]
+fn a_dqn_expert_validates_and_reports_a_low_return() {
+    let dir = tempfile::tempdir().unwrap();
+    let tiny =
+        "kind = \"dqn\"\nparams = { train_steps = 1200, learning_starts = 1000, eval_episodes = 2";
+    let text = small_recipe(dir.path(), "").replacen(
+        "kind = \"heuristic\"",
+        &format!("{tiny}, min_return = 0.0 }}"),
+        1,
+    );
+    let recipe = Recipe::load(&write_recipe(dir.path(), &text), &usn::registry());
+    assert!(recipe.is_ok(), "{:#}", recipe.err().unwrap());
+    let text = small_recipe(dir.path(), "").replacen(
+        "kind = \"heuristic\"",
+        &format!("{tiny}, min_return = 1000.0 }}"),
+        1,
+    );
+    let e = format!(
+        "{:#}",
+        Recipe::load(&write_recipe(dir.path(), &text), &usn::registry())
+            .err()
+            .expect("an unreachable min_return was accepted")
+    );
+    assert!(
+        e.contains("expert.params") && e.contains("below `min_return` = 1000"),
+        "{e}"
+    );
+    let e = error_of(
+        "kind = \"heuristic\"",
+        "kind = \"dqn\"\nparams = { gamma = 2.0 }",
+    );
+    assert!(e.contains("`gamma` = 2: must be in [0, 1]"), "{e}");
+}
