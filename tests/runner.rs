@@ -161,7 +161,7 @@ fn a_killed_process_keeps_its_finished_trials_and_the_rerun_does_the_rest() {
         .unwrap();
     let start = std::time::Instant::now();
     while std::fs::read_to_string(&journal)
-        .map(|t| t.lines().count())
+        .map(|t| t.matches('\n').count())
         .unwrap_or(0)
         < 3
     {
@@ -170,7 +170,11 @@ fn a_killed_process_keeps_its_finished_trials_and_the_rerun_does_the_rest() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    let recorded = std::fs::read_to_string(&journal).unwrap().lines().count();
+    // Complete lines only: the kill may land in the middle of writing one (the resume drops it).
+    let recorded = std::fs::read_to_string(&journal)
+        .unwrap()
+        .matches('\n')
+        .count();
     assert!(
         (3..16).contains(&recorded),
         "{recorded} trials recorded before the kill"
