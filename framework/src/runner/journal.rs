@@ -12,8 +12,13 @@ use std::path::{Path, PathBuf};
 /// unreadable lines are skipped with a warning).
 pub fn read(path: &Path) -> anyhow::Result<Vec<TrialRecord>> {
     let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let complete = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+    let complete = complete_len(&text);
     Ok(parse(path, &text[..complete]))
+}
+
+/// The length of the complete lines at the start of `text` (up to its last newline).
+fn complete_len(text: &[u8]) -> usize {
+    text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
 }
 
 fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
@@ -48,7 +53,7 @@ impl Journal {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
             Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
         };
-        let complete = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+        let complete = complete_len(&text);
         if complete < text.len() {
             eprintln!(
                 "warning: {}: dropping an incomplete last line ({} bytes) left by an interrupted run",
@@ -59,23 +64,7 @@ impl Journal {
             f.set_len(complete as u64)
                 .with_context(|| format!("truncating {}", path.display()))?;
         }
-        let mut records = Vec::new();
-        for (i, line) in String::from_utf8_lossy(&text[..complete])
-            .lines()
-            .enumerate()
-        {
-            if line.trim().is_empty() {
-                continue;
-            }
-            match serde_json::from_str::<TrialRecord>(line) {
-                Ok(r) => records.push(r),
-                Err(e) => eprintln!(
-                    "warning: {}:{}: ignoring an unreadable record ({e})",
-                    path.display(),
-                    i + 1
-                ),
-            }
-        }
+        let records = parse(path, &text[..complete]);
         let file = OpenOptions::new()
             .create(true)
             .append(true)
