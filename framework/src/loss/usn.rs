@@ -255,7 +255,7 @@ mod tests {
         .finish(None);
         assert!((loss.value() - 1.0 / 0.7).abs() < 1e-5, "{}", loss.value());
         let grads = loss.backward();
-        let g = grads.0.get(&mlp.layers[0].w).as_vec();
+        let g = grads.dense.get(&mlp.layers[0].w).as_vec();
         assert!(g.iter().all(|x| x.is_finite()), "{g:?}");
     }
 
@@ -275,7 +275,7 @@ mod tests {
             .finish(Some((&targets, 1.5)))
         };
         let grads = loss_at(&mlp).backward();
-        let analytic = grads.0.get(&mlp.layers[0].w).as_vec();
+        let analytic = grads.dense.get(&mlp.layers[0].w).as_vec();
         let base = mlp.named_parameters();
         let h = 1e-2f32;
         for idx in 0..6 {

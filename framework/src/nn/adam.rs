@@ -5,8 +5,10 @@
 //! new tensor, and the op-by-op version (14 ops per parameter) made Adam the larger part of
 //! a 64-sample training step of the paper's MLP (see `benches/training_step.rs`).
 
-use super::{Grads, Mlp};
-use dfdx::shapes::Shape;
+use super::{Grads, Network};
+#[cfg(test)]
+use super::Mlp;
+use dfdx::shapes::{HasShape, Shape};
 use dfdx::tensor::{Cpu, Tensor};
 
 /// Adam's hyper-parameters.
@@ -46,27 +48,30 @@ impl Moments {
     }
 }
 
-/// Adam's state for one [`Mlp`].
+/// Adam's state for one [`Network`].
 #[derive(Debug, Clone)]
 pub struct Adam {
     cfg: AdamConfig,
     t: i32,
-    /// Per layer: (weight moments, bias moments).
+    /// Per layer, torso first: (weight moments, bias moments).
     moments: Vec<(Moments, Moments)>,
 }
 
 impl Adam {
     /// Zero moments for every parameter of `model`.
-    pub fn new(model: &Mlp, cfg: AdamConfig) -> Self {
+    pub fn new(model: &Network, cfg: AdamConfig) -> Self {
+        let pair = |w: usize, b: usize| (Moments::zeros(w), Moments::zeros(b));
         let moments = model
-            .layers
+            .torso
             .iter()
-            .map(|l| {
-                (
-                    Moments::zeros(l.w.as_vec().len()),
-                    Moments::zeros(l.b.as_vec().len()),
-                )
-            })
+            .flat_map(|t| &t.layers)
+            .map(|c| pair(c.w.len(), c.b.len()))
+            .chain(
+                model
+                    .layers
+                    .iter()
+                    .map(|l| pair(l.w.shape().num_elements(), l.b.shape().num_elements())),
+            )
             .collect();
         Self { cfg, t: 0, moments }
     }
@@ -74,14 +79,25 @@ impl Adam {
     /// One update of every parameter of `model` from `grads`:
     /// `m ← β₁m + (1−β₁)g`, `v ← β₂v + (1−β₂)g²`, `θ ← θ − lr·m̂/(√v̂ + ε)` with
     /// `m̂ = m/(1−β₁ᵗ)`, `v̂ = v/(1−β₂ᵗ)`.
-    pub fn step(&mut self, model: &mut Mlp, grads: &Grads) {
+    pub fn step(&mut self, model: &mut Network, grads: &Grads) {
         self.t += 1;
         let c = Coefficients {
             cfg: self.cfg,
             m_scale: 1.0 / (1.0 - self.cfg.betas.0.powi(self.t)),
             v_scale: 1.0 / (1.0 - self.cfg.betas.1.powi(self.t)),
         };
-        for (layer, (wm, bm)) in model.layers.iter_mut().zip(&mut self.moments) {
+        let torso_layers = model.torso.as_ref().map_or(0, |t| t.layers.len());
+        let (torso_moments, dense) = self.moments.split_at_mut(torso_layers);
+        if let Some(torso) = &mut model.torso {
+            assert_eq!(grads.torso.len(), torso_layers, "gradients of another network");
+            let layers = &mut std::sync::Arc::make_mut(torso).layers;
+            for ((layer, (wm, bm)), (gw, gb)) in layers.iter_mut().zip(torso_moments).zip(&grads.torso)
+            {
+                update_values(&mut layer.w, gw, wm, &c);
+                update_values(&mut layer.b, gb, bm, &c);
+            }
+        }
+        for (layer, (wm, bm)) in model.layers.iter_mut().zip(dense) {
             update(&mut layer.w, grads, wm, &c);
             update(&mut layer.b, grads, bm, &c);
         }
@@ -100,15 +116,20 @@ fn update<S: Shape>(
     mo: &mut Moments,
     c: &Coefficients,
 ) {
-    let (b1, b2) = c.cfg.betas;
-    let g = grads.0.get(p).as_vec();
+    let g = grads.dense.get(p).as_vec();
     let mut w = p.as_vec();
-    for (((wi, gi), mi), vi) in w.iter_mut().zip(&g).zip(&mut mo.m).zip(&mut mo.v) {
+    update_values(&mut w, &g, mo, c);
+    p.copy_from(&w);
+}
+
+fn update_values(w: &mut [f32], g: &[f32], mo: &mut Moments, c: &Coefficients) {
+    let (b1, b2) = c.cfg.betas;
+    assert_eq!(w.len(), g.len());
+    for (((wi, gi), mi), vi) in w.iter_mut().zip(g).zip(&mut mo.m).zip(&mut mo.v) {
         *mi = b1 * *mi + (1.0 - b1) * gi;
         *vi = b2 * *vi + (1.0 - b2) * gi * gi;
         *wi -= c.cfg.lr * (*mi * c.m_scale) / ((*vi * c.v_scale).sqrt() + c.cfg.eps);
     }
-    p.copy_from(&w);
 }
 
 #[cfg(test)]
@@ -132,7 +153,7 @@ mod tests {
         let g: Vec<Vec<f32>> = mlp
             .layers
             .iter()
-            .flat_map(|l| [grads.0.get(&l.w).as_vec(), grads.0.get(&l.b).as_vec()])
+            .flat_map(|l| [grads.dense.get(&l.w).as_vec(), grads.dense.get(&l.b).as_vec()])
             .collect();
         let mut adam = Adam::new(
             &mlp,

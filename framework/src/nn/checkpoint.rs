@@ -1,14 +1,16 @@
-//! Saving and loading an [`super::Mlp`] as safetensors (readable from Python with
-//! `safetensors.numpy.load_file`). The architecture is stored in the metadata.
+//! Saving and loading a [`super::Network`] as safetensors (readable from Python with
+//! `safetensors.numpy.load_file`). The architecture is stored in the metadata as JSON
+//! (`architecture`); files that have only `sizes` and `dropout` (dense networks saved before
+//! torsos existed) still load.
 
-use super::Mlp;
+use super::{Architecture, Network};
 use anyhow::{bail, Context};
 use safetensors::tensor::{Dtype, TensorView};
 use std::collections::HashMap;
 use std::path::Path;
 
-impl Mlp {
-    /// Write the parameters to `path` (safetensors; `sizes` and `dropout` in the metadata).
+impl Network {
+    /// Write the parameters to `path` (safetensors; the [`Architecture`] in the metadata).
     pub fn save(&self, path: &Path) -> anyhow::Result<()> {
         let params = self.named_parameters();
         let bytes: Vec<Vec<u8>> = params
@@ -22,30 +24,38 @@ impl Mlp {
                 Ok((name.clone(), TensorView::new(Dtype::F32, shape.clone(), b)?))
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
-        let meta = HashMap::from([
-            ("sizes".to_string(), serde_json::to_string(self.sizes())?),
-            ("dropout".to_string(), self.dropout().to_string()),
-        ]);
+        let meta = HashMap::from([(
+            "architecture".to_string(),
+            serde_json::to_string(self.architecture())?,
+        )]);
         safetensors::serialize_to_file(views, &Some(meta), path)
             .with_context(|| format!("writing {}", path.display()))
     }
 
-    /// Read an MLP written by [`Mlp::save`]; `seed` seeds its dropout generator.
+    /// Read a network written by [`Network::save`]; `seed` seeds its dropout generator.
     pub fn load(path: &Path, seed: u64) -> anyhow::Result<Self> {
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
         let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
             .with_context(|| format!("{}: not a safetensors file", path.display()))?;
         let st = safetensors::SafeTensors::deserialize(&bytes)?;
         let meta = header.metadata().clone().unwrap_or_default();
-        let sizes: Vec<usize> = serde_json::from_str(
-            meta.get("sizes")
-                .context("checkpoint has no `sizes` metadata")?,
-        )?;
-        let dropout: f32 = meta
-            .get("dropout")
-            .context("checkpoint has no `dropout` metadata")?
-            .parse()?;
-        let mut mlp = Mlp::new(&sizes, dropout, seed);
+        let arch: Architecture = match meta.get("architecture") {
+            Some(json) => serde_json::from_str(json)
+                .with_context(|| format!("{}: bad `architecture` metadata", path.display()))?,
+            None => {
+                let sizes: Vec<usize> = serde_json::from_str(
+                    meta.get("sizes")
+                        .context("checkpoint has no `architecture` metadata")?,
+                )?;
+                let dropout: f32 = meta
+                    .get("dropout")
+                    .context("checkpoint has no `dropout` metadata")?
+                    .parse()?;
+                Architecture::mlp(&sizes, dropout)
+            }
+        };
+        let mut mlp = Network::build(&arch, seed)
+            .map_err(|e| anyhow::anyhow!("{}: impossible architecture: {e}", path.display()))?;
         let mut values = Vec::new();
         for (name, shape, _) in mlp.named_parameters() {
             let t = st
@@ -74,6 +84,7 @@ impl Mlp {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::Mlp;
 
     #[test]
     fn round_trip_keeps_every_parameter() {
@@ -85,5 +96,29 @@ mod tests {
         assert_eq!(a.named_parameters(), b.named_parameters());
         assert_eq!(b.dropout(), 0.25);
         assert!(Mlp::load(&dir.path().join("missing"), 0).is_err());
+    }
+
+    #[test]
+    fn round_trip_keeps_a_convolutional_torso() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.safetensors");
+        let arch = Architecture {
+            input_shape: vec![2, 9, 9],
+            conv: vec![crate::nn::ConvSpec {
+                out_channels: 3,
+                kernel: 3,
+                stride: 2,
+            }],
+            hidden: vec![5],
+            outputs: 4,
+            dropout: 0.0,
+        };
+        let a = Network::build(&arch, 1).unwrap();
+        a.save(&path).unwrap();
+        let b = Network::load(&path, 0).unwrap();
+        assert_eq!(b.architecture(), &arch);
+        assert_eq!(a.named_parameters(), b.named_parameters());
+        let x: Vec<f32> = (0..162).map(|i| (i as f32 * 0.37).sin()).collect();
+        assert_eq!(a.logits(&x, 1, false), b.logits(&x, 1, false));
     }
 }

@@ -3,7 +3,9 @@
 //! *Which* samples get a negative term and with which targets is decided outside, in
 //! [`crate::loss`]; this module only does the differentiable arithmetic.
 
-use super::{Tape, TapedMatrix};
+use super::conv::{Torso, TorsoTape};
+use super::{Matrix, Tape, TapedMatrix};
+use std::sync::Arc;
 use dfdx::shapes::{Axis, HasShape, Rank0};
 #[cfg(test)]
 use dfdx::tensor::Trace;
@@ -23,11 +25,31 @@ pub enum PositiveKind {
 }
 
 /// A batch of logits that remembers how it was computed (for back-propagation).
-pub struct Logits(pub(crate) TapedMatrix);
+pub struct Logits(pub(crate) TapedMatrix, Option<TorsoGraph>);
+
+/// The part of a recorded forward pass that dfdx does not trace: a network's convolutional
+/// torso, its tape, and the leaf tensor through which its features entered the graph.
+pub(crate) struct TorsoGraph {
+    pub(crate) torso: Arc<Torso>,
+    pub(crate) tape: TorsoTape,
+    pub(crate) features: Matrix,
+}
+
+impl TorsoGraph {
+    /// The torso's gradients from those of the dense graph.
+    fn backward(self, dense: &Gradients<f32, Cpu>) -> Vec<(Vec<f32>, Vec<f32>)> {
+        let d_features = dense.get(&self.features).as_vec();
+        self.torso.backward(&self.tape, &d_features)
+    }
+}
 
 impl Logits {
     pub(crate) fn new(t: TapedMatrix) -> Self {
-        Self(t)
+        Self(t, None)
+    }
+
+    pub(crate) fn with_torso(t: TapedMatrix, torso: TorsoGraph) -> Self {
+        Self(t, Some(torso))
     }
 
     /// `(rows, cols)` = (batch size, number of actions).
@@ -48,6 +70,7 @@ pub struct Loss {
     graph: Tensor<Rank0, f32, Cpu, Tape>,
     value: f64,
     negative_sum: f64,
+    torso: Option<TorsoGraph>,
 }
 
 impl Loss {
@@ -62,19 +85,27 @@ impl Loss {
         self.negative_sum
     }
 
-    /// Back-propagate: the gradient of the loss with respect to every parameter used.
+    /// Back-propagate: the gradient of the loss with respect to every parameter used (the
+    /// dense layers' by dfdx, then a torso's by hand from its features' gradient).
     pub fn backward(self) -> Grads {
-        Grads(self.graph.backward())
+        let dense = self.graph.backward();
+        let torso = self.torso.map(|t| t.backward(&dense)).unwrap_or_default();
+        Grads { dense, torso }
     }
 }
 
 /// Gradients from [`Loss::backward`], read by optimisers.
-pub struct Grads(pub(crate) Gradients<f32, Cpu>);
+pub struct Grads {
+    pub(crate) dense: Gradients<f32, Cpu>,
+    /// Per torso layer: `(∂L/∂W, ∂L/∂b)` (empty without a torso).
+    pub(crate) torso: Vec<(Vec<f32>, Vec<f32>)>,
+}
 
 /// One batch's loss under construction: the positive term is built first (its per-sample
 /// values and the batch's probabilities are then readable), the negative term last.
 pub struct LossGraph {
     for_negative: TapedMatrix,
+    torso: Option<TorsoGraph>,
     positive_sum: Tensor<Rank0, f32, Cpu, Tape>,
     per_sample: Vec<f32>,
     probs: Vec<f32>,
@@ -101,8 +132,9 @@ impl LossGraph {
         let probs = super::softmax_rows(&logits.values(), cols);
         // The logits are used twice: the second use gets a copy with an empty tape, and the
         // two tapes merge when the terms are added.
-        let for_negative = logits.0.with_empty_tape();
-        let log_p_label = (logits.0.log_softmax::<Axis<1>>() * onehot).sum::<(usize,), Axis<1>>();
+        let Logits(logits, torso) = logits;
+        let for_negative = logits.with_empty_tape();
+        let log_p_label = (logits.log_softmax::<Axis<1>>() * onehot).sum::<(usize,), Axis<1>>();
         let per = match kind {
             PositiveKind::Ce => log_p_label.negate(),
             // p^q as exp(q·ln p): `exp(ln p).powf(q)` has the gradient q·p^(q−1)·p, which is
@@ -113,6 +145,7 @@ impl LossGraph {
         let positive_sum = per.sum::<Rank0, Axis<0>>();
         Self {
             for_negative,
+            torso,
             positive_sum,
             per_sample,
             probs,
@@ -161,6 +194,7 @@ impl LossGraph {
                 graph: self.positive_sum * scale,
                 value: positive * f64::from(scale),
                 negative_sum: 0.0,
+                torso: self.torso,
             };
         };
         assert_eq!(targets.len(), self.rows * self.cols);
@@ -172,6 +206,7 @@ impl LossGraph {
             graph: self.positive_sum * scale + surrogate,
             value: (positive + f64::from(lambda) * negative) * f64::from(scale),
             negative_sum: negative,
+            torso: self.torso,
         }
     }
 }
@@ -213,12 +248,14 @@ pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
         };
         grad[i * cols + a] = (d.clamp(-1.0, 1.0) * scale) as f32;
     }
-    let dev = q.0.device().clone();
+    let Logits(q, torso) = q;
+    let dev = q.device().clone();
     let g = dev.tensor_from_vec(grad, (rows, cols));
     Loss {
-        graph: (q.0 * g).sum::<Rank0, _>(),
+        graph: (q * g).sum::<Rank0, _>(),
         value: value * scale,
         negative_sum: 0.0,
+        torso,
     }
 }
 
@@ -268,7 +305,7 @@ mod tests {
         let taped = q.clone().leaky_traced();
         let loss = td_huber_loss(Logits::new(taped), &[1, 0], &[2.5, 2.0]);
         assert!((loss.value() - 0.8125).abs() < 1e-9, "{}", loss.value());
-        let g = loss.backward().0.get(&q).as_vec();
+        let g = loss.backward().dense.get(&q).as_vec();
         assert_eq!(g, vec![0.0, 0.25, -0.5, 0.0]);
     }
 
@@ -287,7 +324,7 @@ mod tests {
         let h = 1e-2f32;
         for layer in [0usize, 2] {
             let analytic = grads
-                .0
+                .dense
                 .get(if layer == 0 {
                     &mlp.layers[0].w
                 } else {

@@ -1,21 +1,25 @@
 //! The neural-network layer: the only module that names the tensor backend (dfdx 0.13).
 //!
-//! dfdx's own `Linear`, optimisers and checkpoints take compile-time sizes; recipes need
-//! run-time widths and depths. So this module holds a thin layer of our own over dfdx tensors
-//! with run-time shapes: an [`Mlp`], an [`Adam`], the tensor side of the action losses
+//! dfdx's own `Linear`, `Conv2D`, optimisers and checkpoints take compile-time sizes; recipes
+//! need run-time widths, depths and image sizes. So this module holds a thin layer of our own
+//! over dfdx tensors with run-time shapes: a [`Network`] (an MLP, optionally on a
+//! convolutional torso such as [`NATURE_CNN`]), an [`Adam`], the tensor side of the action losses
 //! ([`LossGraph`]), a plain-Rust greedy [`InferenceMlp`] for fast evaluation, and safetensors
 //! checkpoints. Nothing outside `nn` sees a dfdx type, so the backend can be swapped.
 
 mod adam;
 mod checkpoint;
+mod conv;
 mod inference;
 mod loss_graph;
-mod mlp;
+mod network;
 
 pub use adam::{Adam, AdamConfig};
 pub use inference::InferenceMlp;
 pub use loss_graph::{td_huber_loss, Grads, Logits, Loss, LossGraph, PositiveKind};
-pub use mlp::{Activation, Mlp};
+pub(crate) use loss_graph::TorsoGraph;
+pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
+pub use network::{Activation, Architecture, Mlp, Network};
 
 use dfdx::tensor::{Cpu, OwnedTape, Tensor};
 
