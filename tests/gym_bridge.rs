@@ -1,5 +1,5 @@
-//! The gymnasium bridge (`--features gym`): `gym:<id>` environments, gymnasium's LunarLander
-//! heuristic, the messages for a missing package or a mismatched venv, and the step rate.
+//! The gymnasium bridge (`--features gym`): `gym:<id>` environments (LunarLander, Atari with
+//! `atari = true`), gymnasium's LunarLander heuristic, the messages for a missing package or a mismatched venv, and the step rate.
 //!
 //! Needs a venv with `requirements.txt` installed: `VIRTUAL_ENV`, `USN_PYTHON_VENV` or `./.venv`
 //! (`tests/run-all.sh` creates it).
@@ -106,6 +106,69 @@ fn lunarlander_heuristic_lands() {
     for (s, ret) in seeds.iter().zip(&returns).take(3) {
         assert!(*ret > 200.0, "seed {s}: return {ret}");
     }
+}
+
+fn make_with(id: &str, params: &str) -> anyhow::Result<Box<dyn Env>> {
+    let r = usn::registry();
+    (r.env(id).unwrap().make)(&params.parse::<toml::Table>().unwrap())
+}
+
+#[test]
+fn atari_preprocessing_gives_four_stacked_84x84_frames() {
+    let mut env = make_with("gym:ALE/Qbert-v5", "atari = true").unwrap();
+    assert_eq!(env.observation_shape(), vec![4, 84, 84]);
+    assert_eq!((env.observation_dim(), env.num_actions()), (4 * 84 * 84, 6));
+    let run = |env: &mut dyn Env| {
+        env.reset(11).unwrap();
+        let mut total = 0.0;
+        for t in 0..60u32 {
+            let out = env.step(t % 6).unwrap();
+            total += out.reward;
+            if out.done() {
+                break;
+            }
+        }
+        (env.observation().to_vec(), total)
+    };
+    let (obs, ret) = run(env.as_mut());
+    assert!(
+        obs.iter().all(|v| (0.0..=1.0).contains(v)),
+        "scaled to [0, 1]"
+    );
+    // Frames differ across the stack once the game moves, and the screen is not blank.
+    let frame = 84 * 84;
+    assert_ne!(obs[..frame], obs[3 * frame..]);
+    assert!(obs[3 * frame..].iter().any(|&v| v > 0.0));
+    assert_eq!(
+        run(env.as_mut()),
+        (obs, ret),
+        "a function of the reset seed"
+    );
+    assert!(env.step(6).is_err(), "action 6 is out of range");
+}
+
+#[test]
+fn atari_option_errors_name_the_problem() {
+    let err = format!(
+        "{:#}",
+        make_with("gym:CartPole-v1", "atari = true").err().unwrap()
+    );
+    assert!(err.contains("for `gym:ALE/<game>` ids"), "{err}");
+    let err = format!(
+        "{:#}",
+        make_with("gym:ALE/Qbert-v5", "atari = 1").err().unwrap()
+    );
+    assert!(err.contains("`atari` must be true or false"), "{err}");
+    let err = format!(
+        "{:#}",
+        make_with("gym:ALE/Qbert-v5", "atari = true\nframeskip = 4")
+            .err()
+            .unwrap()
+    );
+    assert!(err.contains("needs `frameskip = 1`"), "{err}");
+    // Without the option the raw ALE environment (RGB frames) is made.
+    let raw = make_with("gym:ALE/Qbert-v5", "").unwrap();
+    assert_eq!(raw.observation_shape(), vec![210, 160, 3]);
 }
 
 #[test]

@@ -29,6 +29,7 @@ fn set<'a>(d: &'a Demonstrations, labels: &'a [u32]) -> TrainingSet<'a> {
         next_states: &d.next_states,
         dones: &d.dones,
         state_dim: 4,
+        state_shape: &[4],
         num_actions: 2,
         labels,
         clean_labels: Some(&d.actions),

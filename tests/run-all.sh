@@ -9,8 +9,10 @@ if ! rustup target list --installed | grep -qx wasm32-unknown-unknown; then
 fi
 if [ ! -x .venv/bin/python ]; then
     python3 -m venv .venv
-    .venv/bin/pip install -r requirements.txt
 fi
+# Also when .venv exists: requirements.txt may have grown since it was made (a no-op, without
+# the network, when everything is installed).
+.venv/bin/pip install -q --disable-pip-version-check -r requirements.txt
 export VIRTUAL_ENV="$PWD/.venv"
 # Build against the venv's Python, so that its version is the linked one.
 export PYO3_PYTHON="$VIRTUAL_ENV/bin/python"

@@ -17,6 +17,9 @@ pub struct TrainingSet<'a> {
     pub dones: &'a [bool],
     /// Length of a state.
     pub state_dim: usize,
+    /// The state's shape (`[state_dim]`, or `[c, h, w]` for images; its product is
+    /// `state_dim`).
+    pub state_shape: &'a [usize],
     /// Number of actions.
     pub num_actions: usize,
     /// The (noisy) action labels.

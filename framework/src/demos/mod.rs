@@ -43,8 +43,23 @@ pub struct DemoMeta {
     pub seed: u64,
     /// Length of a state.
     pub state_dim: usize,
+    /// The state's shape (`[state_dim]` for vectors, `[c, h, w]` for images); absent in sets
+    /// written before shapes were recorded, which were all vectors (see [`DemoMeta::shape`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub state_shape: Vec<usize>,
     /// Number of actions.
     pub num_actions: usize,
+}
+
+impl DemoMeta {
+    /// The state's shape: `state_shape`, or `[state_dim]` when it was not recorded.
+    pub fn shape(&self) -> Vec<usize> {
+        if self.state_shape.is_empty() {
+            vec![self.state_dim]
+        } else {
+            self.state_shape.clone()
+        }
+    }
 }
 
 /// A demonstration set. Rewards are kept for reporting the expert's return only: no learner
@@ -96,6 +111,7 @@ impl Demonstrations {
                 episode_returns: Vec::new(),
                 seed,
                 state_dim: d,
+                state_shape: env.observation_shape(),
                 num_actions: env.num_actions(),
             },
             states: Vec::new(),

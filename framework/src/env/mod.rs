@@ -34,6 +34,11 @@ pub trait Env: Send {
     fn id(&self) -> &str;
     /// Length of the observation vector.
     fn observation_dim(&self) -> usize;
+    /// The observation's shape, row-major (its product is [`Env::observation_dim`]):
+    /// `[d]` for a vector (the default), `[channels, height, width]` for stacked frames.
+    fn observation_shape(&self) -> Vec<usize> {
+        vec![self.observation_dim()]
+    }
     /// Number of discrete actions.
     fn num_actions(&self) -> usize;
     /// Start a new episode; the initial state is a function of `seed` alone.

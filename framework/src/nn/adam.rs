@@ -5,9 +5,9 @@
 //! new tensor, and the op-by-op version (14 ops per parameter) made Adam the larger part of
 //! a 64-sample training step of the paper's MLP (see `benches/training_step.rs`).
 
-use super::{Grads, Network};
 #[cfg(test)]
 use super::Mlp;
+use super::{Grads, Network};
 use dfdx::shapes::{HasShape, Shape};
 use dfdx::tensor::{Cpu, Tensor};
 
@@ -89,9 +89,14 @@ impl Adam {
         let torso_layers = model.torso.as_ref().map_or(0, |t| t.layers.len());
         let (torso_moments, dense) = self.moments.split_at_mut(torso_layers);
         if let Some(torso) = &mut model.torso {
-            assert_eq!(grads.torso.len(), torso_layers, "gradients of another network");
+            assert_eq!(
+                grads.torso.len(),
+                torso_layers,
+                "gradients of another network"
+            );
             let layers = &mut std::sync::Arc::make_mut(torso).layers;
-            for ((layer, (wm, bm)), (gw, gb)) in layers.iter_mut().zip(torso_moments).zip(&grads.torso)
+            for ((layer, (wm, bm)), (gw, gb)) in
+                layers.iter_mut().zip(torso_moments).zip(&grads.torso)
             {
                 update_values(&mut layer.w, gw, wm, &c);
                 update_values(&mut layer.b, gb, bm, &c);
@@ -153,7 +158,12 @@ mod tests {
         let g: Vec<Vec<f32>> = mlp
             .layers
             .iter()
-            .flat_map(|l| [grads.dense.get(&l.w).as_vec(), grads.dense.get(&l.b).as_vec()])
+            .flat_map(|l| {
+                [
+                    grads.dense.get(&l.w).as_vec(),
+                    grads.dense.get(&l.b).as_vec(),
+                ]
+            })
             .collect();
         let mut adam = Adam::new(
             &mlp,

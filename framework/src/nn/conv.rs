@@ -298,7 +298,11 @@ impl Torso {
 
     /// The gradients `(∂L/∂W, ∂L/∂b)` of every layer from `d_features = ∂L/∂features` of the
     /// recorded batch.
-    pub(crate) fn backward(&self, tape: &TorsoTape, d_features: &[f32]) -> Vec<(Vec<f32>, Vec<f32>)> {
+    pub(crate) fn backward(
+        &self,
+        tape: &TorsoTape,
+        d_features: &[f32],
+    ) -> Vec<(Vec<f32>, Vec<f32>)> {
         let n = tape.n;
         assert_eq!(d_features.len(), n * self.features());
         let mut grads: Vec<(Vec<f32>, Vec<f32>)> = self
@@ -334,7 +338,15 @@ impl Torso {
                 matmul((o, p, rows), dz, (p, 1), cols, (1, p), dw, true);
                 if li > 0 {
                     // dcols (rows × p) = Wᵀ (rows × o) · dZ (o × p), folded back onto the image.
-                    matmul((rows, o, p), &layer.w, (1, rows), dz, (p, 1), &mut d_cols, false);
+                    matmul(
+                        (rows, o, p),
+                        &layer.w,
+                        (1, rows),
+                        dz,
+                        (p, 1),
+                        &mut d_cols,
+                        false,
+                    );
                     layer.col2im(&d_cols, &mut d_in[i * in_len..(i + 1) * in_len]);
                 }
             }
@@ -410,7 +422,7 @@ mod tests {
         let grads = base.backward(&tape, &r);
         let h = 1e-2f32;
         let mut worst = 0.0f64;
-        for li in 0..specs.len() {
+        for (li, layer_grads) in grads.iter().enumerate() {
             for which in 0..2 {
                 let len = [base.layers[li].w.len(), base.layers[li].b.len()][which];
                 for j in 0..len {
@@ -427,7 +439,7 @@ mod tests {
                     // The loss is piecewise linear in each parameter (ReLU kinks): the
                     // gradient must equal the slope on at least one side of the point.
                     let (up, centre, down) = (at(h), at(0.0), at(-h));
-                    let analytic = f64::from([&grads[li].0, &grads[li].1][which][j]);
+                    let analytic = f64::from([&layer_grads.0, &layer_grads.1][which][j]);
                     let err = ((up - centre) / f64::from(h) - analytic)
                         .abs()
                         .min(((centre - down) / f64::from(h) - analytic).abs());

@@ -5,12 +5,12 @@
 
 use super::conv::{Torso, TorsoTape};
 use super::{Matrix, Tape, TapedMatrix};
-use std::sync::Arc;
 use dfdx::shapes::{Axis, HasShape, Rank0};
 #[cfg(test)]
 use dfdx::tensor::Trace;
 use dfdx::tensor::{Cpu, Gradients, Tensor, TensorFromVec, WithEmptyTape};
 use dfdx::tensor_ops::{Backward, SumTo};
+use std::sync::Arc;
 
 /// The positive (per-sample) loss on the noisy label.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -15,10 +15,10 @@ mod loss_graph;
 mod network;
 
 pub use adam::{Adam, AdamConfig};
-pub use inference::InferenceMlp;
-pub use loss_graph::{td_huber_loss, Grads, Logits, Loss, LossGraph, PositiveKind};
-pub(crate) use loss_graph::TorsoGraph;
 pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
+pub use inference::InferenceMlp;
+pub(crate) use loss_graph::TorsoGraph;
+pub use loss_graph::{td_huber_loss, Grads, Logits, Loss, LossGraph, PositiveKind};
 pub use network::{Activation, Architecture, Mlp, Network};
 
 use dfdx::tensor::{Cpu, OwnedTape, Tensor};

@@ -443,19 +443,19 @@ mod tests {
             .torso
             .iter()
             .flat_map(|(w, b)| [w.clone(), b.clone()])
-            .chain(
-                net.layers
-                    .iter()
-                    .flat_map(|l| [grads.dense.get(&l.w).as_vec(), grads.dense.get(&l.b).as_vec()]),
-            )
+            .chain(net.layers.iter().flat_map(|l| {
+                [
+                    grads.dense.get(&l.w).as_vec(),
+                    grads.dense.get(&l.b).as_vec(),
+                ]
+            }))
             .collect();
         assert_eq!(analytic.len(), params.len());
         let h = 1e-3f32;
         for (p, (name, _, values)) in params.iter().enumerate() {
             for j in (0..values.len()).step_by(values.len().div_ceil(5)) {
                 let at = |delta: f32| {
-                    let mut all: Vec<Vec<f32>> =
-                        params.iter().map(|(_, _, v)| v.clone()).collect();
+                    let mut all: Vec<Vec<f32>> = params.iter().map(|(_, _, v)| v.clone()).collect();
                     all[p][j] += delta;
                     let mut m = net.clone();
                     m.set_parameters(all);
@@ -492,7 +492,11 @@ mod tests {
             let mut y = vec![0u32; 16];
             for i in 0..16 {
                 // Rows and columns 0..7: the stride-2 3×3 filters never see the eighth.
-                let (c, r, col) = (rng.gen_range(0..2), rng.gen_range(0..7), rng.gen_range(0..7));
+                let (c, r, col) = (
+                    rng.gen_range(0..2),
+                    rng.gen_range(0..7),
+                    rng.gen_range(0..7),
+                );
                 x[i * 128 + c * 64 + r * 8 + col] = 1.0;
                 y[i] = c as u32;
             }
@@ -500,8 +504,8 @@ mod tests {
         };
         for _ in 0..1000 {
             let (x, y) = batch(&mut rng);
-            let loss = LossGraph::new(net.forward_taped(&x, 16, false), &y, PositiveKind::Ce)
-                .finish(None);
+            let loss =
+                LossGraph::new(net.forward_taped(&x, 16, false), &y, PositiveKind::Ce).finish(None);
             adam.step(&mut net, &loss.backward());
         }
         let (x, y) = batch(&mut rng);

@@ -151,11 +151,13 @@ fn fill(
     let (noisy, report) = corrupt(noise.model.as_ref(), &input)
         .map_err(|e| e.context(format!("noise `{}` at ε = {}", noise.label, t.epsilon)))?;
     record.flip_rate = report.flip_rate;
+    let shape = demos.meta.shape();
     let set = TrainingSet {
         states: &demos.states,
         next_states: &demos.next_states,
         dones: &demos.dones,
         state_dim: demos.meta.state_dim,
+        state_shape: &shape,
         num_actions: demos.meta.num_actions,
         labels: &noisy,
         clean_labels: Some(&demos.actions),

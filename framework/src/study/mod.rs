@@ -71,11 +71,13 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
     })?;
     let (demos, _) = crate::runner::demonstrations(recipe)?;
     let (d, k) = (demos.meta.state_dim, demos.meta.num_actions);
+    let shape = demos.meta.shape();
     let clean = TrainingSet {
         states: &demos.states,
         next_states: &demos.next_states,
         dones: &demos.dones,
         state_dim: d,
+        state_shape: &shape,
         num_actions: k,
         labels: &demos.actions,
         clean_labels: None,

@@ -3,23 +3,42 @@
 //! BC's target model is the policy itself (SPEC §6): an MLP over the state trained with the
 //! recipe's action loss (CE, GCE or USN) by Adam, on shuffled mini-batches, and evaluated
 //! greedily. The paper's setting is the default: 3 hidden layers of 32 units, Adam, 20
-//! epochs. Hyper-parameters come from a method's `params` table (see [`BcParams`]).
+//! epochs. Image observations (`[c, h, w]`, e.g. Atari's 4 stacked 84 × 84 frames) get the
+//! Nature-DQN convolutional torso and its 512-unit hidden layer. Hyper-parameters come from a
+//! method's `params` table (see [`BcParams`]).
 
 use rand::seq::SliceRandom;
 use serde::Deserialize;
 use usn_framework::learner::{EpochAccumulator, Learner, LearnerPlugin, Trained, TrainingSet};
 use usn_framework::loss::{ActionLoss, LossBatch};
-use usn_framework::nn::{Adam, AdamConfig, Mlp};
+use usn_framework::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
 use usn_framework::registry::params_from_table;
 use usn_framework::rng::{derive_seed, derived_rng};
+
+/// The part of the network before the dense layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TorsoKind {
+    /// `nature-cnn` for image observations (`[c, h, w]`), none for vectors.
+    #[default]
+    Auto,
+    /// None: the flattened observation feeds the dense layers.
+    Mlp,
+    /// The Nature-DQN convolutions (32 × 8×8/4, 64 × 4×4/2, 64 × 3×3/1); images only.
+    NatureCnn,
+}
 
 /// BC's hyper-parameters (a method's `params` table; every key optional).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BcParams {
-    /// Hidden layer widths (default `[32, 32, 32]`, the paper's MLP).
-    #[serde(default = "default_hidden")]
-    pub hidden: Vec<usize>,
+    /// `auto` (default), `mlp` or `nature-cnn`.
+    #[serde(default)]
+    pub torso: TorsoKind,
+    /// Hidden layer widths of the dense part (default `[32, 32, 32]`, the paper's MLP, or
+    /// `[512]` after the Nature-DQN torso).
+    #[serde(default)]
+    pub hidden: Option<Vec<usize>>,
     /// Dropout probability after each hidden layer, in `[0, 1)` (default 0; MC dropout needs > 0).
     #[serde(default)]
     pub dropout: f32,
@@ -34,9 +53,6 @@ pub struct BcParams {
     pub lr: f64,
 }
 
-fn default_hidden() -> Vec<usize> {
-    vec![32, 32, 32]
-}
 fn default_epochs() -> usize {
     20
 }
@@ -50,7 +66,8 @@ fn default_lr() -> f64 {
 impl Default for BcParams {
     fn default() -> Self {
         Self {
-            hidden: default_hidden(),
+            torso: TorsoKind::Auto,
+            hidden: None,
             dropout: 0.0,
             epochs: default_epochs(),
             batch_size: default_batch(),
@@ -62,11 +79,12 @@ impl Default for BcParams {
 impl BcParams {
     /// Check every value is in range; the message names the key.
     pub fn check(self) -> Result<BcLearner, String> {
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return Err(format!(
-                "`hidden` must list at least one layer width, each ≥ 1, got {:?}",
-                self.hidden
-            ));
+        if let Some(hidden) = &self.hidden {
+            if hidden.is_empty() || hidden.contains(&0) {
+                return Err(format!(
+                    "`hidden` must list at least one layer width, each ≥ 1, got {hidden:?}"
+                ));
+            }
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return Err(format!("`dropout` must be in [0, 1), got {}", self.dropout));
@@ -94,7 +112,7 @@ impl LearnerPlugin for BcPlugin {
     }
 
     fn summary(&self) -> &str {
-        "behavioural cloning: MLP policy (hidden, dropout), Adam (lr), epochs, batch_size; target model = the policy"
+        "behavioural cloning: MLP policy (hidden, dropout; torso = auto|mlp|nature-cnn for images), Adam (lr), epochs, batch_size; target model = the policy"
     }
 
     fn build(&self, params: &toml::Table) -> Result<Box<dyn Learner>, String> {
@@ -114,19 +132,43 @@ impl BcLearner {
         &self.params
     }
 
-    /// Train the MLP itself (the target model), returning it with the per-epoch metrics.
-    pub fn train_mlp(
+    /// The policy network for observations of `shape` and `num_actions` actions.
+    pub fn architecture(&self, shape: &[usize], num_actions: usize) -> Architecture {
+        let p = &self.params;
+        let image = shape.len() == 3;
+        let cnn = match p.torso {
+            TorsoKind::Auto => image,
+            TorsoKind::Mlp => false,
+            TorsoKind::NatureCnn => true,
+        };
+        let default_hidden = if cnn { vec![512] } else { vec![32, 32, 32] };
+        Architecture {
+            // Without a torso the observation is a flat vector, whatever its shape.
+            input_shape: if cnn {
+                shape.to_vec()
+            } else {
+                vec![shape.iter().product()]
+            },
+            conv: if cnn { NATURE_CNN.to_vec() } else { Vec::new() },
+            hidden: p.hidden.clone().unwrap_or(default_hidden),
+            outputs: num_actions,
+            dropout: p.dropout,
+        }
+    }
+
+    /// Train the policy network itself (the target model), returning it with the per-epoch
+    /// metrics.
+    pub fn train_network(
         &self,
         data: &TrainingSet<'_>,
         loss: &ActionLoss,
         seed: u64,
-    ) -> anyhow::Result<(Mlp, Vec<usn_framework::learner::EpochMetrics>)> {
+    ) -> anyhow::Result<(Network, Vec<usn_framework::learner::EpochMetrics>)> {
         anyhow::ensure!(!data.is_empty(), "BC: no demonstrations to train on");
         let p = &self.params;
-        let mut sizes = vec![data.state_dim];
-        sizes.extend(&p.hidden);
-        sizes.push(data.num_actions);
-        let mut model = Mlp::new(&sizes, p.dropout, derive_seed(seed, &["bc", "model"]));
+        let arch = self.architecture(data.state_shape, data.num_actions);
+        let mut model = Network::build(&arch, derive_seed(seed, &["bc", "model"]))
+            .map_err(|e| anyhow::anyhow!("BC (torso = {:?}): {e}", p.torso))?;
         let mut adam = Adam::new(
             &model,
             AdamConfig {
@@ -187,9 +229,9 @@ impl Learner for BcLearner {
         loss: &ActionLoss,
         seed: u64,
     ) -> anyhow::Result<Trained> {
-        let (model, epochs) = self.train_mlp(data, loss, seed)?;
+        let (model, epochs) = self.train_network(data, loss, seed)?;
         Ok(Trained {
-            policy: Box::new(model.to_inference()),
+            policy: model.greedy_policy(),
             epochs,
         })
     }
@@ -200,7 +242,7 @@ impl Learner for BcLearner {
         loss: &ActionLoss,
         seed: u64,
     ) -> anyhow::Result<Box<dyn usn_framework::model::TargetModel>> {
-        Ok(Box::new(self.train_mlp(data, loss, seed)?.0))
+        Ok(Box::new(self.train_network(data, loss, seed)?.0))
     }
 }
 
@@ -220,5 +262,36 @@ mod tests {
         assert!(err.contains("`dropout` must be in [0, 1)"), "{err}");
         assert!(BcPlugin.build(&table("hidden = []")).is_err());
         assert!(BcPlugin.build(&table("lr = 0.0")).is_err());
+        let err = BcPlugin.build(&table("torso = \"resnet\"")).err().unwrap();
+        assert!(err.contains("unknown variant `resnet`"), "{err}");
+    }
+
+    #[test]
+    fn images_get_the_nature_cnn_and_vectors_the_paper_mlp() {
+        let bc = BcParams::default().check().unwrap();
+        let cnn = bc.architecture(&[4, 84, 84], 6);
+        assert_eq!(cnn.conv, NATURE_CNN.to_vec());
+        assert_eq!((cnn.hidden.as_slice(), cnn.outputs), (&[512][..], 6));
+        assert_eq!(Network::build(&cnn, 0).unwrap().sizes(), &[3136, 512, 6]);
+        let mlp = bc.architecture(&[8], 4);
+        assert!(mlp.conv.is_empty());
+        assert_eq!(mlp.hidden, vec![32, 32, 32]);
+        let flat = BcParams {
+            torso: TorsoKind::Mlp,
+            ..BcParams::default()
+        }
+        .check()
+        .unwrap()
+        .architecture(&[2, 3, 3], 2);
+        assert_eq!(flat.input_shape, vec![18]);
+        let forced = BcParams {
+            torso: TorsoKind::NatureCnn,
+            ..BcParams::default()
+        }
+        .check()
+        .unwrap()
+        .architecture(&[8], 4);
+        let err = Network::build(&forced, 0).unwrap_err();
+        assert!(err.contains("needs image observations"), "{err}");
     }
 }

@@ -9,12 +9,26 @@ use usn_framework::env::{Env, StepOutcome};
 /// The prefix of the environment ids the bridge serves: `gym:<gymnasium id>`.
 pub const PREFIX: &str = "gym:";
 
+/// The recipe parameter that turns on the Atari preprocessing (not passed to `gymnasium.make`).
+pub const ATARI: &str = "atari";
+
+/// Frames stacked into one observation by `atari = true`.
+pub const ATARI_FRAME_STACK: usize = 4;
+
 /// A gymnasium environment (`gymnasium.make(id, **params)`) with a Discrete action space.
 ///
 /// Each step is one call of the bound `env.step`; the observation is copied out of the
-/// returned numpy array through the buffer protocol into a flat `f32` vector.
+/// returned numpy array through the buffer protocol into a flat `f32` vector (row-major in
+/// the observation space's shape, [`Env::observation_shape`]).
+///
+/// With the parameter `atari = true` (ALE ids only) the environment is made with
+/// `frameskip = 1` and wrapped the way the Nature DQN saw Atari: gymnasium's
+/// `AtariPreprocessing` (up to 30 no-op actions at reset, frame-skip 4 with max-pooling of
+/// the last two frames, grayscale, 84 × 84, pixels scaled to `[0, 1]`) and
+/// `FrameStackObservation` of the last 4 frames, so observations are `4 × 84 × 84`.
 pub struct GymEnv {
     id: String,
+    shape: Vec<usize>,
     env: Py<PyAny>,
     step: Py<PyAny>,
     reset: Py<PyAny>,
@@ -66,14 +80,57 @@ impl GymEnv {
             let ale = python::import(py, info, "ale_py").map_err(anyhow::Error::msg)?;
             gym.call_method1("register_envs", (ale,))?;
         }
-        let env = gym
-            .call_method("make", (gym_id,), Some(&kwargs(py, params)?))
-            .map_err(|e| match missing_package_in(py, &e) {
-                Some((package, detail)) => {
-                    anyhow::anyhow!(missing_package_message(&package, info, &detail))
+        let mut params = params.clone();
+        let atari = match params.remove(ATARI) {
+            None => false,
+            Some(toml::Value::Boolean(b)) => b,
+            Some(other) => anyhow::bail!(
+                "parameter `{ATARI}` must be true or false, got {} `{other}`",
+                other.type_str()
+            ),
+        };
+        if atari {
+            anyhow::ensure!(
+                gym_id.starts_with("ALE/"),
+                "`{ATARI} = true` is the Atari preprocessing, for `gym:ALE/<game>` ids; `{id}` \
+                 is not one"
+            );
+            // AtariPreprocessing does the frame skipping itself and refuses a base env that
+            // skips frames too.
+            match params.get("frameskip") {
+                None => {
+                    params.insert("frameskip".into(), toml::Value::Integer(1));
                 }
-                None => anyhow::anyhow!("gymnasium.make({gym_id:?}) failed: {e}"),
-            })?;
+                Some(toml::Value::Integer(1)) => {}
+                Some(other) => anyhow::bail!(
+                    "`{ATARI} = true` skips 4 frames itself and needs `frameskip = 1` (the \
+                     default with it), got `frameskip = {other}`"
+                ),
+            }
+        }
+        let package_error = |e: PyErr, what: &str| match missing_package_in(py, &e) {
+            Some((package, detail)) => {
+                anyhow::anyhow!(missing_package_message(&package, info, &detail))
+            }
+            None => anyhow::anyhow!("{what} failed: {e}"),
+        };
+        let mut env = gym
+            .call_method("make", (gym_id,), Some(&kwargs(py, &params)?))
+            .map_err(|e| package_error(e, &format!("gymnasium.make({gym_id:?})")))?;
+        if atari {
+            let wrappers = gym.getattr("wrappers")?;
+            let kw = PyDict::new(py);
+            kw.set_item("frame_skip", 4)?;
+            kw.set_item("screen_size", 84)?;
+            kw.set_item("grayscale_obs", true)?;
+            kw.set_item("scale_obs", true)?;
+            env = wrappers
+                .call_method("AtariPreprocessing", (env,), Some(&kw))
+                .map_err(|e| package_error(e, "gymnasium.wrappers.AtariPreprocessing"))?;
+            env = wrappers
+                .call_method1("FrameStackObservation", (env, ATARI_FRAME_STACK))
+                .map_err(|e| package_error(e, "gymnasium.wrappers.FrameStackObservation"))?;
+        }
         let space = env.getattr("action_space")?;
         let discrete = gym.getattr("spaces")?.getattr("Discrete")?;
         if !space.is_instance(&discrete)? {
@@ -100,6 +157,7 @@ impl GymEnv {
             .call1((np, float32))?;
         Ok(Self {
             id,
+            shape: dims.clone(),
             step: env.getattr("step")?.unbind(),
             reset: env.getattr("reset")?.unbind(),
             env: env.unbind(),
@@ -144,6 +202,10 @@ impl Env for GymEnv {
 
     fn observation_dim(&self) -> usize {
         self.obs.len()
+    }
+
+    fn observation_shape(&self) -> Vec<usize> {
+        self.shape.clone()
     }
 
     fn num_actions(&self) -> usize {

@@ -256,6 +256,7 @@ pub fn missing_package_in(py: Python<'_>, err: &PyErr) -> Option<(String, String
                 let package = match root {
                     "Box2D" => "Box2D (gymnasium[box2d])".to_string(),
                     "ale_py" => "ale-py".to_string(),
+                    "cv2" => "opencv-python-headless".to_string(),
                     other => other.to_string(),
                 };
                 return Some((package, err.to_string()));
