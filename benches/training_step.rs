@@ -1,5 +1,7 @@
 //! One BC training step (batch 64, the paper's 3×32 MLP, |S| = 8, |A| = 4) with CE and with
 //! USN (ECE estimator): forward, loss, backward, Adam. Target: USN ≤ 1.3× CE.
+//! Also the Atari-sized step: batch 32 of 4 × 84 × 84 frames through the Nature-DQN torso
+//! and its 512-unit layer, |A| = 6 (`bc_cnn_training_step`).
 //!
 //!     cargo bench --bench training_step
 //!
@@ -11,21 +13,34 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use rand::Rng;
 use std::sync::Arc;
 use usn::framework::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
-use usn::framework::nn::{Adam, AdamConfig, Mlp};
+use usn::framework::nn::{Adam, AdamConfig, Architecture, Mlp, Network, NATURE_CNN};
 use usn::framework::rng::rng_from;
 use usn::framework::uncertainty::Ece;
 
 fn step(c: &mut Criterion) {
-    let (b, d, k) = (64, 8, 4);
+    let model = Mlp::new(&[8, 32, 32, 32, 4], 0.0, 1);
+    bench_steps(c, "bc_training_step", model, 64);
+    let cnn = Architecture {
+        input_shape: vec![4, 84, 84],
+        conv: NATURE_CNN.to_vec(),
+        hidden: vec![512],
+        outputs: 6,
+        dropout: 0.0,
+    };
+    let model = Network::build(&cnn, 1).unwrap();
+    bench_steps(c, "bc_cnn_training_step", model, 32);
+}
+
+fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
+    let (d, k) = (model.input_dim(), model.output_dim());
     let mut rng = rng_from(0);
-    let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(-1.0..1.0)).collect();
+    let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(0.0..1.0)).collect();
     let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..k as u32)).collect();
     let batch = LossBatch {
         states: &states,
         labels: &labels,
         clean_labels: None,
     };
-    let model = Mlp::new(&[d, 32, 32, 32, k], 0.0, 1);
     let adam = Adam::new(&model, AdamConfig::default());
     let losses = [
         ("ce", ActionLoss::Positive(PositiveKind::Ce)),
@@ -37,7 +52,7 @@ fn step(c: &mut Criterion) {
             },
         ),
     ];
-    let mut group = c.benchmark_group("bc_training_step");
+    let mut group = c.benchmark_group(group);
     for (name, loss) in &losses {
         let mut loss_rng = rng_from(2);
         group.bench_function(*name, |bench| {
