@@ -21,6 +21,19 @@ pub enum Activation {
     Relu,
 }
 
+/// The part of a network before its dense layers, as recipes choose it (`torso = …`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TorsoKind {
+    /// [`TorsoKind::NatureCnn`] for image observations (`[c, h, w]`), none for vectors.
+    #[default]
+    Auto,
+    /// None: the flattened observation feeds the dense layers.
+    Mlp,
+    /// The Nature-DQN convolutions ([`super::NATURE_CNN`]); image observations only.
+    NatureCnn,
+}
+
 /// What a [`Network`] looks like (stored in its checkpoints).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Architecture {
@@ -38,6 +51,45 @@ pub struct Architecture {
 }
 
 impl Architecture {
+    /// The network for observations of `shape` with `outputs` logits: the torso `torso`
+    /// (see [`TorsoKind`]), then dense layers of widths `hidden`, by default
+    /// `default_hidden` without a torso and the Nature DQN's `[512]` after the CNN.
+    pub fn for_observations(
+        torso: TorsoKind,
+        shape: &[usize],
+        hidden: Option<&[usize]>,
+        default_hidden: &[usize],
+        outputs: usize,
+        dropout: f32,
+    ) -> Self {
+        let cnn = match torso {
+            TorsoKind::Auto => shape.len() == 3,
+            TorsoKind::Mlp => false,
+            TorsoKind::NatureCnn => true,
+        };
+        let hidden = match (hidden, cnn) {
+            (Some(h), _) => h.to_vec(),
+            (None, true) => vec![512],
+            (None, false) => default_hidden.to_vec(),
+        };
+        Self {
+            // Without a torso the observation is a flat vector, whatever its shape.
+            input_shape: if cnn {
+                shape.to_vec()
+            } else {
+                vec![shape.iter().product()]
+            },
+            conv: if cnn {
+                super::NATURE_CNN.to_vec()
+            } else {
+                Vec::new()
+            },
+            hidden,
+            outputs,
+            dropout,
+        }
+    }
+
     /// An MLP with layer sizes `sizes = [input, hidden…, output]`.
     pub fn mlp(sizes: &[usize], dropout: f32) -> Self {
         let (input, output) = (sizes.first(), sizes.last());

@@ -11,22 +11,11 @@ use rand::seq::SliceRandom;
 use serde::Deserialize;
 use usn_framework::learner::{EpochAccumulator, Learner, LearnerPlugin, Trained, TrainingSet};
 use usn_framework::loss::{ActionLoss, LossBatch};
-use usn_framework::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
+#[cfg(test)]
+use usn_framework::nn::NATURE_CNN;
+use usn_framework::nn::{Adam, AdamConfig, Architecture, Network, TorsoKind};
 use usn_framework::registry::params_from_table;
 use usn_framework::rng::{derive_seed, derived_rng};
-
-/// The part of the network before the dense layers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TorsoKind {
-    /// `nature-cnn` for image observations (`[c, h, w]`), none for vectors.
-    #[default]
-    Auto,
-    /// None: the flattened observation feeds the dense layers.
-    Mlp,
-    /// The Nature-DQN convolutions (32 × 8×8/4, 64 × 4×4/2, 64 × 3×3/1); images only.
-    NatureCnn,
-}
 
 /// BC's hyper-parameters (a method's `params` table; every key optional).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -135,25 +124,14 @@ impl BcLearner {
     /// The policy network for observations of `shape` and `num_actions` actions.
     pub fn architecture(&self, shape: &[usize], num_actions: usize) -> Architecture {
         let p = &self.params;
-        let image = shape.len() == 3;
-        let cnn = match p.torso {
-            TorsoKind::Auto => image,
-            TorsoKind::Mlp => false,
-            TorsoKind::NatureCnn => true,
-        };
-        let default_hidden = if cnn { vec![512] } else { vec![32, 32, 32] };
-        Architecture {
-            // Without a torso the observation is a flat vector, whatever its shape.
-            input_shape: if cnn {
-                shape.to_vec()
-            } else {
-                vec![shape.iter().product()]
-            },
-            conv: if cnn { NATURE_CNN.to_vec() } else { Vec::new() },
-            hidden: p.hidden.clone().unwrap_or(default_hidden),
-            outputs: num_actions,
-            dropout: p.dropout,
-        }
+        Architecture::for_observations(
+            p.torso,
+            shape,
+            p.hidden.as_deref(),
+            &[32, 32, 32],
+            num_actions,
+            p.dropout,
+        )
     }
 
     /// Train the policy network itself (the target model), returning it with the per-epoch
