@@ -108,3 +108,78 @@ fn usn_selects_noisy_samples_more_often_than_chance() {
     );
     assert!(last.l_neg.unwrap() > 0.0);
 }
+
+/// BC on image observations (`[c, h, w]`) picks the Nature-DQN torso by itself and learns a
+/// visual rule from noisy labels with USN: which of 3 channels of a 36 × 36 image (the
+/// torso's smallest input) holds a bright square. The greedy policy is scored on fresh images.
+#[test]
+fn bc_learns_from_images_through_the_cnn_torso() {
+    use rand::Rng;
+    let (c, side, n) = (3usize, 36usize, 600usize);
+    let len = c * side * side;
+    let mut rng = usn::framework::rng::rng_from(8);
+    let mut images = |count: usize| {
+        let mut x = vec![0.0f32; count * len];
+        let mut y = Vec::with_capacity(count);
+        for i in 0..count {
+            let (ch, r, col) = (
+                rng.gen_range(0..c),
+                rng.gen_range(0..30),
+                rng.gen_range(0..30),
+            );
+            for dr in 0..6 {
+                for dc in 0..6 {
+                    x[i * len + ch * side * side + (r + dr) * side + col + dc] = 1.0;
+                }
+            }
+            y.push(ch as u32);
+        }
+        (x, y)
+    };
+    let (states, clean) = images(n);
+    let noisy = corrupt(
+        &Symmetric,
+        &NoiseInput {
+            states: &states,
+            state_dim: len,
+            actions: &clean,
+            num_actions: c,
+            epsilon: 0.2,
+            seed: 1,
+        },
+    )
+    .unwrap()
+    .0;
+    let dones = vec![false; n];
+    let set = TrainingSet {
+        states: &states,
+        next_states: &states,
+        dones: &dones,
+        state_dim: len,
+        state_shape: &[c, side, side],
+        num_actions: c,
+        labels: &noisy,
+        clean_labels: Some(&clean),
+    };
+    let learner = BcParams {
+        epochs: 4,
+        batch_size: 32,
+        hidden: Some(vec![32]),
+        ..BcParams::default()
+    }
+    .check()
+    .unwrap();
+    assert!(!learner.architecture(&[c, side, side], c).conv.is_empty());
+    let loss = ActionLoss::Usn {
+        config: UsnConfig::default(),
+        estimator: Arc::new(usn::framework::uncertainty::Ece::default()),
+    };
+    let mut trained = learner.train(&set, &loss, 2).unwrap();
+    let (test, truth) = images(200);
+    let correct = (0..200)
+        .filter(|&i| trained.policy.act(&test[i * len..(i + 1) * len]) == truth[i])
+        .count();
+    assert!(correct >= 190, "{correct}/200 correct");
+    let last = trained.epochs.last().unwrap();
+    assert!(last.u.is_some() && last.precision.is_some(), "{last:?}");
+}
