@@ -13,4 +13,9 @@ pub use mountain_car_heuristic::MountainCarHeuristic;
 pub trait Policy: Send {
     /// The action to take in `observation`.
     fn act(&mut self, observation: &[f32]) -> u32;
+    /// `π(·|observation)` for a policy that has action probabilities (a trained network:
+    /// the softmax of its logits); `None` (the default) for one that only picks an action.
+    fn action_probs(&mut self, _observation: &[f32]) -> Option<Vec<f32>> {
+        None
+    }
 }

@@ -66,4 +66,11 @@ impl Policy for InferenceMlp {
         self.buf = (x, y);
         action
     }
+
+    fn action_probs(&mut self, observation: &[f32]) -> Option<Vec<f32>> {
+        Some(super::softmax_rows(
+            &self.logits(observation),
+            self.sizes[self.sizes.len() - 1],
+        ))
+    }
 }

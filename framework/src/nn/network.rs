@@ -394,6 +394,10 @@ impl Policy for Network {
     fn act(&mut self, observation: &[f32]) -> u32 {
         super::argmax(&self.logits(observation, 1, false)) as u32
     }
+
+    fn action_probs(&mut self, observation: &[f32]) -> Option<Vec<f32>> {
+        Some(self.probs(observation, 1))
+    }
 }
 
 impl TargetModel for Network {

@@ -49,6 +49,8 @@ pub struct Recipe {
     pub methods: Vec<MethodSpec>,
     /// Seeds of the evaluation episodes (the same for every policy).
     pub eval_seeds: Vec<u64>,
+    /// Greedy (the default, SPEC §6) or sampled actions during evaluation.
+    pub eval_policy: crate::eval::EvalPolicy,
     /// The correlation study, when the recipe has a `[study]` section.
     pub study: Option<StudySpec>,
 }

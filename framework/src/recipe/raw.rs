@@ -103,6 +103,8 @@ pub struct RawEvaluation {
     pub episodes: Spanned<usize>,
     #[serde(default = "default_eval_seed")]
     pub seed: u64,
+    #[serde(default)]
+    pub policy: crate::eval::EvalPolicy,
 }
 
 fn default_episodes() -> Spanned<usize> {
@@ -118,6 +120,7 @@ impl Default for RawEvaluation {
         Self {
             episodes: default_episodes(),
             seed: default_eval_seed(),
+            policy: Default::default(),
         }
     }
 }

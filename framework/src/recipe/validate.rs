@@ -348,6 +348,7 @@ pub(super) fn validate(
         noise,
         methods,
         eval_seeds,
+        eval_policy: raw.evaluation.policy,
         study,
     })
 }

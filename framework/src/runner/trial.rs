@@ -4,7 +4,7 @@
 
 use super::record::{Status, TrialRecord};
 use crate::demos::Demonstrations;
-use crate::eval::{evaluate, mean_std};
+use crate::eval::{evaluate_with, mean_std, EvalPolicy};
 use crate::learner::TrainingSet;
 use crate::noise::{corrupt, NoiseInput};
 use crate::recipe::Recipe;
@@ -60,7 +60,7 @@ fn key(recipe: &Recipe, t: &Trial) -> String {
     if !fingerprint.is_empty() {
         noise_description["fingerprint"] = fingerprint.into();
     }
-    let description = serde_json::json!({
+    let mut description = serde_json::json!({
         "format": TRIAL_FORMAT,
         "master_seed": recipe.master_seed,
         "demos": recipe.demos_description(),
@@ -70,6 +70,10 @@ fn key(recipe: &Recipe, t: &Trial) -> String {
         "eval_seeds": recipe.eval_seeds,
         "seed": t.seed,
     });
+    // Added only when not the default, so that greedy trials keep the keys they had.
+    if recipe.eval_policy != EvalPolicy::Greedy {
+        description["eval_policy"] = serde_json::to_value(recipe.eval_policy).expect("an enum");
+    }
     let digest = Sha256::digest(description.to_string().as_bytes());
     digest.iter().take(12).map(|b| format!("{b:02x}")).collect()
 }
@@ -168,7 +172,14 @@ fn fill(
         .train(&set, &method.loss, train_seed(recipe, t))?;
     record.epochs = trained.epochs;
     let mut env = recipe.env.build()?;
-    record.returns = evaluate(env.as_mut(), trained.policy.as_mut(), &recipe.eval_seeds)?;
+    record.returns = evaluate_with(
+        env.as_mut(),
+        trained.policy.as_mut(),
+        &recipe.eval_seeds,
+        recipe.eval_policy,
+        // Shared by every method at the same (noise, ε, seed), like the noisy labels.
+        derive_seed(noise_seed(recipe, t), &["evaluation"]),
+    )?;
     (record.return_mean, record.return_std) = mean_std(&record.returns);
     Ok(())
 }
