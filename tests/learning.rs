@@ -183,3 +183,61 @@ fn bc_learns_from_images_through_the_cnn_torso() {
     let last = trained.epochs.last().unwrap();
     assert!(last.u.is_some() && last.precision.is_some(), "{last:?}");
 }
+
+/// Why BC-USN does not beat BC under symmetric noise (README, "The paper's Table 5"): on a
+/// single state with |A| = 4 and ε = 0.4, CE converges to the label frequencies
+/// (π(true) ≈ 0.6), and USN's soft negative learning on the ≈ 90 % largest-loss samples
+/// leaves that optimum where it is (a calculation of the expected objective gives 0.590), so
+/// neither the argmax nor the sampling distribution changes. Trained with the real learner.
+#[test]
+fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
+    let n = 4000;
+    let states: Vec<f32> = [1.0f32, -0.5].repeat(n);
+    let clean = vec![0u32; n];
+    let (noisy, report) = corrupt(
+        &Symmetric,
+        &NoiseInput {
+            states: &states,
+            state_dim: 2,
+            actions: &clean,
+            num_actions: 4,
+            epsilon: 0.4,
+            seed: 3,
+        },
+    )
+    .unwrap();
+    let dones = vec![false; n];
+    let set = TrainingSet {
+        states: &states,
+        next_states: &states,
+        dones: &dones,
+        state_dim: 2,
+        state_shape: &[2],
+        num_actions: 4,
+        labels: &noisy,
+        clean_labels: Some(&clean),
+    };
+    let learner = BcParams {
+        epochs: 20,
+        hidden: Some(vec![8]),
+        ..BcParams::default()
+    }
+    .check()
+    .unwrap();
+    let p_true = |loss: ActionLoss| {
+        let model = learner.train_target(&set, &loss, 5).unwrap();
+        model.probs(&[1.0, -0.5], 1)[0]
+    };
+    let ce = p_true(ActionLoss::Positive(PositiveKind::Ce));
+    let usn = p_true(ActionLoss::Usn {
+        config: UsnConfig::default(),
+        estimator: Arc::new(usn::framework::uncertainty::Ece::default()),
+    });
+    let kept = 1.0 - report.flip_rate;
+    eprintln!("π(true): CE {ce}, USN {usn}, clean-label share {kept}");
+    assert!(
+        (f64::from(ce) - kept).abs() < 0.02,
+        "CE: π(true) = {ce}, labels {kept}"
+    );
+    assert!((usn - ce).abs() < 0.03, "USN π(true) = {usn}, CE {ce}");
+}
