@@ -92,7 +92,19 @@ fn lunarlander_heuristic_lands() {
     let r = usn::registry();
     let mut env = make("gym:LunarLander-v3");
     let expert = r.expert("heuristic", "gym:LunarLander-v3").unwrap();
-    let mut policy = (expert.entry.make)("gym:LunarLander-v3", &toml::Table::new()).unwrap();
+    let (none, make_env) = (
+        toml::Table::new(),
+        r.env("gym:LunarLander-v3").unwrap().make,
+    );
+    let args = usn::framework::registry::ExpertArgs {
+        env_id: "gym:LunarLander-v3",
+        env_params: &none,
+        make_env: &make_env,
+        cache_dir: Path::new("/nonexistent"),
+        params: &none,
+    };
+    (expert.check)(&args).unwrap();
+    let mut policy = (expert.make)(&args).unwrap();
     let seeds: Vec<u64> = match std::env::var("USN_GYM_HEURISTIC_SEEDS") {
         Ok(n) => (0..n.parse().unwrap()).collect(),
         Err(_) => vec![0, 1, 2],

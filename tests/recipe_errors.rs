@@ -196,8 +196,9 @@ fn gym_environments_in_a_build_without_the_bridge_say_how_to_get_it() {
     );
 }
 
-/// `kind = "dqn"` trains (or loads from the cache) a DQN expert while validating; its
-/// parameters are checked and a policy below `min_return` is an error at `expert.params`.
+/// `kind = "dqn"`: validation checks its parameters (errors at `expert.params`) and trains
+/// nothing; a policy below `min_return` is reported when the demonstrations are collected,
+/// naming the expert's keys.
 #[test]
 fn a_dqn_expert_validates_and_reports_a_low_return() {
     let dir = tempfile::tempdir().unwrap();
@@ -215,19 +216,62 @@ fn a_dqn_expert_validates_and_reports_a_low_return() {
         &format!("{tiny}, min_return = 1000.0 }}"),
         1,
     );
+    let recipe = Recipe::load(&write_recipe(dir.path(), &text), &usn::registry())
+        .expect("min_return is checked when the expert is trained, not at validation");
     let e = format!(
         "{:#}",
-        Recipe::load(&write_recipe(dir.path(), &text), &usn::registry())
-            .err()
-            .expect("an unreachable min_return was accepted")
+        usn::framework::runner::demonstrations(&recipe)
+            .expect_err("an unreachable min_return was accepted")
     );
     assert!(
-        e.contains("expert.params") && e.contains("below `min_return` = 1000"),
+        e.contains("building expert `dqn` (`expert.kind`, `expert.params`) for `CartPole-v1`")
+            && e.contains("below `min_return` = 1000"),
         "{e}"
     );
     let e = error_of(
         "kind = \"heuristic\"",
         "kind = \"dqn\"\nparams = { gamma = 2.0 }",
     );
-    assert!(e.contains("`gamma` = 2: must be in [0, 1]"), "{e}");
+    assert!(
+        e.contains("`expert.params`: `gamma` = 2: must be in [0, 1]"),
+        "{e}"
+    );
+    let e = error_of(
+        "kind = \"heuristic\"",
+        "kind = \"dqn\"\nparams = { train_freq = 0 }",
+    );
+    assert!(
+        e.contains("`expert.params`: `train_freq` = 0: must be ≥ 1"),
+        "{e}"
+    );
+}
+
+/// Validating a DQN recipe trains nothing: a billion training steps and an empty cache
+/// validate at once, and no expert is written.
+#[test]
+fn validating_a_dqn_recipe_does_not_train() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = small_recipe(dir.path(), "").replacen(
+        "kind = \"heuristic\"",
+        "kind = \"dqn\"\nparams = { train_steps = 1000000000, min_return = 10000.0 }",
+        1,
+    );
+    let path = write_recipe(dir.path(), &text);
+    let start = std::time::Instant::now();
+    let recipe = Recipe::load(&path, &usn::registry());
+    let took = start.elapsed();
+    assert!(recipe.is_ok(), "{:#}", recipe.err().unwrap());
+    assert!(took.as_secs_f64() < 2.0, "validation took {took:?}");
+    assert!(!dir.path().join("cache").exists(), "nothing was cached");
+    // The CLI's `validate` as well.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
+        .args(["validate", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!dir.path().join("cache").exists(), "nothing was cached");
 }

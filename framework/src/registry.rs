@@ -19,9 +19,55 @@ pub type EnvFactory = Arc<dyn Fn(&toml::Table) -> anyhow::Result<Box<dyn Env>> +
 /// its recipe parameters.
 pub type EnvFamilyFactory =
     Arc<dyn Fn(&str, &toml::Table) -> anyhow::Result<Box<dyn Env>> + Send + Sync>;
-/// Builds an expert for an environment id from its recipe parameters.
+/// Builds an expert from its context ([`ExpertArgs`]): called only when demonstrations must
+/// actually be collected (a demonstration-cache miss), never while a recipe is validated. It
+/// may be slow (e.g. train a DQN).
 pub type ExpertFactory =
-    Arc<dyn Fn(&str, &toml::Table) -> Result<Box<dyn Policy>, String> + Send + Sync>;
+    Arc<dyn Fn(&ExpertArgs<'_>) -> anyhow::Result<Box<dyn Policy>> + Send + Sync>;
+/// Checks an expert's parameters ([`ExpertArgs::params`]) without building it: called when a
+/// recipe is validated, so it must be cheap (no training, no environment built). The message
+/// of an `Err` is reported at the recipe key `expert.params`.
+pub type ExpertCheck = Arc<dyn Fn(&ExpertArgs<'_>) -> Result<(), String> + Send + Sync>;
+
+/// What an expert's [`ExpertCheck`] and [`ExpertFactory`] receive: the recipe's environment
+/// (its id, its `[env] params` and a way to build fresh instances of it), the recipe's cache
+/// folder and the `[expert] params`.
+#[derive(Clone, Copy)]
+pub struct ExpertArgs<'a> {
+    /// The recipe's `env.id` (e.g. `CartPole-v1`, `gym:LunarLander-v3`).
+    pub env_id: &'a str,
+    /// The recipe's `[env] params`.
+    pub env_params: &'a toml::Table,
+    /// The environment's factory; [`ExpertArgs::new_env`] calls it with `env_params`.
+    pub make_env: &'a EnvFactory,
+    /// The recipe's `experiment.cache_dir`; an expert that stores anything (a trained network)
+    /// keeps it under a sub-folder of its own (e.g. `<cache_dir>/experts/`).
+    pub cache_dir: &'a std::path::Path,
+    /// The recipe's `[expert] params`.
+    pub params: &'a toml::Table,
+}
+
+impl ExpertArgs<'_> {
+    /// A fresh instance of the recipe's environment, built with the recipe's `[env] params`.
+    pub fn new_env(&self) -> anyhow::Result<Box<dyn Env>> {
+        (self.make_env)(self.env_params)
+    }
+}
+
+impl std::fmt::Debug for ExpertArgs<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ExpertArgs")
+            .field("env_id", &self.env_id)
+            .field("env_params", self.env_params)
+            .field("cache_dir", &self.cache_dir)
+            .field("params", self.params)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The environment pattern of an expert registered for every environment
+/// ([`Registry::register_expert`]).
+pub const ANY_ENV: &str = "*";
 /// Builds a noise model from its recipe entry.
 pub type NoiseFactory =
     Arc<dyn Fn(&NoiseArgs<'_>) -> Result<Arc<dyn NoiseModel>, String> + Send + Sync>;
@@ -71,10 +117,53 @@ pub struct Entry<F> {
 /// A registered expert, for the environments it supports.
 #[derive(Clone)]
 pub struct ExpertEntry {
-    /// The entry itself (`make` receives the environment id).
-    pub entry: Entry<ExpertFactory>,
-    /// Environment ids it can act in.
+    /// The name recipes use (`[expert] kind`).
+    pub name: String,
+    /// One line for `usn list`.
+    pub summary: String,
+    /// The environments it can act in, as patterns: an exact id (`CartPole-v1`), a prefix
+    /// ending in `*` (`gym:*`: every id that starts with `gym:`), or [`ANY_ENV`] (`*`: every
+    /// environment, including those registered later).
     pub envs: Vec<String>,
+    /// Checks its parameters when a recipe is validated (cheap; builds nothing).
+    pub check: ExpertCheck,
+    /// Builds it when demonstrations are collected.
+    pub make: ExpertFactory,
+}
+
+impl ExpertEntry {
+    /// How specifically this expert serves `env_id`: `None` if it does not, else a rank where
+    /// larger is more specific (an exact id beats a longer prefix beats a shorter one beats
+    /// [`ANY_ENV`]).
+    fn specificity(&self, env_id: &str) -> Option<usize> {
+        self.envs
+            .iter()
+            .filter_map(|pattern| match pattern.strip_suffix('*') {
+                None => (pattern == env_id).then_some(usize::MAX),
+                Some(prefix) => env_id.starts_with(prefix).then_some(prefix.len()),
+            })
+            .max()
+    }
+
+    /// Whether it can act in `env_id`.
+    pub fn serves(&self, env_id: &str) -> bool {
+        self.specificity(env_id).is_some()
+    }
+
+    /// Its environment patterns as `usn list` shows them (`*` reads "any environment").
+    pub fn envs_label(&self) -> String {
+        self.envs
+            .iter()
+            .map(|e| {
+                if e == ANY_ENV {
+                    "any environment".to_string()
+                } else {
+                    e.clone()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }
 
 /// Everything recipes can name.
@@ -124,10 +213,8 @@ impl Registry {
             "heuristic",
             "CartPole: push towards the pole's fall, action = 1 if θ + 0.5·θ̇ > 0",
             &["CartPole-v1"],
-            |_, p| {
-                no_params("the CartPole heuristic", p)?;
-                Ok(Box::new(CartPoleHeuristic))
-            },
+            |a| no_params("the CartPole heuristic", a.params),
+            |_| Ok(Box::new(CartPoleHeuristic)),
         );
         r.register_env(
             "Acrobot-v1",
@@ -141,10 +228,8 @@ impl Registry {
             "heuristic",
             "Acrobot: torque with the sign of 0.5·θ̇2 − θ̇1 (action 2 if > 0, else 0)",
             &["Acrobot-v1"],
-            |_, p| {
-                no_params("the Acrobot heuristic", p)?;
-                Ok(Box::new(AcrobotHeuristic))
-            },
+            |a| no_params("the Acrobot heuristic", a.params),
+            |_| Ok(Box::new(AcrobotHeuristic)),
         );
         r.register_env(
             "MountainCar-v0",
@@ -158,10 +243,8 @@ impl Registry {
             "heuristic",
             "MountainCar: push with the motion, action 2 if ẋ ≥ 0.03·(x + 0.4), else 0",
             &["MountainCar-v0"],
-            |_, p| {
-                no_params("the MountainCar heuristic", p)?;
-                Ok(Box::new(MountainCarHeuristic))
-            },
+            |a| no_params("the MountainCar heuristic", a.params),
+            |_| Ok(Box::new(MountainCarHeuristic)),
         );
         r.register_noise(
             "symmetric",
@@ -249,21 +332,26 @@ impl Registry {
         });
     }
 
-    /// Register an expert for some environments.
+    /// Register an expert for the environments matching `envs`: exact ids, prefixes ending in
+    /// `*` (`"gym:*"`), or [`ANY_ENV`] (`"*"`, every environment, including environments
+    /// registered later). `check` validates `[expert] params` when a recipe is validated and
+    /// must be cheap; `make` builds the expert only when demonstrations are collected.
+    /// Several experts may share a name; for an environment, the most specific match wins
+    /// (exact id, then the longest prefix, then `*`).
     pub fn register_expert(
         &mut self,
         name: &str,
         summary: &str,
         envs: &[&str],
-        make: impl Fn(&str, &toml::Table) -> Result<Box<dyn Policy>, String> + Send + Sync + 'static,
+        check: impl Fn(&ExpertArgs<'_>) -> Result<(), String> + Send + Sync + 'static,
+        make: impl Fn(&ExpertArgs<'_>) -> anyhow::Result<Box<dyn Policy>> + Send + Sync + 'static,
     ) {
         self.experts.push(ExpertEntry {
-            entry: Entry {
-                name: name.into(),
-                summary: summary.into(),
-                make: Arc::new(make),
-            },
+            name: name.into(),
+            summary: summary.into(),
             envs: envs.iter().map(|e| e.to_string()).collect(),
+            check: Arc::new(check),
+            make: Arc::new(make),
         });
     }
 
@@ -328,20 +416,29 @@ impl Registry {
         })
     }
 
-    /// The expert `name` for environment `env_id`.
+    /// The expert `name` for environment `env_id`: of the experts called `name` that serve it,
+    /// the most specific (see [`Registry::register_expert`]; on a tie, the first registered).
     pub fn expert(&self, name: &str, env_id: &str) -> Option<&ExpertEntry> {
-        self.experts
-            .iter()
-            .find(|e| e.entry.name == name && e.envs.iter().any(|x| x == env_id))
+        let mut best: Option<(usize, &ExpertEntry)> = None;
+        for e in self.experts.iter().filter(|e| e.name == name) {
+            if let Some(rank) = e.specificity(env_id) {
+                if best.is_none_or(|(b, _)| rank > b) {
+                    best = Some((rank, e));
+                }
+            }
+        }
+        best.map(|(_, e)| e)
     }
 
-    /// Names of the experts for `env_id`.
+    /// Names of the experts for `env_id`, each once, in registration order.
     pub fn experts_for(&self, env_id: &str) -> Vec<String> {
-        self.experts
-            .iter()
-            .filter(|e| e.envs.iter().any(|x| x == env_id))
-            .map(|e| e.entry.name.clone())
-            .collect()
+        let mut names: Vec<String> = Vec::new();
+        for e in self.experts.iter().filter(|e| e.serves(env_id)) {
+            if !names.contains(&e.name) {
+                names.push(e.name.clone());
+            }
+        }
+        names
     }
 
     /// The noise model registered as `name`.
@@ -368,7 +465,15 @@ impl Registry {
                 .cloned()
                 .chain(self.env_prefixes.iter().map(|p| format!("{}<id>", p.name)))
                 .collect(),
-            Category::Expert => self.experts.iter().map(|e| e.entry.name.clone()).collect(),
+            Category::Expert => {
+                let mut names: Vec<String> = Vec::new();
+                for e in &self.experts {
+                    if !names.contains(&e.name) {
+                        names.push(e.name.clone());
+                    }
+                }
+                names
+            }
             Category::Noise => self.noise.keys().cloned().collect(),
             Category::Estimator => self.estimators.keys().cloned().collect(),
             Category::Learner => self.learners.keys().cloned().collect(),
@@ -388,11 +493,14 @@ impl Registry {
                 .iter()
                 .map(|p| (Category::Env, format!("{}<id>", p.name), p.summary.clone())),
         );
-        out.extend(self.experts.iter().map(|e| {
+        // Experts grouped by name (stable: registration order within a name).
+        let mut experts: Vec<&ExpertEntry> = self.experts.iter().collect();
+        experts.sort_by(|a, b| a.name.cmp(&b.name));
+        out.extend(experts.into_iter().map(|e| {
             (
                 Category::Expert,
-                e.entry.name.clone(),
-                format!("[{}] {}", e.envs.join(", "), e.entry.summary),
+                e.name.clone(),
+                format!("[{}] {}", e.envs_label(), e.summary),
             )
         }));
         out.extend(
@@ -463,10 +571,26 @@ mod tests {
         assert!(r.expert("dqn", "CartPole-v1").is_some());
         let mut typo = toml::Table::new();
         typo.insert("gama".into(), toml::Value::Float(0.9));
-        let err = (r.expert("dqn", "CartPole-v1").unwrap().entry.make)("CartPole-v1", &typo)
+        let cartpole = r.env("CartPole-v1").unwrap().make;
+        let none = toml::Table::new();
+        let args = ExpertArgs {
+            env_id: "CartPole-v1",
+            env_params: &none,
+            make_env: &cartpole,
+            cache_dir: std::path::Path::new("/nonexistent"),
+            params: &typo,
+        };
+        let err = (r.expert("dqn", "CartPole-v1").unwrap().check)(&args)
             .err()
             .unwrap();
         assert!(err.contains("unknown field `gama`"), "{err}");
+        assert!(
+            (r.expert("dqn", "CartPole-v1").unwrap().check)(&ExpertArgs {
+                params: &none,
+                ..args
+            })
+            .is_ok()
+        );
         for id in ["Acrobot-v1", "MountainCar-v0"] {
             let env = (r.env(id).unwrap().make)(&toml::Table::new()).unwrap();
             assert_eq!((env.id(), env.num_actions()), (id, 3));
@@ -487,6 +611,47 @@ mod tests {
         let mut passes = toml::Table::new();
         passes.insert("passes".into(), toml::Value::Integer(1));
         assert!((r.estimator("mc-dropout").unwrap().make)(&passes).is_err());
+    }
+
+    /// `*` serves every environment, also one registered after the expert; a prefix pattern
+    /// serves its family; the most specific registration of a name wins.
+    #[test]
+    fn expert_patterns_match_any_env_prefixes_and_exact_ids() {
+        let mut r = Registry::builtin();
+        r.register_env("Later-v0", "registered after dqn", |_| {
+            Ok(Box::new(CartPole::new()))
+        });
+        assert_eq!(r.experts_for("Later-v0"), vec!["dqn"]);
+        assert!(r.expert("dqn", "gym:LunarLander-v3").is_some());
+        assert!(r.expert("heuristic", "Later-v0").is_none());
+        let ok = |_: &ExpertArgs<'_>| Ok(());
+        r.register_expert("x", "family", &["fam:*"], ok, |_| {
+            Ok(Box::new(CartPoleHeuristic))
+        });
+        r.register_expert("x", "exact", &["fam:one"], ok, |_| {
+            Ok(Box::new(CartPoleHeuristic))
+        });
+        r.register_expert("x", "any", &[ANY_ENV], ok, |_| {
+            Ok(Box::new(CartPoleHeuristic))
+        });
+        let summary = |id| r.expert("x", id).map(|e| e.summary.as_str());
+        assert_eq!(summary("fam:one"), Some("exact"));
+        assert_eq!(summary("fam:two"), Some("family"));
+        assert_eq!(summary("Other-v0"), Some("any"));
+        assert_eq!(r.experts_for("fam:one"), vec!["dqn", "x"]);
+        assert_eq!(
+            r.names(Category::Expert),
+            vec!["heuristic", "dqn", "x"],
+            "each name once"
+        );
+        let listed: Vec<String> = r
+            .listing()
+            .into_iter()
+            .filter(|(c, n, _)| *c == Category::Expert && n == "dqn")
+            .map(|(_, _, s)| s)
+            .collect();
+        assert_eq!(listed.len(), 1);
+        assert!(listed[0].starts_with("[any environment] DQN"), "{listed:?}");
     }
 
     #[test]

@@ -5,18 +5,40 @@
 //! linearly. The TD target is `r + γ·(1 − terminated)·max_a' Q_target(s', a')`: a time-limit
 //! truncation is not a terminal state, so it still bootstraps.
 //!
+//! Options beyond the 2015 algorithm, all off by default (the defaults train exactly as before
+//! they existed, and keep their cache keys):
+//!
+//! - `train_freq` / `gradient_steps`: `gradient_steps` gradient steps every `train_freq`
+//!   environment steps (Mnih et al. 2015 update every 4 steps; Stable-Baselines3's `DQN` has
+//!   the same two knobs, its `gradient_steps = -1` being `gradient_steps = train_freq` here);
+//! - `double_dqn`: the Double DQN target (van Hasselt, Guez & Silver 2016, "Deep Reinforcement
+//!   Learning with Double Q-learning"), `r + γ·(1 − terminated)·Q_target(s', argmax_a' Q(s', a'))`:
+//!   the online network picks the action, the target network values it, which removes most of
+//!   the max operator's over-estimation;
+//! - `checkpoint_every`: keep the best of periodic greedy evaluations instead of the last
+//!   network (what Stable-Baselines3's `EvalCallback` with `best_model_save_path` does, and
+//!   how rl-baselines3-zoo keeps `best_model`): DQN's greedy return fluctuates strongly during
+//!   training (LunarLander, seed 0, checkpoints 10 K steps apart: 118, −9, 258, 226, 211), so
+//!   the last network is a lottery. The checkpoints are measured on
+//!   episode seeds of their own; the returned network's `mean_return` is measured afterwards
+//!   on the independent `eval_episodes` seeds, so it carries no selection bias.
+//!
 //! Training is deterministic from `seed`. The trained network is cached with its measured
-//! mean return under `<cache>/experts/<hash>.{safetensors,json}`, the hash covering the
-//! environment id, its parameters and the DQN parameters; a later build loads it. The
-//! expert itself is the greedy policy `argmax_a Q(s, a)`.
+//! mean return under `<cache_dir>/experts/<hash>.{safetensors,json}` (`cache_dir` being the
+//! recipe's `experiment.cache_dir`), the hash covering the environment id, its `[env] params`
+//! and the DQN parameters; a later build loads it. The expert itself is the greedy policy
+//! `argmax_a Q(s, a)`. It is registered for every environment ([`register`]); a recipe's
+//! validation only checks its parameters ([`DqnParams::check`]), training happens when the
+//! demonstrations are first collected.
 
 use crate::env::Env;
 use crate::nn::{td_huber_loss, Adam, AdamConfig, InferenceMlp, Mlp};
+use crate::registry::{ExpertArgs, Registry, ANY_ENV};
 use anyhow::{bail, Context};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Bump when the training procedure or the cache layout changes.
 const FORMAT_VERSION: u32 = 1;
@@ -37,8 +59,30 @@ pub struct DqnParams {
     pub buffer: usize,
     /// Environment steps of pure exploration before the first gradient step.
     pub learning_starts: usize,
-    /// Total environment steps (one gradient step per step after `learning_starts`).
+    /// Total environment steps.
     pub train_steps: usize,
+    /// Environment steps between two updates: after `learning_starts`, every `train_freq`-th
+    /// step runs `gradient_steps` gradient steps (default 1 and 1: one gradient step per
+    /// environment step; Stable-Baselines3's `train_freq`).
+    #[serde(skip_serializing_if = "is_one")]
+    pub train_freq: usize,
+    /// Gradient steps per update (default 1; Stable-Baselines3's `gradient_steps`, whose −1
+    /// is `gradient_steps = train_freq` here).
+    #[serde(skip_serializing_if = "is_one")]
+    pub gradient_steps: usize,
+    /// Double DQN targets (van Hasselt et al. 2016): the online network chooses the next
+    /// action, the target network values it. Default false (the 2015 max target).
+    #[serde(skip_serializing_if = "is_false")]
+    pub double_dqn: bool,
+    /// Every this many environment steps (at the end of the episode then running), measure
+    /// the greedy policy on `checkpoint_episodes` episodes and keep the best network; training
+    /// returns the best of these and the final network. 0 (default): off, the final network.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub checkpoint_every: usize,
+    /// Greedy episodes per checkpoint evaluation (default 10; their seeds are distinct from
+    /// those of `eval_episodes`).
+    #[serde(skip_serializing_if = "is_ten")]
+    pub checkpoint_episodes: usize,
     /// The target network is copied from the online one every this many steps.
     pub target_update: usize,
     /// ε at step 0.
@@ -55,6 +99,24 @@ pub struct DqnParams {
     pub min_return: f64,
 }
 
+// Options added after the first cached networks are left out of their serialisation (the
+// cache key) at their defaults, so those networks keep their keys.
+fn is_one(v: &usize) -> bool {
+    *v == 1
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
+
+fn is_ten(v: &usize) -> bool {
+    *v == 10
+}
+
 impl Default for DqnParams {
     fn default() -> Self {
         Self {
@@ -65,6 +127,11 @@ impl Default for DqnParams {
             buffer: 50_000,
             learning_starts: 1_000,
             train_steps: 40_000,
+            train_freq: 1,
+            gradient_steps: 1,
+            double_dqn: false,
+            checkpoint_every: 0,
+            checkpoint_episodes: 10,
             target_update: 500,
             epsilon_start: 1.0,
             epsilon_end: 0.01,
@@ -97,8 +164,11 @@ impl DqnParams {
             ("batch_size", self.batch_size),
             ("buffer", self.buffer),
             ("train_steps", self.train_steps),
+            ("train_freq", self.train_freq),
+            ("gradient_steps", self.gradient_steps),
             ("target_update", self.target_update),
             ("eval_episodes", self.eval_episodes),
+            ("checkpoint_episodes", self.checkpoint_episodes),
         ] {
             if v == 0 {
                 return bad(what, v.to_string(), "must be ≥ 1");
@@ -162,6 +232,8 @@ pub struct TrainedDqn {
     pub q: Mlp,
     /// Mean return over `eval_episodes` greedy episodes.
     pub mean_return: f64,
+    /// Seconds its training took (recorded in the cache; `None` in entries older than it).
+    pub train_seconds: Option<f64>,
     /// Cached or trained now.
     pub source: Source,
 }
@@ -171,14 +243,6 @@ impl TrainedDqn {
     pub fn policy(&self) -> InferenceMlp {
         self.q.to_inference()
     }
-}
-
-/// The expert cache folder: `$USN_CACHE_DIR/experts`, else `.usn-cache/experts`.
-pub fn default_cache_dir() -> PathBuf {
-    std::env::var_os("USN_CACHE_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(".usn-cache"))
-        .join("experts")
 }
 
 /// The cache key: SHA-256 (first 16 bytes, hex) of the canonical JSON of the format version,
@@ -202,13 +266,18 @@ pub fn cache_key(env_id: &str, env_params: &toml::Table, params: &DqnParams) -> 
 #[derive(Serialize, Deserialize)]
 struct CacheMeta {
     env: String,
+    #[serde(default)]
+    env_params: toml::Table,
     params: DqnParams,
     mean_return: f64,
+    #[serde(default)]
+    train_seconds: Option<f64>,
 }
 
-/// Load the DQN for `(env_id, env_params, params)` from `cache_dir`, or train it on a fresh
-/// environment from `make_env` (and store it, atomically). Fails if the mean return is below
-/// `params.min_return`.
+/// Load the DQN for `(env_id, env_params, params)` from `cache_dir` (the folder holding the
+/// entries, e.g. `<recipe cache_dir>/experts`), or train it on a fresh environment from
+/// `make_env` (and store it, atomically). Fails if the mean return is below
+/// `params.min_return`. Training reports its progress on stderr.
 pub fn load_or_train(
     cache_dir: &Path,
     env_id: &str,
@@ -232,16 +301,29 @@ pub fn load_or_train(
         return Ok(TrainedDqn {
             q,
             mean_return: meta.mean_return,
+            train_seconds: meta.train_seconds,
             source: Source::Cached,
         });
     }
+    eprintln!(
+        "dqn: no network for {env_id} in {} (key {key}): training {} steps",
+        cache_dir.display(),
+        params.train_steps
+    );
+    let start = std::time::Instant::now();
     let mut env = make_env()?;
-    let q = train(env.as_mut(), params)?;
+    let q = train_logged(env.as_mut(), params, true)?;
+    let train_seconds = start.elapsed().as_secs_f64();
     let eval_seeds: Vec<u64> = (0..params.eval_episodes as u64)
         .map(|k| crate::rng::derive_seed(params.seed, &["dqn", "eval"]).wrapping_add(k))
         .collect();
     let returns = crate::eval::evaluate(env.as_mut(), &mut q.to_inference(), &eval_seeds)?;
     let mean_return = returns.iter().sum::<f64>() / returns.len() as f64;
+    eprintln!(
+        "dqn: {env_id}: trained in {train_seconds:.1} s; greedy mean return {mean_return:.1} \
+         over {} episodes",
+        params.eval_episodes
+    );
     if mean_return < params.min_return {
         bail!(
             "DQN on {env_id}: the trained policy's mean return over {} episodes is \
@@ -260,8 +342,10 @@ pub fn load_or_train(
     q.save(&tmp(&weights))?;
     let meta = CacheMeta {
         env: env_id.into(),
+        env_params: env_params.clone(),
         params: params.clone(),
         mean_return,
+        train_seconds: Some(train_seconds),
     };
     std::fs::write(tmp(&meta_path), serde_json::to_string_pretty(&meta)? + "\n")?;
     // Weights first: an entry counts once its JSON exists.
@@ -270,45 +354,38 @@ pub fn load_or_train(
     Ok(TrainedDqn {
         q,
         mean_return,
+        train_seconds: Some(train_seconds),
         source: Source::Trained,
     })
 }
 
-/// Register expert `dqn` for every environment registered so far under an exact id (the
-/// native ones in [`crate::registry::Registry::builtin`]). The factory trains (or loads from
-/// [`default_cache_dir`]) a DQN on a fresh environment built with empty parameters (expert
-/// factories do not see the recipe's `[env] params`; the native environments take none) and
-/// returns its greedy policy.
-pub fn register(r: &mut crate::registry::Registry) {
-    use crate::registry::Category;
-    let ids: Vec<String> = r
-        .names(Category::Env)
-        .into_iter()
-        .filter(|id| !id.ends_with("<id>"))
-        .collect();
-    let envs: std::collections::BTreeMap<String, crate::registry::EnvFactory> = ids
-        .iter()
-        .filter_map(|id| Some((id.clone(), r.env(id)?.make)))
-        .collect();
-    let id_refs: Vec<&str> = ids.iter().map(String::as_str).collect();
+/// The `[expert] params` of `kind = "dqn"`, parsed and range-checked (what validation runs).
+pub fn params_of(args: &ExpertArgs<'_>) -> Result<DqnParams, String> {
+    let params: DqnParams = crate::registry::params_from_table(args.params)?;
+    params.check()?;
+    Ok(params)
+}
+
+/// Register expert `dqn` for every environment ([`ANY_ENV`]: native, `gym:` and any
+/// registered later). Validation runs [`params_of`] only; the factory trains (or loads from
+/// `<cache_dir>/experts`) a DQN on fresh instances of the recipe's environment, built with
+/// the recipe's `[env] params`, and returns its greedy policy.
+pub fn register(r: &mut Registry) {
     r.register_expert(
         "dqn",
-        "DQN (Mnih et al. 2015) trained in-framework, cached under <cache>/experts; params: hidden, \
-         lr, gamma, batch_size, buffer, learning_starts, train_steps, target_update, \
-         epsilon_start/end/fraction, seed, eval_episodes, min_return",
-        &id_refs,
-        move |env_id, p| {
-            let params: DqnParams = crate::registry::params_from_table(p)?;
-            params.check()?;
-            let make = envs
-                .get(env_id)
-                .ok_or_else(|| format!("dqn: no environment `{env_id}`"))?
-                .clone();
-            let none = toml::Table::new();
-            let trained = load_or_train(&default_cache_dir(), env_id, &none, &params, || {
-                make(&toml::Table::new())
-            })
-            .map_err(|e| format!("{e:#}"))?;
+        "DQN (Mnih et al. 2015) trained when its demonstrations are first collected (not at \
+         validation), cached under <cache_dir>/experts; params: see examples/recipes/README.md",
+        &[ANY_ENV],
+        |args| params_of(args).map(|_| ()),
+        |args| {
+            let params = params_of(args).map_err(anyhow::Error::msg)?;
+            let trained = load_or_train(
+                &args.cache_dir.join("experts"),
+                args.env_id,
+                args.env_params,
+                &params,
+                || args.new_env(),
+            )?;
             Ok(Box::new(trained.policy()))
         },
     );
@@ -356,7 +433,13 @@ impl Replay {
 
 /// Train a Q-network on `env` with DQN; deterministic from `params.seed`.
 pub fn train(env: &mut dyn Env, params: &DqnParams) -> anyhow::Result<Mlp> {
+    train_logged(env, params, false)
+}
+
+/// [`train`], printing progress (ten lines) on stderr when `log`.
+fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Result<Mlp> {
     params.check().map_err(anyhow::Error::msg)?;
+    let start = std::time::Instant::now();
     let (dim, n_actions) = (env.observation_dim(), env.num_actions());
     let mut sizes = vec![dim];
     sizes.extend(&params.hidden);
@@ -380,23 +463,69 @@ pub fn train(env: &mut dyn Env, params: &DqnParams) -> anyhow::Result<Mlp> {
     env.reset(episode_seed)?;
     let mut greedy = q.to_inference();
     let mut s = env.observation().to_vec();
+    let (mut ep_return, mut recent) = (0.0f64, std::collections::VecDeque::new());
+    let (mut gradient_steps, mut env_seconds) = (0usize, 0.0f64);
+    let checkpoint_seeds: Vec<u64> = (0..params.checkpoint_episodes as u64)
+        .map(|k| crate::rng::derive_seed(params.seed, &["dqn", "checkpoint"]).wrapping_add(k))
+        .collect();
+    // `changed`: the network was updated since the last checkpoint (or none was taken yet).
+    let (mut next_checkpoint, mut changed) = (params.checkpoint_every, true);
+    // (greedy mean return, step, network) of the best checkpoint so far.
+    let mut best: Option<(f64, usize, Mlp)> = None;
+    let mut checkpoint = |env: &mut dyn Env,
+                          greedy: &mut InferenceMlp,
+                          q: &Mlp,
+                          step: usize|
+     -> anyhow::Result<()> {
+        let returns = crate::eval::evaluate(env, greedy, &checkpoint_seeds)?;
+        let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+        let improved = best.as_ref().is_none_or(|(b, _, _)| mean > *b);
+        if improved {
+            best = Some((mean, step, q.clone()));
+        }
+        if log {
+            eprintln!(
+                "dqn: checkpoint at step {step}: greedy return {mean:.1} over {} episodes{}",
+                returns.len(),
+                if improved { " (best so far)" } else { "" }
+            );
+        }
+        Ok(())
+    };
     for t in 0..params.train_steps {
         let action = if rng.gen::<f64>() < params.epsilon(t) {
             rng.gen_range(0..n_actions as u32)
         } else {
             crate::nn::argmax(&greedy.logits(&s)) as u32
         };
+        let env_start = std::time::Instant::now();
         let out = env.step(action)?;
+        env_seconds += env_start.elapsed().as_secs_f64();
         let s2 = env.observation().to_vec();
         replay.push(&s, action, out.reward as f32, &s2, out.terminated);
+        ep_return += out.reward;
         if out.done() {
             episodes += 1;
+            recent.push_back(ep_return);
+            if recent.len() > 20 {
+                recent.pop_front();
+            }
+            ep_return = 0.0;
+            if params.checkpoint_every > 0 && t + 1 >= next_checkpoint {
+                checkpoint(env, &mut greedy, &q, t + 1)?;
+                changed = false;
+                while next_checkpoint <= t + 1 {
+                    next_checkpoint += params.checkpoint_every;
+                }
+            }
             env.reset(episode_seed.wrapping_add(episodes))?;
             s = env.observation().to_vec();
         } else {
             s = s2;
         }
-        if t + 1 >= params.learning_starts {
+        let update = t + 1 >= params.learning_starts && (t + 1) % params.train_freq == 0;
+        for _ in 0..if update { params.gradient_steps } else { 0 } {
+            gradient_steps += 1;
             for k in 0..b {
                 let i = rng.gen_range(0..replay.len);
                 bs[k * dim..(k + 1) * dim].copy_from_slice(&replay.states[i * dim..(i + 1) * dim]);
@@ -406,23 +535,56 @@ pub fn train(env: &mut dyn Env, params: &DqnParams) -> anyhow::Result<Mlp> {
                 by[k] = replay.rewards[i];
                 bt[k] = replay.terminated[i];
             }
-            // y = r + γ·(1 − terminated)·max_a' Q_target(s', a').
+            // y = r + γ·(1 − terminated)·max_a' Q_target(s', a'), or with Double DQN
+            // y = r + γ·(1 − terminated)·Q_target(s', argmax_a' Q(s', a')).
             let next_q = target.logits(&bs2, b, false);
+            let online_next = params.double_dqn.then(|| q.logits(&bs2, b, false));
             for (k, row) in next_q.chunks(n_actions).enumerate() {
                 if !bt[k] {
-                    let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-                    by[k] += params.gamma * max;
+                    let next = match &online_next {
+                        None => row.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+                        Some(online) => {
+                            row[crate::nn::argmax(&online[k * n_actions..(k + 1) * n_actions])]
+                        }
+                    };
+                    by[k] += params.gamma * next;
                 }
             }
             let loss = td_huber_loss(q.forward_taped(&bs, b, false), &ba, &by);
             adam.step(&mut q, &loss.backward());
+        }
+        if update {
             greedy = q.to_inference();
+            changed = true;
         }
         if (t + 1) % params.target_update == 0 {
             target = q.clone();
         }
+        if log && (t + 1) % (params.train_steps / 10).max(1) == 0 {
+            let mean = recent.iter().sum::<f64>() / recent.len().max(1) as f64;
+            eprintln!(
+                "dqn: step {}/{}: {episodes} episodes, last {} returns {mean:.1} on average, \
+                 ε {:.3}, {gradient_steps} gradient steps, {:.0} s ({:.0} s in env.step)",
+                t + 1,
+                params.train_steps,
+                recent.len(),
+                params.epsilon(t),
+                start.elapsed().as_secs_f64(),
+                env_seconds
+            );
+        }
     }
-    Ok(q)
+    if params.checkpoint_every == 0 {
+        return Ok(q);
+    }
+    if changed {
+        checkpoint(env, &mut greedy, &q, params.train_steps)?;
+    }
+    let (mean, step, best) = best.expect("the final network was evaluated");
+    if log {
+        eprintln!("dqn: keeping the checkpoint of step {step} (greedy return {mean:.1})");
+    }
+    Ok(best)
 }
 
 #[cfg(test)]
@@ -455,6 +617,64 @@ mod tests {
         let p = DqnParams::default();
         assert_eq!(p.epsilon(0), 1.0);
         assert!((p.epsilon(p.train_steps) - 0.01).abs() < 1e-12);
+    }
+
+    /// The options added after the first cached networks are not in the serialisation (the
+    /// cache key) at their defaults, so those networks keep their keys; set, they are.
+    #[test]
+    fn default_options_keep_the_cache_key() {
+        let json = serde_json::to_value(DqnParams::default()).unwrap();
+        for k in ["train_freq", "gradient_steps", "double_dqn"] {
+            assert!(json.get(k).is_none(), "{k} in {json}");
+        }
+        let none = toml::Table::new();
+        let key = |p: &DqnParams| cache_key("CartPole-v1", &none, p);
+        let d = DqnParams::default();
+        assert_ne!(
+            key(&d),
+            key(&DqnParams {
+                double_dqn: true,
+                ..d.clone()
+            })
+        );
+        assert_ne!(
+            key(&d),
+            key(&DqnParams {
+                train_freq: 4,
+                ..d.clone()
+            })
+        );
+        let back: DqnParams = serde_json::from_value(json).unwrap();
+        assert_eq!(back, d);
+    }
+
+    /// Double DQN and `train_freq`/`gradient_steps` train (a smoke run, deterministic).
+    #[test]
+    fn double_dqn_with_train_freq_is_deterministic() {
+        let params = DqnParams {
+            hidden: vec![16],
+            lr: 0.01,
+            batch_size: 32,
+            learning_starts: 100,
+            train_steps: 600,
+            train_freq: 4,
+            gradient_steps: 2,
+            target_update: 50,
+            double_dqn: true,
+            ..DqnParams::default()
+        };
+        let a = train(&mut CartPole::new(), &params).unwrap();
+        let b = train(&mut CartPole::new(), &params).unwrap();
+        assert_eq!(a.named_parameters(), b.named_parameters());
+        let c = train(
+            &mut CartPole::new(),
+            &DqnParams {
+                double_dqn: false,
+                ..params
+            },
+        )
+        .unwrap();
+        assert_ne!(a.named_parameters(), c.named_parameters());
     }
 
     #[test]

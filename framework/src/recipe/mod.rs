@@ -14,7 +14,7 @@ use crate::demos::Budget;
 use crate::learner::Learner;
 use crate::loss::ActionLoss;
 use crate::noise::NoiseModel;
-use crate::registry::{EnvFactory, ExpertFactory, Registry};
+use crate::registry::{EnvFactory, ExpertArgs, ExpertFactory, Registry};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -35,7 +35,8 @@ pub struct Recipe {
     pub output: PathBuf,
     /// Worker threads (None: all cores).
     pub threads: Option<usize>,
-    /// The demonstration cache.
+    /// The cache folder (`experiment.cache_dir`): demonstrations under `demos/`, trained
+    /// experts under `experts/`.
     pub cache_dir: PathBuf,
     /// The environment.
     pub env: EnvSpec,
@@ -93,7 +94,8 @@ pub struct ExpertSpec {
     pub kind: String,
     /// Its parameters.
     pub params: toml::Table,
-    /// Builds it.
+    /// Builds it (its parameters were checked when the recipe was validated; nothing was
+    /// built then). [`Recipe::build_expert`] calls it with the recipe's context.
     pub make: ExpertFactory,
 }
 
@@ -152,6 +154,29 @@ impl Recipe {
         let raw: raw::RawRecipe =
             toml::from_str(source).map_err(|e| error::Issues::from_toml(path, source, &e))?;
         validate::validate(path, source, raw, registry)
+    }
+
+    /// What the expert's factory and check receive: the recipe's environment, its params, the
+    /// cache folder and `[expert] params`.
+    pub fn expert_args(&self) -> ExpertArgs<'_> {
+        ExpertArgs {
+            env_id: &self.env.id,
+            env_params: &self.env.params,
+            make_env: &self.env.make,
+            cache_dir: &self.cache_dir,
+            params: &self.expert.params,
+        }
+    }
+
+    /// Build the expert (which may be slow: `dqn` trains unless its network is cached). The
+    /// runner calls it only when the demonstrations are not cached.
+    pub fn build_expert(&self) -> anyhow::Result<Box<dyn crate::expert::Policy>> {
+        (self.expert.make)(&self.expert_args()).map_err(|e| {
+            e.context(format!(
+                "building expert `{}` (`expert.kind`, `expert.params`) for `{}`",
+                self.expert.kind, self.env.id
+            ))
+        })
     }
 
     /// A canonical description of the demonstrations (their cache key).

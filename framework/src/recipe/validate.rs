@@ -107,14 +107,22 @@ pub(super) fn validate(
         },
     };
 
-    // [expert]
+    let cache_dir = ex
+        .cache_dir
+        .clone()
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("USN_CACHE_DIR").map(PathBuf::from))
+        .unwrap_or_else(|| PathBuf::from(".usn-cache"));
+
+    // [expert]: its parameters are checked, it is not built (building may train it; the
+    // runner builds it when the demonstrations are not cached).
     let kind = raw.expert.kind.get_ref().clone();
     let expert_params = table(&raw.expert.params);
-    let expert = match registry.expert(&kind, &env_id) {
+    let expert = match (&env, registry.expert(&kind, &env_id)) {
         // The environment is unknown or failed to build (reported above): its experts are not
-        // looked up or built, which would mostly repeat that error (e.g. a missing package).
-        _ if env.is_none() => None,
-        None => {
+        // looked up or checked, which would mostly repeat that error (e.g. a missing package).
+        (None, _) => None,
+        (Some(_), None) => {
             v.at(
                 &raw.expert.kind.span(),
                 "expert.kind",
@@ -125,7 +133,13 @@ pub(super) fn validate(
             );
             None
         }
-        Some(e) => match (e.entry.make)(&env_id, &expert_params) {
+        (Some(env), Some(e)) => match (e.check)(&crate::registry::ExpertArgs {
+            env_id: &env_id,
+            env_params: &env.params,
+            make_env: &env.make,
+            cache_dir: &cache_dir,
+            params: &expert_params,
+        }) {
             Err(msg) => {
                 let span = raw
                     .expert
@@ -136,10 +150,10 @@ pub(super) fn validate(
                 v.at(&span, "expert.params", msg);
                 None
             }
-            Ok(_) => Some(ExpertSpec {
+            Ok(()) => Some(ExpertSpec {
                 kind: kind.clone(),
                 params: expert_params,
-                make: e.entry.make.clone(),
+                make: e.make.clone(),
             }),
         },
     };
@@ -334,11 +348,7 @@ pub(super) fn validate(
         master_seed: ex.seed,
         output: PathBuf::from(ex.output.into_inner()),
         threads: ex.threads.map(|t| t.into_inner()),
-        cache_dir: ex
-            .cache_dir
-            .map(PathBuf::from)
-            .or_else(|| std::env::var_os("USN_CACHE_DIR").map(PathBuf::from))
-            .unwrap_or_else(|| PathBuf::from(".usn-cache")),
+        cache_dir,
         env: env.expect("no issue ⇒ env resolved"),
         expert: expert.expect("no issue ⇒ expert resolved"),
         demos: DemoSpec {

@@ -53,13 +53,13 @@ pub struct RunReport {
     pub output: PathBuf,
 }
 
-/// Load (or collect and cache) the recipe's demonstrations.
+/// Load (or collect and cache) the recipe's demonstrations. The expert is built only on a
+/// cache miss (building it may train it, e.g. `dqn`).
 pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache::Source)> {
     let description = recipe.demos_description();
     let (demos, source, _) = cache::load_or_collect(&recipe.cache_dir, &description, || {
         let mut env = recipe.env.build()?;
-        let mut expert = (recipe.expert.make)(&recipe.env.id, &recipe.expert.params)
-            .map_err(anyhow::Error::msg)?;
+        let mut expert = recipe.build_expert()?;
         Demonstrations::collect(
             env.as_mut(),
             expert.as_mut(),

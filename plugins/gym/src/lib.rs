@@ -19,7 +19,8 @@ pub use pyo3;
 
 use usn_framework::registry::Registry;
 
-/// Register the `gym:` environments and gymnasium's experts.
+/// Register the `gym:` environments and gymnasium's experts. (The framework's `dqn` expert
+/// serves every environment, `gym:` ones included.)
 pub fn register(r: &mut Registry) {
     r.register_env_prefix(
         env::PREFIX,
@@ -31,13 +32,16 @@ pub fn register(r: &mut Registry) {
         "heuristic",
         "LunarLander: gymnasium's own lunar_lander.heuristic (PID on angle and hover height)",
         &["gym:LunarLander-v3"],
-        |_, p| {
-            if let Some(k) = p.keys().next() {
-                return Err(format!(
-                    "the LunarLander heuristic takes no parameters, got `{k}`"
-                ));
-            }
-            Ok(Box::new(LunarLanderHeuristic::new()?))
+        |a| match a.params.keys().next() {
+            None => Ok(()),
+            Some(k) => Err(format!(
+                "the LunarLander heuristic takes no parameters, got `{k}`"
+            )),
+        },
+        |_| {
+            Ok(Box::new(
+                LunarLanderHeuristic::new().map_err(anyhow::Error::msg)?,
+            ))
         },
     );
 }
