@@ -300,3 +300,156 @@ def rate(n):
         bridge / python
     );
 }
+
+/// `[expert] kind = "dqn"` on `gym:LunarLander-v3`: validation trains nothing, and a few hundred
+/// training steps through the bridge (the recipe's env params reach the environment) build a
+/// policy and cache it under the recipe's `cache_dir/experts/`.
+#[test]
+fn dqn_expert_trains_through_the_bridge() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = include_str!("../examples/recipes/lunarlander-bc-symmetric-dqn.toml")
+        .replacen(
+            "[experiment]",
+            &format!("[experiment]\ncache_dir = \"{}\"", dir.path().display()),
+            1,
+        )
+        .replacen(
+            "id = \"gym:LunarLander-v3\"",
+            "id = \"gym:LunarLander-v3\"\nparams = { max_episode_steps = 50 }",
+            1,
+        );
+    let tiny = "params = { hidden = [32], train_steps = 300, learning_starts = 200, batch_size = \
+                32, train_freq = 4, double_dqn = true, checkpoint_every = 150, \
+                checkpoint_episodes = 1, eval_episodes = 1 }";
+    let text = text
+        .lines()
+        .map(|l| {
+            if l.starts_with("params = { hidden = [256") {
+                tiny
+            } else {
+                l
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(
+        text.contains(tiny),
+        "the recipe's [expert] params line moved"
+    );
+    let path = dir.path().join("r.toml");
+    std::fs::write(&path, &text).unwrap();
+    let r = usn::registry();
+    let recipe = usn::framework::recipe::Recipe::load(&path, &r).unwrap();
+    assert!(!dir.path().join("experts").exists(), "validation trained");
+    let mut policy = recipe.build_expert().unwrap();
+    let mut env = recipe.env.build().unwrap();
+    env.reset(0).unwrap();
+    assert!(policy.act(env.observation()) < 4);
+    let metas: Vec<_> = std::fs::read_dir(dir.path().join("experts"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    assert_eq!(metas.len(), 1);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&metas[0]).unwrap()).unwrap();
+    assert_eq!(meta["env"], "gym:LunarLander-v3");
+    assert_eq!(meta["env_params"]["max_episode_steps"], 50);
+}
+
+/// How the DQN expert of `examples/recipes/lunarlander-bc-symmetric-dqn.toml` differs from
+/// gymnasium's heuristic, as demonstrators: how often their actions agree on the states each
+/// visits, how peaked the DQN's Q-values are (the gap between its two largest), each expert's
+/// action frequencies, and how locally consistent its labels are (the share of a state's 10
+/// nearest neighbours among the 50 K demonstration states with the same action). Uses (or
+/// collects) both recipes' demonstrations and the cached DQN (trains it when missing). Run with
+/// `cargo test --release --features gym --test gym_bridge -- --ignored --nocapture
+/// dqn_expert_vs_heuristic`.
+#[test]
+#[ignore]
+fn dqn_expert_vs_heuristic() {
+    use usn::framework::expert::dqn;
+    use usn::framework::expert::Policy;
+    use usn::framework::recipe::Recipe;
+    let r = usn::registry();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/recipes");
+    let dqn_recipe = Recipe::load(&root.join("lunarlander-bc-symmetric-dqn.toml"), &r).unwrap();
+    let heur_recipe = Recipe::load(&root.join("lunarlander-bc-symmetric.toml"), &r).unwrap();
+    let params = dqn::params_of(&dqn_recipe.expert_args()).unwrap();
+    let trained = dqn::load_or_train(
+        &dqn_recipe.cache_dir.join("experts"),
+        &dqn_recipe.env.id,
+        &dqn_recipe.env.params,
+        &params,
+        || dqn_recipe.env.build(),
+    )
+    .unwrap();
+    let q = trained.policy();
+    let mut heuristic = usn_gym::LunarLanderHeuristic::new().unwrap();
+    let quantiles = |mut v: Vec<f32>| {
+        v.sort_by(f32::total_cmp);
+        [0.1, 0.25, 0.5, 0.75, 0.9].map(|p| v[((v.len() - 1) as f64 * p) as usize])
+    };
+    for (name, recipe) in [("DQN", &dqn_recipe), ("heuristic", &heur_recipe)] {
+        let (demos, _) = usn::framework::runner::demonstrations(recipe).unwrap();
+        let (n, d) = (demos.len(), demos.meta.state_dim);
+        let mut agree = 0usize;
+        let mut gaps = Vec::with_capacity(n);
+        let (mut small_gap, mut small_gap_agree) = (0usize, 0usize);
+        let (mut freq_dqn, mut freq_heur) = ([0usize; 4], [0usize; 4]);
+        for i in 0..n {
+            let s = &demos.states[i * d..(i + 1) * d];
+            let qs = q.logits(s);
+            let mut sorted = qs.clone();
+            sorted.sort_by(|a, b| b.total_cmp(a));
+            let gap = sorted[0] - sorted[1];
+            let (a_dqn, a_heur) = (usn::framework::nn::argmax(&qs), heuristic.act(s) as usize);
+            freq_dqn[a_dqn] += 1;
+            freq_heur[a_heur] += 1;
+            agree += usize::from(a_dqn == a_heur);
+            if gap < 1.0 {
+                small_gap += 1;
+                small_gap_agree += usize::from(a_dqn == a_heur);
+            }
+            gaps.push(gap);
+        }
+        // Label consistency of this set's own expert labels: 10 nearest neighbours of every
+        // 10th state among all states.
+        let k = 10;
+        let mut same = 0usize;
+        let mut probes = 0usize;
+        for i in (0..n).step_by(10) {
+            let s = &demos.states[i * d..(i + 1) * d];
+            let mut best: Vec<(f32, usize)> = Vec::with_capacity(k + 1);
+            for j in (0..n).filter(|&j| j != i) {
+                let t = &demos.states[j * d..(j + 1) * d];
+                let dist: f32 = s.iter().zip(t).map(|(a, b)| (a - b) * (a - b)).sum();
+                if best.len() < k || dist < best[k - 1].0 {
+                    let at = best.partition_point(|&(x, _)| x <= dist);
+                    best.insert(at, (dist, j));
+                    best.truncate(k);
+                }
+            }
+            same += best
+                .iter()
+                .filter(|&&(_, j)| demos.actions[j] == demos.actions[i])
+                .count();
+            probes += 1;
+        }
+        let pct = |x: usize| 100.0 * x as f64 / n as f64;
+        eprintln!(
+            "{name} demonstrations ({n} states, expert return {:.1}): DQN and heuristic agree on \
+             {:.1} %; DQN Q-gap (Q1 − Q2) quantiles 10/25/50/75/90 %: {:.2?}; gap < 1 on {:.1} % of \
+             the states (agreement there {:.1} %); action frequencies DQN {:.1?} %, heuristic \
+             {:.1?} %; {k}-NN label consistency of the set's labels {:.1} %",
+            demos.meta.expert_return_mean.unwrap_or(f64::NAN),
+            pct(agree),
+            quantiles(gaps),
+            pct(small_gap),
+            100.0 * small_gap_agree as f64 / small_gap.max(1) as f64,
+            freq_dqn.map(pct),
+            freq_heur.map(pct),
+            100.0 * same as f64 / (probes * k) as f64,
+        );
+    }
+}
