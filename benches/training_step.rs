@@ -13,12 +13,12 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use rand::Rng;
 use std::sync::Arc;
 use usn::framework::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
-use usn::framework::nn::{Adam, AdamConfig, Architecture, Mlp, Network, NATURE_CNN};
+use usn::framework::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
 use usn::framework::rng::rng_from;
 use usn::framework::uncertainty::Ece;
 
 fn step(c: &mut Criterion) {
-    let model = Mlp::new(&[8, 32, 32, 32, 4], 0.0, 1);
+    let model = Network::new(&[8, 32, 32, 32, 4], 0.0, 1);
     bench_steps(c, "bc_training_step", model, 64);
     let cnn = Architecture {
         input_shape: vec![4, 84, 84],

@@ -447,7 +447,7 @@ fn dqn_expert_vs_heuristic() {
         || dqn_recipe.env.build(),
     )
     .unwrap();
-    let q = trained.policy();
+    let q = trained.q.to_inference();
     let mut heuristic = usn_gym::LunarLanderHeuristic::new().unwrap();
     let quantiles = |mut v: Vec<f32>| {
         v.sort_by(f32::total_cmp);
@@ -514,5 +514,72 @@ fn dqn_expert_vs_heuristic() {
             freq_heur.map(pct),
             100.0 * same as f64 / (probes * k) as f64,
         );
+    }
+}
+
+/// Atari end to end at tiny scale, as `examples/recipes/atari-qbert-bc-tiny.toml` but smaller:
+/// a DQN expert on `atari = true` frames gets the Nature-DQN torso, its demonstrations record
+/// their 4 × 84 × 84 shape, and BC-USN trains through the same torso and is evaluated.
+#[test]
+fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = include_str!("../examples/recipes/atari-qbert-bc-tiny.toml")
+        .replacen(
+            "[experiment]",
+            &format!("[experiment]\ncache_dir = \"{}\"", dir.path().display()),
+            1,
+        )
+        .replacen(
+            "output = \"runs/atari-qbert-bc-tiny\"",
+            &format!("output = \"{}\"", dir.path().join("out").display()),
+            1,
+        )
+        .replacen("train_steps = 1000", "train_steps = 240", 1)
+        .replacen("learning_starts = 500", "learning_starts = 200", 1)
+        .replacen("steps = 500", "steps = 64", 1)
+        .replacen("episodes = 2\n", "episodes = 1\n", 1);
+    assert!(text.contains("train_steps = 240") && text.contains("steps = 64"));
+    let path = dir.path().join("r.toml");
+    std::fs::write(&path, &text).unwrap();
+    let r = usn::registry();
+    let recipe = usn::framework::recipe::Recipe::load(&path, &r).unwrap();
+    let report = usn::framework::runner::run(
+        &recipe,
+        &usn::framework::runner::RunOptions {
+            threads: Some(1),
+            max_trials: None,
+            progress: false,
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        (report.executed, report.failed),
+        (2, 0),
+        "{}",
+        report.summary
+    );
+    let weights: Vec<_> = std::fs::read_dir(dir.path().join("experts"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+        .collect();
+    let q = usn::framework::nn::Network::load(&weights[0], 0).unwrap();
+    assert_eq!(
+        q.torso_layers(),
+        3,
+        "the DQN expert has the Nature-DQN torso"
+    );
+    assert_eq!(q.sizes(), &[3136, 512, 6]);
+    let (demos, _) = usn::framework::runner::demonstrations(&recipe).unwrap();
+    assert_eq!(demos.meta.shape(), vec![4, 84, 84]);
+    let trials = std::fs::read_to_string(dir.path().join("out/trials.jsonl")).unwrap();
+    for line in trials.lines() {
+        let t: serde_json::Value = serde_json::from_str(line).unwrap();
+        let epochs = t["epochs"].as_array().unwrap();
+        assert_eq!(epochs.len(), 2);
+        assert!(epochs
+            .iter()
+            .all(|e| e["loss"].as_f64().unwrap().is_finite()));
+        assert_eq!(t["returns"].as_array().unwrap().len(), 1);
     }
 }

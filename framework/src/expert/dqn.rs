@@ -1,5 +1,5 @@
 //! A DQN expert (Mnih et al. 2015, "Human-level control through deep reinforcement
-//! learning") for environments without a heuristic: an MLP Q-network ([`Mlp`]) trained with
+//! learning") for environments without a heuristic: an MLP Q-network ([`Network`]) trained with
 //! Adam on the Huber TD loss ([`td_huber_loss`]) against a target network copied every
 //! `target_update` steps, from a uniform replay buffer, with ε-greedy exploration decaying
 //! linearly. The TD target is `r + γ·(1 − terminated)·max_a' Q_target(s', a')`: a time-limit
@@ -32,7 +32,8 @@
 //! demonstrations are first collected.
 
 use crate::env::Env;
-use crate::nn::{td_huber_loss, Adam, AdamConfig, InferenceMlp, Mlp};
+use crate::expert::Policy;
+use crate::nn::{td_huber_loss, Adam, AdamConfig, Architecture, InferenceMlp, Network, TorsoKind};
 use crate::registry::{ExpertArgs, Registry, ANY_ENV};
 use anyhow::{bail, Context};
 use rand::Rng;
@@ -47,7 +48,12 @@ const FORMAT_VERSION: u32 = 1;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DqnParams {
-    /// Hidden layer widths of the Q-network.
+    /// The Q-network's torso (default `auto`: the Nature-DQN convolutions for image
+    /// observations such as `atari = true`'s 4 × 84 × 84 frames, none for vectors).
+    #[serde(skip_serializing_if = "is_auto")]
+    pub torso: TorsoKind,
+    /// Hidden layer widths of the Q-network's dense part (the Nature DQN has `[512]` after
+    /// its torso).
     pub hidden: Vec<usize>,
     /// Adam's learning rate.
     pub lr: f32,
@@ -101,6 +107,10 @@ pub struct DqnParams {
 
 // Options added after the first cached networks are left out of their serialisation (the
 // cache key) at their defaults, so those networks keep their keys.
+fn is_auto(v: &TorsoKind) -> bool {
+    *v == TorsoKind::Auto
+}
+
 fn is_one(v: &usize) -> bool {
     *v == 1
 }
@@ -120,6 +130,7 @@ fn is_ten(v: &usize) -> bool {
 impl Default for DqnParams {
     fn default() -> Self {
         Self {
+            torso: TorsoKind::Auto,
             hidden: vec![64, 64],
             lr: 3e-4,
             gamma: 0.99,
@@ -229,7 +240,7 @@ pub enum Source {
 #[derive(Debug, Clone)]
 pub struct TrainedDqn {
     /// The Q-network.
-    pub q: Mlp,
+    pub q: Network,
     /// Mean return over `eval_episodes` greedy episodes.
     pub mean_return: f64,
     /// Seconds its training took (recorded in the cache; `None` in entries older than it).
@@ -240,8 +251,8 @@ pub struct TrainedDqn {
 
 impl TrainedDqn {
     /// The greedy policy `argmax_a Q(s, a)`.
-    pub fn policy(&self) -> InferenceMlp {
-        self.q.to_inference()
+    pub fn policy(&self) -> Box<dyn Policy> {
+        self.q.greedy_policy()
     }
 }
 
@@ -297,7 +308,7 @@ pub fn load_or_train(
                 .with_context(|| format!("reading {}", meta_path.display()))?,
         )
         .with_context(|| format!("parsing {}", meta_path.display()))?;
-        let q = Mlp::load(&weights, params.seed)?;
+        let q = Network::load(&weights, params.seed)?;
         return Ok(TrainedDqn {
             q,
             mean_return: meta.mean_return,
@@ -317,7 +328,7 @@ pub fn load_or_train(
     let eval_seeds: Vec<u64> = (0..params.eval_episodes as u64)
         .map(|k| crate::rng::derive_seed(params.seed, &["dqn", "eval"]).wrapping_add(k))
         .collect();
-    let returns = crate::eval::evaluate(env.as_mut(), &mut q.to_inference(), &eval_seeds)?;
+    let returns = crate::eval::evaluate(env.as_mut(), q.greedy_policy().as_mut(), &eval_seeds)?;
     let mean_return = returns.iter().sum::<f64>() / returns.len() as f64;
     eprintln!(
         "dqn: {env_id}: trained in {train_seconds:.1} s; greedy mean return {mean_return:.1} \
@@ -386,7 +397,7 @@ pub fn register(r: &mut Registry) {
                 &params,
                 || args.new_env(),
             )?;
-            Ok(Box::new(trained.policy()))
+            Ok(trained.policy())
         },
     );
 }
@@ -432,19 +443,25 @@ impl Replay {
 }
 
 /// Train a Q-network on `env` with DQN; deterministic from `params.seed`.
-pub fn train(env: &mut dyn Env, params: &DqnParams) -> anyhow::Result<Mlp> {
+pub fn train(env: &mut dyn Env, params: &DqnParams) -> anyhow::Result<Network> {
     train_logged(env, params, false)
 }
 
 /// [`train`], printing progress (ten lines) on stderr when `log`.
-fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Result<Mlp> {
+fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Result<Network> {
     params.check().map_err(anyhow::Error::msg)?;
     let start = std::time::Instant::now();
     let (dim, n_actions) = (env.observation_dim(), env.num_actions());
-    let mut sizes = vec![dim];
-    sizes.extend(&params.hidden);
-    sizes.push(n_actions);
-    let mut q = Mlp::new(&sizes, 0.0, params.seed);
+    let arch = Architecture::for_observations(
+        params.torso,
+        &env.observation_shape(),
+        Some(&params.hidden),
+        &params.hidden,
+        n_actions,
+        0.0,
+    );
+    let mut q = Network::build(&arch, params.seed)
+        .map_err(|e| anyhow::anyhow!("dqn on {}: {e}", env.id()))?;
     let mut target = q.clone();
     let mut adam = Adam::new(
         &q,
@@ -461,7 +478,10 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
     let (mut ba, mut by, mut bt) = (vec![0u32; b], vec![0.0f32; b], vec![false; b]);
     let mut episodes = 0u64;
     env.reset(episode_seed)?;
-    let mut greedy = q.to_inference();
+    // Acting greedily: a plain-Rust copy of a dense network (refreshed after each update),
+    // the network itself when it has a torso.
+    let dense = q.torso_layers() == 0;
+    let mut greedy = dense.then(|| q.to_inference());
     let mut s = env.observation().to_vec();
     let (mut ep_return, mut recent) = (0.0f64, std::collections::VecDeque::new());
     let (mut gradient_steps, mut env_seconds) = (0usize, 0.0f64);
@@ -471,13 +491,16 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
     // `changed`: the network was updated since the last checkpoint (or none was taken yet).
     let (mut next_checkpoint, mut changed) = (params.checkpoint_every, true);
     // (greedy mean return, step, network) of the best checkpoint so far.
-    let mut best: Option<(f64, usize, Mlp)> = None;
+    let mut best: Option<(f64, usize, Network)> = None;
     let mut checkpoint = |env: &mut dyn Env,
-                          greedy: &mut InferenceMlp,
-                          q: &Mlp,
+                          greedy: &mut Option<InferenceMlp>,
+                          q: &Network,
                           step: usize|
      -> anyhow::Result<()> {
-        let returns = crate::eval::evaluate(env, greedy, &checkpoint_seeds)?;
+        let returns = match greedy {
+            Some(g) => crate::eval::evaluate(env, g, &checkpoint_seeds)?,
+            None => crate::eval::evaluate(env, &mut q.clone(), &checkpoint_seeds)?,
+        };
         let mean = returns.iter().sum::<f64>() / returns.len() as f64;
         let improved = best.as_ref().is_none_or(|(b, _, _)| mean > *b);
         if improved {
@@ -496,7 +519,10 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
         let action = if rng.gen::<f64>() < params.epsilon(t) {
             rng.gen_range(0..n_actions as u32)
         } else {
-            crate::nn::argmax(&greedy.logits(&s)) as u32
+            match &greedy {
+                Some(g) => crate::nn::argmax(&g.logits(&s)) as u32,
+                None => crate::nn::argmax(&q.logits(&s, 1, false)) as u32,
+            }
         };
         let env_start = std::time::Instant::now();
         let out = env.step(action)?;
@@ -554,7 +580,9 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
             adam.step(&mut q, &loss.backward());
         }
         if update {
-            greedy = q.to_inference();
+            if dense {
+                greedy = Some(q.to_inference());
+            }
             changed = true;
         }
         if (t + 1) % params.target_update == 0 {

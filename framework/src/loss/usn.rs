@@ -138,7 +138,7 @@ pub(crate) fn negative_targets(
 mod tests {
     use super::*;
     use crate::loss::{ActionLoss, LossBatch};
-    use crate::nn::Mlp;
+    use crate::nn::Network;
     use crate::uncertainty::{MaxProb, UncertaintyEstimator};
     use std::sync::Arc;
 
@@ -171,7 +171,7 @@ mod tests {
     /// The tensor loss equals the reference formula: (Σ L_pos + λ Σ_{I_N} L_neg) / B.
     #[test]
     fn tensor_loss_matches_the_reference_formula() {
-        let mlp = Mlp::new(&[3, 8, 4], 0.0, 5);
+        let mlp = Network::new(&[3, 8, 4], 0.0, 5);
         let states: Vec<f32> = (0..24).map(|i| (i as f32 * 0.37).sin()).collect();
         let labels = [0u32, 1, 2, 3, 1, 1, 0, 2];
         let clean = [0u32, 1, 2, 0, 1, 3, 0, 2];
@@ -234,7 +234,7 @@ mod tests {
     /// GCE's gradient stays finite when the label's probability underflows to 0.
     #[test]
     fn gce_gradient_is_finite_for_a_vanishing_label_probability() {
-        let mut mlp = Mlp::new(&[2, 3], 0.0, 9);
+        let mut mlp = Network::new(&[2, 3], 0.0, 9);
         let values: Vec<Vec<f32>> = mlp
             .named_parameters()
             .iter()
@@ -262,11 +262,11 @@ mod tests {
     /// Back-propagation through both terms agrees with finite differences.
     #[test]
     fn gradient_matches_finite_differences() {
-        let mlp = Mlp::new(&[2, 3, 3], 0.0, 9);
+        let mlp = Network::new(&[2, 3, 3], 0.0, 9);
         let states = [0.5f32, -1.0, 1.5, 0.25];
         let labels = [2u32, 0];
         let targets: Vec<f32> = vec![0.05, 0.9, 0.05, 0.0, 0.0, 0.0];
-        let loss_at = |m: &Mlp| {
+        let loss_at = |m: &Network| {
             LossGraph::new(
                 m.forward_taped(&states, 2, false),
                 &labels,

@@ -5,8 +5,6 @@
 //! new tensor, and the op-by-op version (14 ops per parameter) made Adam the larger part of
 //! a 64-sample training step of the paper's MLP (see `benches/training_step.rs`).
 
-#[cfg(test)]
-use super::Mlp;
 use super::{Grads, Network};
 use dfdx::shapes::{HasShape, Shape};
 use dfdx::tensor::{Cpu, Tensor};
@@ -146,7 +144,7 @@ mod tests {
     /// known answer independent of the gradient's size.
     #[test]
     fn first_step_moves_each_parameter_by_lr_against_its_gradient() {
-        let mut mlp = Mlp::new(&[2, 3, 2], 0.0, 4);
+        let mut mlp = Network::new(&[2, 3, 2], 0.0, 4);
         let before = mlp.named_parameters();
         let grads = LossGraph::new(
             mlp.forward_taped(&[0.5, -1.0], 1, false),

@@ -84,18 +84,17 @@ impl Network {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::Mlp;
 
     #[test]
     fn round_trip_keeps_every_parameter() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.safetensors");
-        let a = Mlp::new(&[4, 6, 2], 0.25, 3);
+        let a = Network::new(&[4, 6, 2], 0.25, 3);
         a.save(&path).unwrap();
-        let b = Mlp::load(&path, 0).unwrap();
+        let b = Network::load(&path, 0).unwrap();
         assert_eq!(a.named_parameters(), b.named_parameters());
         assert_eq!(b.dropout(), 0.25);
-        assert!(Mlp::load(&dir.path().join("missing"), 0).is_err());
+        assert!(Network::load(&dir.path().join("missing"), 0).is_err());
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! A plain-Rust copy of an [`super::Mlp`] for greedy inference one observation at a time
+//! A plain-Rust copy of an [`super::Network`] for greedy inference one observation at a time
 //! (evaluation steps an environment thousands of times; a tensor per step would dominate).
 
 use crate::expert::Policy;

@@ -293,7 +293,7 @@ fn negative_term(probs: &[f32], targets: &[f32], cols: usize, weight: f32) -> (f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::Mlp;
+    use crate::nn::Network;
 
     /// Known answer: Q = [[1, 3], [0, -2]], actions [1, 0], targets [2.5, 2]: errors 0.5
     /// (quadratic, 0.125) and −2 (linear, 1.5), mean 0.8125; the gradient flows only into the
@@ -312,13 +312,13 @@ mod tests {
     /// Back-propagation through an MLP agrees with finite differences.
     #[test]
     fn td_huber_gradient_matches_finite_differences() {
-        let mlp = Mlp::new(&[2, 4, 3], 0.0, 5);
+        let mlp = Network::new(&[2, 4, 3], 0.0, 5);
         let states = [0.5f32, -1.0, 1.5, 0.25, -0.3, 0.8];
         let actions = [2u32, 0, 1];
         // One small error (quadratic branch) and two large ones (linear branch).
         let targets = [0.1f32, 3.0, -2.5];
         let loss_at =
-            |m: &Mlp| td_huber_loss(m.forward_taped(&states, 3, false), &actions, &targets);
+            |m: &Network| td_huber_loss(m.forward_taped(&states, 3, false), &actions, &targets);
         let grads = loss_at(&mlp).backward();
         let base = mlp.named_parameters();
         let h = 1e-2f32;

@@ -19,7 +19,7 @@ pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
 pub use inference::InferenceMlp;
 pub(crate) use loss_graph::TorsoGraph;
 pub use loss_graph::{td_huber_loss, Grads, Logits, Loss, LossGraph, PositiveKind};
-pub use network::{Activation, Architecture, Mlp, Network, TorsoKind};
+pub use network::{Activation, Architecture, Network, TorsoKind};
 
 use dfdx::tensor::{Cpu, OwnedTape, Tensor};
 

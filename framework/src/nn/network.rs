@@ -29,7 +29,7 @@ pub enum TorsoKind {
     #[default]
     Auto,
     /// None: the flattened observation feeds the dense layers.
-    Mlp,
+    Network,
     /// The Nature-DQN convolutions ([`super::NATURE_CNN`]); image observations only.
     NatureCnn,
 }
@@ -64,7 +64,7 @@ impl Architecture {
     ) -> Self {
         let cnn = match torso {
             TorsoKind::Auto => shape.len() == 3,
-            TorsoKind::Mlp => false,
+            TorsoKind::Network => false,
             TorsoKind::NatureCnn => true,
         };
         let hidden = match (hidden, cnn) {
@@ -171,9 +171,6 @@ pub struct Network {
     sizes: Vec<usize>,
 }
 
-/// The dense-only [`Network`], by its usual name.
-pub type Mlp = Network;
-
 impl Network {
     /// An MLP with layer sizes `sizes = [input, hidden…, output]` and dropout probability
     /// `dropout` after each hidden activation (0 = none); see [`Network::build`].
@@ -222,6 +219,11 @@ impl Network {
             arch: arch.clone(),
             sizes,
         })
+    }
+
+    /// Number of convolution layers before the dense part (0 for an MLP).
+    pub fn torso_layers(&self) -> usize {
+        self.torso.as_ref().map_or(0, |t| t.layers.len())
     }
 
     /// The architecture.
@@ -425,7 +427,7 @@ mod tests {
     #[test]
     fn per_sample_loss_matches_the_training_loss() {
         use crate::nn::{LossGraph, PositiveKind};
-        let mlp = Mlp::new(&[3, 6, 4], 0.0, 2);
+        let mlp = Network::new(&[3, 6, 4], 0.0, 2);
         let states: Vec<f32> = (0..15).map(|i| (i as f32 * 0.7).cos()).collect();
         let labels = [0, 3, 1, 2, 2];
         for kind in [PositiveKind::Ce, PositiveKind::Gce { q: 0.7 }] {
@@ -443,7 +445,7 @@ mod tests {
 
     #[test]
     fn inference_copy_matches_the_tensor_forward() {
-        let mlp = Mlp::new(&[3, 5, 4, 2], 0.0, 1);
+        let mlp = Network::new(&[3, 5, 4, 2], 0.0, 1);
         let states = [0.1, -0.5, 2.0, 1.0, 0.0, -1.0];
         let logits = mlp.logits(&states, 2, false);
         let inf = mlp.to_inference();
@@ -574,8 +576,8 @@ mod tests {
 
     #[test]
     fn same_seed_same_weights_and_dropout_only_when_asked() {
-        let a = Mlp::new(&[2, 8, 3], 0.5, 7);
-        let b = Mlp::new(&[2, 8, 3], 0.5, 7);
+        let a = Network::new(&[2, 8, 3], 0.5, 7);
+        let b = Network::new(&[2, 8, 3], 0.5, 7);
         assert_eq!(a.named_parameters(), b.named_parameters());
         let x = [0.3, -0.2];
         assert_eq!(a.logits(&x, 1, false), a.logits(&x, 1, false));

@@ -255,7 +255,7 @@ mod tests {
         assert!(mlp.conv.is_empty());
         assert_eq!(mlp.hidden, vec![32, 32, 32]);
         let flat = BcParams {
-            torso: TorsoKind::Mlp,
+            torso: TorsoKind::Network,
             ..BcParams::default()
         }
         .check()
