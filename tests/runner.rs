@@ -223,3 +223,36 @@ fn failing_trials_are_recorded_and_the_others_still_run() {
     let again = run(&recipe, &RunOptions::default()).unwrap();
     assert_eq!((again.executed, again.skipped, again.failed), (4, 20, 4));
 }
+
+/// `threads` bounds how many trials run at once: with one thread the trials' own durations
+/// add up to no more than the run's wall time (they ran one after another); with two, to no
+/// more than twice it. (Trials started from the workers of a rayon pool once all ran at
+/// once, because a rayon worker waiting on another pool takes more work from its own.)
+#[test]
+fn the_thread_count_bounds_the_trials_running_at_once() {
+    let registry = usn::registry();
+    for threads in [1usize, 2] {
+        let dir = tempfile::tempdir().unwrap();
+        // Trials long enough (≈ 20 ms) that start-up costs do not matter.
+        let text = small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 25");
+        let recipe = Recipe::load(&write_recipe(dir.path(), &text), &registry).unwrap();
+        // Demonstrations first, so the timed run is trials only.
+        usn::framework::runner::demonstrations(&recipe).unwrap();
+        let start = std::time::Instant::now();
+        let report = run(
+            &recipe,
+            &RunOptions {
+                threads: Some(threads),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let wall = start.elapsed().as_secs_f64();
+        assert_eq!(report.executed, 16);
+        let busy: f64 = records(&recipe.output).iter().map(|r| r.seconds).sum();
+        assert!(
+            busy <= threads as f64 * wall,
+            "{threads} thread(s): trials took {busy:.2} s in all within {wall:.2} s"
+        );
+    }
+}

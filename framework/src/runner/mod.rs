@@ -17,10 +17,10 @@ use crate::report::ResultSet;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use journal::Journal;
-use rayon::prelude::*;
 use record::{Status, TrialRecord};
 use std::collections::BTreeSet;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 /// How to run a recipe.
@@ -147,36 +147,50 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
             out.join("trials.jsonl").display()
         ));
     }
-    let threads = opts.threads.or(recipe.threads).unwrap_or(0);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()?;
+    let threads = match opts.threads.or(recipe.threads).unwrap_or(0) {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    };
     let journal = Mutex::new(journal);
     let finished = Mutex::new(Vec::new());
     let write_error = Mutex::new(None);
-    pool.install(|| {
-        todo.par_iter().for_each(|t| {
-            let one = rayon::ThreadPoolBuilder::new()
-                .num_threads(1)
-                .build()
-                .expect("a one-thread pool");
-            let record = one.install(|| trial::run(recipe, &demos, t));
-            if let Err(e) = journal.lock().expect("journal lock").append(&record) {
-                write_error.lock().expect("lock").get_or_insert(e);
-            }
-            bar.set_message(format!(
-                "{} ε={} {} seed {}: {:.1}",
-                record.noise, record.epsilon, record.method, record.seed, record.return_mean
-            ));
-            if let Some(err) = &record.error {
-                bar.println(format!(
-                    "trial {} ε={} {} seed {} failed: {err}",
-                    record.noise, record.epsilon, record.method, record.seed
-                ));
-            }
-            bar.inc(1);
-            finished.lock().expect("lock").push(record);
-        })
+    let next = AtomicUsize::new(0);
+    // `threads` plain worker threads take the trials in order. Each runs its trials inside a
+    // one-thread rayon pool of its own, so whatever a trial parallelises internally stays on
+    // its thread and results do not depend on the thread count. (Installing such pools from
+    // the workers of a rayon pool would not do: a rayon worker waiting on another pool keeps
+    // taking work from its own, so every trial would start at once.)
+    std::thread::scope(|scope| {
+        for _ in 0..threads.min(todo.len()) {
+            scope.spawn(|| {
+                let one = rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .build()
+                    .expect("a one-thread pool");
+                while let Some(t) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let record = one.install(|| trial::run(recipe, &demos, t));
+                    if let Err(e) = journal.lock().expect("journal lock").append(&record) {
+                        write_error.lock().expect("lock").get_or_insert(e);
+                    }
+                    bar.set_message(format!(
+                        "{} ε={} {} seed {}: {:.1}",
+                        record.noise,
+                        record.epsilon,
+                        record.method,
+                        record.seed,
+                        record.return_mean
+                    ));
+                    if let Some(err) = &record.error {
+                        bar.println(format!(
+                            "trial {} ε={} {} seed {} failed: {err}",
+                            record.noise, record.epsilon, record.method, record.seed
+                        ));
+                    }
+                    bar.inc(1);
+                    finished.lock().expect("lock").push(record);
+                }
+            });
+        }
     });
     bar.finish_and_clear();
     if let Some(e) = write_error.into_inner().expect("lock") {
