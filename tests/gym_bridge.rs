@@ -364,23 +364,30 @@ def rate(n):
     );
 }
 
+/// A shipped recipe's text with its cache in `dir` (so a test trains and collects afresh).
+fn with_cache_dir(recipe: &str, dir: &Path) -> String {
+    recipe.replacen(
+        "[experiment]",
+        &format!("[experiment]\ncache_dir = \"{}\"", dir.display()),
+        1,
+    )
+}
+
 /// `[expert] kind = "dqn"` on `gym:LunarLander-v3`: validation trains nothing, and a few hundred
 /// training steps through the bridge (the recipe's env params reach the environment) build a
 /// policy and cache it under the recipe's `cache_dir/experts/`.
 #[test]
 fn dqn_expert_trains_through_the_bridge() {
     let dir = tempfile::tempdir().unwrap();
-    let text = include_str!("../examples/recipes/lunarlander-bc-symmetric-dqn.toml")
-        .replacen(
-            "[experiment]",
-            &format!("[experiment]\ncache_dir = \"{}\"", dir.path().display()),
-            1,
-        )
-        .replacen(
-            "id = \"gym:LunarLander-v3\"",
-            "id = \"gym:LunarLander-v3\"\nparams = { max_episode_steps = 50 }",
-            1,
-        );
+    let text = with_cache_dir(
+        include_str!("../examples/recipes/lunarlander-bc-symmetric-dqn.toml"),
+        dir.path(),
+    )
+    .replacen(
+        "id = \"gym:LunarLander-v3\"",
+        "id = \"gym:LunarLander-v3\"\nparams = { max_episode_steps = 50 }",
+        1,
+    );
     let tiny = "params = { hidden = [32], train_steps = 300, learning_starts = 200, batch_size = \
                 32, train_freq = 4, double_dqn = true, checkpoint_every = 150, \
                 checkpoint_episodes = 1, eval_episodes = 1 }";
@@ -523,21 +530,19 @@ fn dqn_expert_vs_heuristic() {
 #[test]
 fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
     let dir = tempfile::tempdir().unwrap();
-    let text = include_str!("../examples/recipes/atari-qbert-bc-tiny.toml")
-        .replacen(
-            "[experiment]",
-            &format!("[experiment]\ncache_dir = \"{}\"", dir.path().display()),
-            1,
-        )
-        .replacen(
-            "output = \"runs/atari-qbert-bc-tiny\"",
-            &format!("output = \"{}\"", dir.path().join("out").display()),
-            1,
-        )
-        .replacen("train_steps = 1000", "train_steps = 240", 1)
-        .replacen("learning_starts = 500", "learning_starts = 200", 1)
-        .replacen("steps = 500", "steps = 64", 1)
-        .replacen("episodes = 2\n", "episodes = 1\n", 1);
+    let text = with_cache_dir(
+        include_str!("../examples/recipes/atari-qbert-bc-tiny.toml"),
+        dir.path(),
+    )
+    .replacen(
+        "output = \"runs/atari-qbert-bc-tiny\"",
+        &format!("output = \"{}\"", dir.path().join("out").display()),
+        1,
+    )
+    .replacen("train_steps = 1000", "train_steps = 240", 1)
+    .replacen("learning_starts = 500", "learning_starts = 200", 1)
+    .replacen("steps = 500", "steps = 64", 1)
+    .replacen("episodes = 2\n", "episodes = 1\n", 1);
     assert!(text.contains("train_steps = 240") && text.contains("steps = 64"));
     let path = dir.path().join("r.toml");
     std::fs::write(&path, &text).unwrap();

@@ -108,46 +108,35 @@ impl Conv {
         self.output.1 * self.output.2
     }
 
-    /// `cols[(ci·k + ki)·k + kj][oy·ow + ox] = x[ci][oy·s + ki][ox·s + kj]` for one image.
-    fn im2col(&self, x: &[f32], cols: &mut [f32]) {
+    /// Calls `f(c, i)` for every entry `c` of the unfolded image and the pixel `i` it copies:
+    /// `cols[(ci·k + ki)·k + kj][oy·ow + ox] = x[ci][oy·s + ki][ox·s + kj]`.
+    fn for_each_tap(&self, mut f: impl FnMut(usize, usize)) {
         let ((c, h, w), (_, oh, ow)) = (self.input, self.output);
         let (k, s) = (self.spec.kernel, self.spec.stride);
-        let mut r = 0;
+        let mut col = 0;
         for ci in 0..c {
             for ki in 0..k {
                 for kj in 0..k {
-                    let row = &mut cols[r * oh * ow..(r + 1) * oh * ow];
                     for oy in 0..oh {
-                        let src = &x[(ci * h + oy * s + ki) * w..];
+                        let row = (ci * h + oy * s + ki) * w + kj;
                         for ox in 0..ow {
-                            row[oy * ow + ox] = src[ox * s + kj];
+                            f(col, row + ox * s);
+                            col += 1;
                         }
                     }
-                    r += 1;
                 }
             }
         }
     }
 
+    /// Unfold one image `x` into `cols` (`in·k·k` rows of `oh·ow`), see [`Conv::for_each_tap`].
+    fn im2col(&self, x: &[f32], cols: &mut [f32]) {
+        self.for_each_tap(|c, i| cols[c] = x[i]);
+    }
+
     /// The adjoint of [`Conv::im2col`]: add `cols` back onto the image gradient `dx`.
     fn col2im(&self, cols: &[f32], dx: &mut [f32]) {
-        let ((c, h, w), (_, oh, ow)) = (self.input, self.output);
-        let (k, s) = (self.spec.kernel, self.spec.stride);
-        let mut r = 0;
-        for ci in 0..c {
-            for ki in 0..k {
-                for kj in 0..k {
-                    let row = &cols[r * oh * ow..(r + 1) * oh * ow];
-                    for oy in 0..oh {
-                        let dst = &mut dx[(ci * h + oy * s + ki) * w..];
-                        for ox in 0..ow {
-                            dst[ox * s + kj] += row[oy * ow + ox];
-                        }
-                    }
-                    r += 1;
-                }
-            }
-        }
+        self.for_each_tap(|c, i| dx[i] += cols[c]);
     }
 }
 
