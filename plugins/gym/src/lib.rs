@@ -1,7 +1,8 @@
 //! # usn-gym — the gymnasium bridge
 //!
 //! Any gymnasium environment with a Discrete action space, as `env.id = "gym:<id>"`, through
-//! pyo3; and gymnasium's own experts (`heuristic` for `gym:LunarLander-v3`). Python is found in
+//! pyo3 (Atari games as `gym:ALE/<game>`, with the Nature-DQN preprocessing when the recipe sets
+//! `atari = true`, see [`GymEnv`]); and gymnasium's own experts (`heuristic` for `gym:LunarLander-v3`). Python is found in
 //! a venv: `USN_PYTHON_VENV`, then `VIRTUAL_ENV`, then `./.venv` (see [`python`]); it must have
 //! the packages of the repository's `requirements.txt`.
 //!
@@ -25,7 +26,8 @@ pub fn register(r: &mut Registry) {
     r.register_env_prefix(
         env::PREFIX,
         "any gymnasium environment with a Discrete action space, through Python \
-         (gymnasium.make(id, **params); needs the venv of requirements.txt)",
+         (gymnasium.make(id, **params); atari = true: Nature-DQN frames for ALE/ ids; needs the \
+         venv of requirements.txt)",
         |id, params| Ok(Box::new(GymEnv::make(id, params)?)),
     );
     r.register_expert(
