@@ -4,14 +4,16 @@
 //! USN method that makes a learner robust to that noise (`../shared/SPEC.md`).
 //!
 //! Where things live:
-//! - [`env`]: the [`env::Env`] trait and the native environments (CartPole-v1).
-//! - [`expert`]: the [`expert::Policy`] trait and heuristic experts.
+//! - [`mod@env`]: the [`env::Env`] trait and the native environments (CartPole-v1,
+//!   Acrobot-v1, MountainCar-v0).
+//! - [`expert`]: the [`expert::Policy`] trait, heuristic experts and the DQN expert.
 //! - [`demos`]: [`demos::Demonstrations`] (SPEC §1), collection, `.npy` storage, the cache.
 //! - [`noise`]: the [`noise::NoiseModel`] trait and the built-in noise models (SPEC §2).
 //! - [`uncertainty`]: the [`uncertainty::UncertaintyEstimator`] trait and ECE, entropy,
 //!   MaxProb, MC dropout (SPEC §3).
 //! - [`loss`]: CE, GCE and the USN loss (SPEC §4–§5).
-//! - [`nn`]: the only module that names the tensor backend (dfdx): MLP, Adam, save/load.
+//! - [`nn`]: the only module that names the tensor backend (dfdx): the network (MLP, optional
+//!   convolutional torso), Adam, save/load.
 //! - [`model`]: the [`model::TargetModel`] trait (the network USN inspects).
 //! - [`learner`]: the [`learner::Learner`] trait that learner plugins implement.
 //! - [`registry`]: where plugins register by name and recipes look names up.
