@@ -134,6 +134,25 @@ impl Conv {
         self.for_each_tap(|c, i| cols[c] = x[i]);
     }
 
+    /// `ReLU(W·im2col(x) + b)` for a batch of `n` images, with the unfolded batch.
+    fn forward(&self, x: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
+        let (rows, p, o) = (self.patch(), self.positions(), self.spec.out_channels);
+        let mut cols = vec![0.0f32; n * rows * p];
+        let mut out = vec![0.0f32; n * o * p];
+        let in_len = x.len() / n;
+        for i in 0..n {
+            let c = &mut cols[i * rows * p..(i + 1) * rows * p];
+            self.im2col(&x[i * in_len..(i + 1) * in_len], c);
+            let y = &mut out[i * o * p..(i + 1) * o * p];
+            for (row, &b) in y.chunks_mut(p).zip(&self.b) {
+                row.fill(b);
+            }
+            matmul((o, rows, p), &self.w, (rows, 1), c, (p, 1), y, true);
+        }
+        out.iter_mut().for_each(|v| *v = v.max(0.0));
+        (cols, out)
+    }
+
     /// The adjoint of [`Conv::im2col`]: add `cols` back onto the image gradient `dx`.
     fn col2im(&self, cols: &[f32], dx: &mut [f32]) {
         self.for_each_tap(|c, i| dx[i] += cols[c]);
@@ -259,30 +278,27 @@ impl Torso {
 
     fn run(&self, x: &[f32], n: usize, mut tape: Option<&mut TorsoTape>) -> Vec<f32> {
         assert_eq!(x.len(), n * self.input_len(), "a batch of {n} images");
-        let mut input = x.to_vec();
-        for layer in &self.layers {
-            let (rows, p) = (layer.patch(), layer.positions());
-            let o = layer.spec.out_channels;
-            let mut cols = vec![0.0f32; n * rows * p];
-            let mut out = vec![0.0f32; n * o * p];
-            let in_len = input.len() / n;
-            for i in 0..n {
-                let c = &mut cols[i * rows * p..(i + 1) * rows * p];
-                layer.im2col(&input[i * in_len..(i + 1) * in_len], c);
-                let y = &mut out[i * o * p..(i + 1) * o * p];
-                for (row, &b) in y.chunks_mut(p).zip(&layer.b) {
-                    row.fill(b);
+        // The previous layer's output, when no tape keeps it.
+        let mut previous = Vec::new();
+        for (li, layer) in self.layers.iter().enumerate() {
+            let input: &[f32] = match (li, tape.as_deref()) {
+                (0, _) => x,
+                (_, Some(t)) => t.outputs.last().expect("the previous layer's output"),
+                (_, None) => &previous,
+            };
+            let (cols, out) = layer.forward(input, n);
+            match tape.as_deref_mut() {
+                Some(t) => {
+                    t.cols.push(cols);
+                    t.outputs.push(out);
                 }
-                matmul((o, rows, p), &layer.w, (rows, 1), c, (p, 1), y, true);
+                None => previous = out,
             }
-            out.iter_mut().for_each(|v| *v = v.max(0.0));
-            if let Some(t) = tape.as_deref_mut() {
-                t.cols.push(cols);
-                t.outputs.push(out.clone());
-            }
-            input = out;
         }
-        input
+        match tape {
+            Some(t) => t.outputs.last().expect("a torso has layers").clone(),
+            None => previous,
+        }
     }
 
     /// The gradients `(∂L/∂W, ∂L/∂b)` of every layer from `d_features = ∂L/∂features` of the
