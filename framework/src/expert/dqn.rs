@@ -455,8 +455,7 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
     let arch = Architecture::for_observations(
         params.torso,
         &env.observation_shape(),
-        Some(&params.hidden),
-        &params.hidden,
+        params.hidden.clone(),
         n_actions,
         0.0,
     );
@@ -480,8 +479,7 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
     env.reset(episode_seed)?;
     // Acting greedily: a plain-Rust copy of a dense network (refreshed after each update),
     // the network itself when it has a torso.
-    let dense = q.torso_layers() == 0;
-    let mut greedy = dense.then(|| q.to_inference());
+    let mut greedy = (q.torso_layers() == 0).then(|| q.to_inference());
     let mut s = env.observation().to_vec();
     let (mut ep_return, mut recent) = (0.0f64, std::collections::VecDeque::new());
     let (mut gradient_steps, mut env_seconds) = (0usize, 0.0f64);
@@ -580,7 +578,7 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
             adam.step(&mut q, &loss.backward());
         }
         if update {
-            if dense {
+            if greedy.is_some() {
                 greedy = Some(q.to_inference());
             }
             changed = true;

@@ -29,9 +29,20 @@ pub enum TorsoKind {
     #[default]
     Auto,
     /// None: the flattened observation feeds the dense layers.
-    Network,
+    Mlp,
     /// The Nature-DQN convolutions ([`super::NATURE_CNN`]); image observations only.
     NatureCnn,
+}
+
+impl TorsoKind {
+    /// Whether observations of `shape` get the Nature-DQN torso.
+    pub fn is_cnn(self, shape: &[usize]) -> bool {
+        match self {
+            TorsoKind::Auto => shape.len() == 3,
+            TorsoKind::Mlp => false,
+            TorsoKind::NatureCnn => true,
+        }
+    }
 }
 
 /// What a [`Network`] looks like (stored in its checkpoints).
@@ -52,26 +63,15 @@ pub struct Architecture {
 
 impl Architecture {
     /// The network for observations of `shape` with `outputs` logits: the torso `torso`
-    /// (see [`TorsoKind`]), then dense layers of widths `hidden`, by default
-    /// `default_hidden` without a torso and the Nature DQN's `[512]` after the CNN.
+    /// chooses (see [`TorsoKind`]), then dense layers of widths `hidden`.
     pub fn for_observations(
         torso: TorsoKind,
         shape: &[usize],
-        hidden: Option<&[usize]>,
-        default_hidden: &[usize],
+        hidden: Vec<usize>,
         outputs: usize,
         dropout: f32,
     ) -> Self {
-        let cnn = match torso {
-            TorsoKind::Auto => shape.len() == 3,
-            TorsoKind::Network => false,
-            TorsoKind::NatureCnn => true,
-        };
-        let hidden = match (hidden, cnn) {
-            (Some(h), _) => h.to_vec(),
-            (None, true) => vec![512],
-            (None, false) => default_hidden.to_vec(),
-        };
+        let cnn = torso.is_cnn(shape);
         Self {
             // Without a torso the observation is a flat vector, whatever its shape.
             input_shape: if cnn {

@@ -124,14 +124,14 @@ impl BcLearner {
     /// The policy network for observations of `shape` and `num_actions` actions.
     pub fn architecture(&self, shape: &[usize], num_actions: usize) -> Architecture {
         let p = &self.params;
-        Architecture::for_observations(
-            p.torso,
-            shape,
-            p.hidden.as_deref(),
-            &[32, 32, 32],
-            num_actions,
-            p.dropout,
-        )
+        let hidden = p.hidden.clone().unwrap_or_else(|| {
+            if p.torso.is_cnn(shape) {
+                vec![512]
+            } else {
+                vec![32, 32, 32]
+            }
+        });
+        Architecture::for_observations(p.torso, shape, hidden, num_actions, p.dropout)
     }
 
     /// Train the policy network itself (the target model), returning it with the per-epoch
@@ -240,6 +240,8 @@ mod tests {
         assert!(err.contains("`dropout` must be in [0, 1)"), "{err}");
         assert!(BcPlugin.build(&table("hidden = []")).is_err());
         assert!(BcPlugin.build(&table("lr = 0.0")).is_err());
+        let mlp: BcParams = params_from_table(&table("torso = \"mlp\"")).unwrap();
+        assert_eq!(mlp.torso, TorsoKind::Mlp);
         let err = BcPlugin.build(&table("torso = \"resnet\"")).err().unwrap();
         assert!(err.contains("unknown variant `resnet`"), "{err}");
     }
@@ -255,7 +257,7 @@ mod tests {
         assert!(mlp.conv.is_empty());
         assert_eq!(mlp.hidden, vec![32, 32, 32]);
         let flat = BcParams {
-            torso: TorsoKind::Network,
+            torso: TorsoKind::Mlp,
             ..BcParams::default()
         }
         .check()
