@@ -4,8 +4,9 @@
 //!     cargo bench --bench cartpole_steps
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use usn::framework::env::{CartPole, Env};
-use usn::framework::expert::{CartPoleHeuristic, Policy};
+use usn_core::env::{CartPole, Env};
+use usn_core::expert::CartPoleHeuristic;
+use usn_core::policy::Policy;
 
 const STEPS: u64 = 10_000;
 

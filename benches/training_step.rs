@@ -12,10 +12,10 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use rand::Rng;
 use std::sync::Arc;
-use usn::framework::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
-use usn::framework::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
-use usn::framework::rng::rng_from;
-use usn::framework::uncertainty::Ece;
+use usn_core::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
+use usn_core::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
+use usn_core::rng::rng_from;
+use usn_core::uncertainty::Ece;
 
 fn step(c: &mut Criterion) {
     let model = Network::new(&[8, 32, 32, 32, 4], 0.0, 1);

@@ -9,7 +9,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
-use usn::framework::noise::{NoiseInput, NoiseModel, Symmetric};
+use usn_core::noise::{NoiseInput, NoiseModel, Symmetric};
 use usn_wasm_noise::twin::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
 

@@ -4,11 +4,9 @@
 //! includes (with the `gym` feature, also the gymnasium bridge's `gym:<id>` environments); the
 //! `usn` binary (`src/main.rs`) and the end-to-end tests (`tests/`) use it.
 
-pub use usn_framework as framework;
-
 pub mod noise_plugin;
 
-use usn_framework::registry::Registry;
+use usn_core::registry::Registry;
 
 /// Everything this build can run: the framework's built-ins and the learner plugins.
 pub fn registry() -> Registry {

@@ -12,8 +12,8 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use usn_framework::recipe::{Recipe, RecipeError};
-use usn_framework::runner::{self, RunOptions};
+use usn_experiment::recipe::{Recipe, RecipeError};
+use usn_experiment::runner::{self, RunOptions};
 
 #[derive(Parser)]
 #[command(
@@ -174,10 +174,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Study { recipe } => {
             let r = Recipe::load(&recipe, &registry)?;
             let start = std::time::Instant::now();
-            let result = usn_framework::study::run(&r)
+            let result = usn_experiment::study::run(&r)
                 .with_context(|| format!("studying {}", recipe.display()))?;
-            let dir = usn_framework::study::write(&r, &result)?;
-            out(&usn_framework::study::markdown(&result));
+            let dir = usn_experiment::study::write(&r, &result)?;
+            out(&usn_experiment::study::markdown(&result));
             eprintln!(
                 "{} batches in {:.1} s; wrote {}/study.md, study.csv and figures/",
                 result.batches.len(),

@@ -5,7 +5,7 @@ use anyhow::{bail, Context};
 use rand::{Rng, SeedableRng};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
-use usn_framework::noise::{corrupt, NoiseInput};
+use usn_core::noise::{corrupt, NoiseInput};
 use usn_wasm_noise::{Limits, WasmNoise};
 
 /// Create the crate `dir/<name>` for a new noise plugin; returns its folder.

@@ -5,8 +5,9 @@
 mod common;
 
 use common::floats;
-use usn::framework::env::{CartPole, Env};
-use usn::framework::expert::{CartPoleHeuristic, Policy};
+use usn_core::env::{CartPole, Env};
+use usn_core::expert::CartPoleHeuristic;
+use usn_core::policy::Policy;
 
 #[test]
 fn replays_gymnasium_trajectories_exactly() {

@@ -15,8 +15,9 @@
 mod common;
 
 use common::floats;
-use usn::framework::env::{Acrobot, Env, MountainCar, StepOutcome};
-use usn::framework::expert::{AcrobotHeuristic, MountainCarHeuristic, Policy};
+use usn_core::env::{Acrobot, Env, MountainCar, StepOutcome};
+use usn_core::expert::{AcrobotHeuristic, MountainCarHeuristic};
+use usn_core::policy::Policy;
 
 fn f32s(v: &serde_json::Value) -> Vec<f32> {
     floats(v).iter().map(|&x| x as f32).collect()

@@ -8,11 +8,11 @@ use common::{small_recipe, write_recipe};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
-use usn::framework::env::CartPole;
-use usn::framework::expert::CartPoleHeuristic;
-use usn::framework::recipe::Recipe;
-use usn::framework::registry::{Registry, ANY_ENV};
-use usn::framework::runner::demonstrations;
+use usn_core::env::CartPole;
+use usn_core::expert::CartPoleHeuristic;
+use usn_core::registry::{Registry, ANY_ENV};
+use usn_experiment::recipe::Recipe;
+use usn_experiment::runner::demonstrations;
 
 /// The registry plus `Tagged-v0`, a CartPole that takes one parameter, `tag` (an integer).
 fn registry() -> Registry {
@@ -61,8 +61,8 @@ fn an_expert_factory_receives_the_recipes_env_params_and_cache_dir() {
         move |a| {
             c.checks.fetch_add(1, Ordering::SeqCst);
             c.args.lock().unwrap().push((
-                a.env_id.into(),
-                a.env_params.clone(),
+                a.env.id.clone(),
+                a.env.params.clone(),
                 a.cache_dir.into(),
                 a.params.clone(),
             ));
@@ -74,12 +74,12 @@ fn an_expert_factory_receives_the_recipes_env_params_and_cache_dir() {
         move |a| {
             b.builds.fetch_add(1, Ordering::SeqCst);
             b.args.lock().unwrap().push((
-                a.env_id.into(),
-                a.env_params.clone(),
+                a.env.id.clone(),
+                a.env.params.clone(),
                 a.cache_dir.into(),
                 a.params.clone(),
             ));
-            let env = a.new_env()?; // built with the recipe's params (`tag = 7`)
+            let env = a.env.build()?; // built with the recipe's params (`tag = 7`)
             assert_eq!(env.num_actions(), 2);
             Ok(Box::new(CartPoleHeuristic))
         },
@@ -101,7 +101,7 @@ fn an_expert_factory_receives_the_recipes_env_params_and_cache_dir() {
     let (_, source) = demonstrations(&recipe).unwrap();
     assert_eq!(
         (source, seen.builds.load(Ordering::SeqCst)),
-        (usn::framework::demos::cache::Source::Cached, 1),
+        (usn_core::demos::cache::DemosOrigin::Cached, 1),
         "cached demonstrations need no expert"
     );
     let mut tag = toml::Table::new();
@@ -155,13 +155,13 @@ fn dqn_trains_on_an_env_registered_later_with_its_params_under_the_cache_dir() {
     assert_eq!(meta["env"], "Tagged-v0");
     assert_eq!(meta["env_params"]["tag"], 7);
     assert!(metas[0].with_extension("safetensors").exists());
-    let params: usn::framework::expert::dqn::DqnParams =
+    let params: usn_core::expert::dqn::DqnParams =
         serde_json::from_value(meta["params"].clone()).unwrap();
     let mut tag = toml::Table::new();
     tag.insert("tag".into(), toml::Value::Integer(7));
     assert_eq!(
         metas[0].file_stem().unwrap().to_str().unwrap(),
-        usn::framework::expert::dqn::cache_key("Tagged-v0", &tag, &params),
+        usn_core::expert::dqn::cache_key("Tagged-v0", &tag, &params),
         "the key covers the env params"
     );
 }

@@ -7,8 +7,8 @@
 
 use std::path::Path;
 use std::process::Command;
-use usn::framework::env::{CartPole, Env};
-use usn::framework::eval::{episode_return, mean_std};
+use usn_core::env::{CartPole, Env};
+use usn_core::eval::{episode_return, mean_std};
 use usn_gym::pyo3::prelude::*;
 use usn_gym::GymEnv;
 
@@ -26,7 +26,7 @@ fn cartpole_through_the_bridge_follows_the_native_dynamics() {
         ("gym:CartPole-v1", 4, 2)
     );
     let mut native = CartPole::new();
-    let mut expert = usn::framework::expert::CartPoleHeuristic;
+    let mut expert = usn_core::expert::CartPoleHeuristic;
     for seed in [0, 7] {
         gym.reset(seed).unwrap();
         // Start the native CartPole from gymnasium's float64 state.
@@ -45,7 +45,7 @@ fn cartpole_through_the_bridge_follows_the_native_dynamics() {
         assert_eq!(gym.observation(), native.observation());
         let mut steps = 0;
         loop {
-            use usn::framework::expert::Policy;
+            use usn_core::policy::Policy;
             let a = expert.act(gym.observation());
             let (g, n) = (gym.step(a).unwrap(), native.step(a).unwrap());
             steps += 1;
@@ -92,14 +92,14 @@ fn lunarlander_heuristic_lands() {
     let r = usn::registry();
     let mut env = make("gym:LunarLander-v3");
     let expert = r.expert("heuristic", "gym:LunarLander-v3").unwrap();
-    let (none, make_env) = (
-        toml::Table::new(),
-        r.env("gym:LunarLander-v3").unwrap().make,
-    );
-    let args = usn::framework::registry::ExpertArgs {
-        env_id: "gym:LunarLander-v3",
-        env_params: &none,
-        make_env: &make_env,
+    let none = toml::Table::new();
+    let env_builder = usn_core::env::EnvBuilder {
+        id: "gym:LunarLander-v3".into(),
+        params: none.clone(),
+        factory: r.env("gym:LunarLander-v3").unwrap().make,
+    };
+    let args = usn_core::expert::ExpertArgs {
+        env: &env_builder,
         cache_dir: Path::new("/nonexistent"),
         params: &none,
     };
@@ -409,7 +409,7 @@ fn dqn_expert_trains_through_the_bridge() {
     let path = dir.path().join("r.toml");
     std::fs::write(&path, &text).unwrap();
     let r = usn::registry();
-    let recipe = usn::framework::recipe::Recipe::load(&path, &r).unwrap();
+    let recipe = usn_experiment::recipe::Recipe::load(&path, &r).unwrap();
     assert!(!dir.path().join("experts").exists(), "validation trained");
     let mut policy = recipe.build_expert().unwrap();
     let mut env = recipe.env.build().unwrap();
@@ -438,9 +438,9 @@ fn dqn_expert_trains_through_the_bridge() {
 #[test]
 #[ignore]
 fn dqn_expert_vs_heuristic() {
-    use usn::framework::expert::dqn;
-    use usn::framework::expert::Policy;
-    use usn::framework::recipe::Recipe;
+    use usn_core::expert::dqn;
+    use usn_core::policy::Policy;
+    use usn_experiment::recipe::Recipe;
     let r = usn::registry();
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/recipes");
     let dqn_recipe = Recipe::load(&root.join("lunarlander-bc-symmetric-dqn.toml"), &r).unwrap();
@@ -448,8 +448,8 @@ fn dqn_expert_vs_heuristic() {
     let params = dqn::params_of(&dqn_recipe.expert_args()).unwrap();
     let trained = dqn::load_or_train(
         &dqn_recipe.cache_dir.join("experts"),
-        &dqn_recipe.env.id,
-        &dqn_recipe.env.params,
+        &dqn_recipe.env.builder.id,
+        &dqn_recipe.env.builder.params,
         &params,
         || dqn_recipe.env.build(),
     )
@@ -461,7 +461,7 @@ fn dqn_expert_vs_heuristic() {
         [0.1, 0.25, 0.5, 0.75, 0.9].map(|p| v[((v.len() - 1) as f64 * p) as usize])
     };
     for (name, recipe) in [("DQN", &dqn_recipe), ("heuristic", &heur_recipe)] {
-        let (demos, _) = usn::framework::runner::demonstrations(recipe).unwrap();
+        let (demos, _) = usn_experiment::runner::demonstrations(recipe).unwrap();
         let (n, d) = (demos.len(), demos.meta.state_dim);
         let mut agree = 0usize;
         let mut gaps = Vec::with_capacity(n);
@@ -473,7 +473,7 @@ fn dqn_expert_vs_heuristic() {
             let mut sorted = qs.clone();
             sorted.sort_by(|a, b| b.total_cmp(a));
             let gap = sorted[0] - sorted[1];
-            let (a_dqn, a_heur) = (usn::framework::nn::argmax(&qs), heuristic.act(s) as usize);
+            let (a_dqn, a_heur) = (usn_core::nn::argmax(&qs), heuristic.act(s) as usize);
             freq_dqn[a_dqn] += 1;
             freq_heur[a_heur] += 1;
             agree += usize::from(a_dqn == a_heur);
@@ -547,10 +547,10 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
     let path = dir.path().join("r.toml");
     std::fs::write(&path, &text).unwrap();
     let r = usn::registry();
-    let recipe = usn::framework::recipe::Recipe::load(&path, &r).unwrap();
-    let report = usn::framework::runner::run(
+    let recipe = usn_experiment::recipe::Recipe::load(&path, &r).unwrap();
+    let report = usn_experiment::runner::run(
         &recipe,
-        &usn::framework::runner::RunOptions {
+        &usn_experiment::runner::RunOptions {
             threads: Some(1),
             max_trials: None,
             progress: false,
@@ -568,14 +568,14 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
         .collect();
-    let q = usn::framework::nn::Network::load(&weights[0], 0).unwrap();
+    let q = usn_core::nn::Network::load(&weights[0], 0).unwrap();
     assert_eq!(
         q.torso_layers(),
         3,
         "the DQN expert has the Nature-DQN torso"
     );
     assert_eq!(q.sizes(), &[3136, 512, 6]);
-    let (demos, _) = usn::framework::runner::demonstrations(&recipe).unwrap();
+    let (demos, _) = usn_experiment::runner::demonstrations(&recipe).unwrap();
     assert_eq!(demos.meta.shape(), vec![4, 84, 84]);
     let trials = std::fs::read_to_string(dir.path().join("out/trials.jsonl")).unwrap();
     for line in trials.lines() {

@@ -2,15 +2,15 @@
 //! learner with sensible diagnostics.
 
 use std::sync::Arc;
-use usn::framework::demos::{Budget, Demonstrations};
-use usn::framework::env::CartPole;
-use usn::framework::eval::{evaluate, mean_std};
-use usn::framework::expert::CartPoleHeuristic;
-use usn::framework::learner::{Learner, TrainingSet};
-use usn::framework::loss::{ActionLoss, PositiveKind, UsnConfig};
-use usn::framework::noise::{corrupt, NoiseInput, Symmetric};
-use usn::framework::uncertainty::MaxProb;
 use usn_bc::BcParams;
+use usn_core::demos::{Budget, Demonstrations};
+use usn_core::env::CartPole;
+use usn_core::eval::{evaluate, mean_std};
+use usn_core::expert::CartPoleHeuristic;
+use usn_core::learner::{Learner, TrainContext, TrainingSet};
+use usn_core::loss::{ActionLoss, PositiveKind, UsnConfig};
+use usn_core::noise::{corrupt, NoiseInput, Symmetric};
+use usn_core::uncertainty::MaxProb;
 
 fn demos(steps: usize) -> Demonstrations {
     Demonstrations::collect(
@@ -24,16 +24,7 @@ fn demos(steps: usize) -> Demonstrations {
 }
 
 fn set<'a>(d: &'a Demonstrations, labels: &'a [u32]) -> TrainingSet<'a> {
-    TrainingSet {
-        states: &d.states,
-        next_states: &d.next_states,
-        dones: &d.dones,
-        state_dim: 4,
-        state_shape: &[4],
-        num_actions: 2,
-        labels,
-        clean_labels: Some(&d.actions),
-    }
+    d.training_set(labels, Some(&d.actions))
 }
 
 #[test]
@@ -45,15 +36,13 @@ fn bc_with_ce_on_clean_demonstrations_reaches_475() {
     }
     .check()
     .unwrap();
-    let mut trained = learner
-        .train(
-            &set(&d, &d.actions),
-            &ActionLoss::Positive(PositiveKind::Ce),
-            1,
-        )
+    let ce = ActionLoss::Positive(PositiveKind::Ce);
+    let trained = learner
+        .train(&TrainContext::new(&set(&d, &d.actions), &ce, 1))
         .unwrap();
     let seeds: Vec<u64> = (100..110).collect();
-    let returns = evaluate(&mut CartPole::new(), trained.policy.as_mut(), &seeds).unwrap();
+    let mut policy = trained.policy.unwrap();
+    let returns = evaluate(&mut CartPole::new(), policy.as_mut(), &seeds).unwrap();
     let (mean, _) = mean_std(&returns);
     assert!(mean >= 475.0, "mean return {mean} ({returns:?})");
     // Learning happened: the loss fell from its first epoch to its last.
@@ -84,7 +73,9 @@ fn usn_selects_noisy_samples_more_often_than_chance() {
         config: UsnConfig::default(),
         estimator: Arc::new(MaxProb),
     };
-    let trained = learner.train(&set(&d, &noisy), &loss, 2).unwrap();
+    let trained = learner
+        .train(&TrainContext::new(&set(&d, &noisy), &loss, 2))
+        .unwrap();
     let last = trained.epochs.last().unwrap();
     let (u, frac, precision) = (
         last.u.unwrap(),
@@ -117,7 +108,7 @@ fn bc_learns_from_images_through_the_cnn_torso() {
     use rand::Rng;
     let (c, side, n) = (3usize, 36usize, 600usize);
     let len = c * side * side;
-    let mut rng = usn::framework::rng::rng_from(8);
+    let mut rng = usn_core::rng::rng_from(8);
     let mut images = |count: usize| {
         let mut x = vec![0.0f32; count * len];
         let mut y = Vec::with_capacity(count);
@@ -150,17 +141,8 @@ fn bc_learns_from_images_through_the_cnn_torso() {
     )
     .unwrap()
     .0;
-    let dones = vec![false; n];
-    let set = TrainingSet {
-        states: &states,
-        next_states: &states,
-        dones: &dones,
-        state_dim: len,
-        state_shape: &[c, side, side],
-        num_actions: c,
-        labels: &noisy,
-        clean_labels: Some(&clean),
-    };
+    let shape = [c, side, side];
+    let set = TrainingSet::labelled(&states, &shape, c, &noisy, Some(&clean));
     let learner = BcParams {
         epochs: 4,
         batch_size: 32,
@@ -172,12 +154,13 @@ fn bc_learns_from_images_through_the_cnn_torso() {
     assert!(!learner.architecture(&[c, side, side], c).conv.is_empty());
     let loss = ActionLoss::Usn {
         config: UsnConfig::default(),
-        estimator: Arc::new(usn::framework::uncertainty::Ece::default()),
+        estimator: Arc::new(usn_core::uncertainty::Ece::default()),
     };
-    let mut trained = learner.train(&set, &loss, 2).unwrap();
+    let trained = learner.train(&TrainContext::new(&set, &loss, 2)).unwrap();
+    let mut policy = trained.policy.unwrap();
     let (test, truth) = images(200);
     let correct = (0..200)
-        .filter(|&i| trained.policy.act(&test[i * len..(i + 1) * len]) == truth[i])
+        .filter(|&i| policy.act(&test[i * len..(i + 1) * len]) == truth[i])
         .count();
     assert!(correct >= 190, "{correct}/200 correct");
     let last = trained.epochs.last().unwrap();
@@ -206,17 +189,7 @@ fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
         },
     )
     .unwrap();
-    let dones = vec![false; n];
-    let set = TrainingSet {
-        states: &states,
-        next_states: &states,
-        dones: &dones,
-        state_dim: 2,
-        state_shape: &[2],
-        num_actions: 4,
-        labels: &noisy,
-        clean_labels: Some(&clean),
-    };
+    let set = TrainingSet::labelled(&states, &[2], 4, &noisy, Some(&clean));
     let learner = BcParams {
         epochs: 20,
         hidden: Some(vec![8]),
@@ -225,13 +198,14 @@ fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
     .check()
     .unwrap();
     let p_true = |loss: ActionLoss| {
-        let model = learner.train_target(&set, &loss, 5).unwrap();
+        let trained = learner.train(&TrainContext::new(&set, &loss, 5)).unwrap();
+        let model = trained.target.unwrap();
         model.probs(&[1.0, -0.5], 1)[0]
     };
     let ce = p_true(ActionLoss::Positive(PositiveKind::Ce));
     let usn = p_true(ActionLoss::Usn {
         config: UsnConfig::default(),
-        estimator: Arc::new(usn::framework::uncertainty::Ece::default()),
+        estimator: Arc::new(usn_core::uncertainty::Ece::default()),
     });
     let kept = 1.0 - report.flip_rate;
     eprintln!("π(true): CE {ce}, USN {usn}, clean-label share {kept}");

@@ -4,7 +4,7 @@
 mod common;
 
 use common::{small_recipe, write_recipe};
-use usn::framework::recipe::Recipe;
+use usn_experiment::recipe::Recipe;
 
 /// Validate `small_recipe` with `from` replaced by `to`; return the error text.
 fn error_of(from: &str, to: &str) -> String {
@@ -220,7 +220,7 @@ fn a_dqn_expert_validates_and_reports_a_low_return() {
         .expect("min_return is checked when the expert is trained, not at validation");
     let e = format!(
         "{:#}",
-        usn::framework::runner::demonstrations(&recipe)
+        usn_experiment::runner::demonstrations(&recipe)
             .expect_err("an unreachable min_return was accepted")
     );
     assert!(

@@ -6,11 +6,11 @@ mod common;
 use common::{small_recipe, write_recipe};
 use std::path::Path;
 use std::sync::Arc;
-use usn::framework::noise::{NoiseInput, NoiseModel, Symmetric};
-use usn::framework::recipe::Recipe;
-use usn::framework::registry::Registry;
-use usn::framework::runner::record::{Status, TrialRecord};
-use usn::framework::runner::{run, RunOptions};
+use usn_core::noise::{NoiseInput, NoiseModel, Symmetric};
+use usn_core::registry::Registry;
+use usn_experiment::recipe::Recipe;
+use usn_experiment::record::{Status, TrialRecord};
+use usn_experiment::runner::{run, RunOptions};
 
 fn records(out: &Path) -> Vec<TrialRecord> {
     let text = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
@@ -72,7 +72,7 @@ fn parallel_and_serial_runs_give_identical_numbers() {
     std::fs::remove_file(serial.output.join("summary.md")).unwrap();
     std::fs::remove_dir_all(serial.output.join("figures")).unwrap();
     assert_eq!(
-        usn::framework::runner::report(&serial.output).unwrap(),
+        usn_experiment::runner::report(&serial.output).unwrap(),
         summary
     );
     assert_eq!(
@@ -237,7 +237,7 @@ fn the_thread_count_bounds_the_trials_running_at_once() {
         let text = small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 25");
         let recipe = Recipe::load(&write_recipe(dir.path(), &text), &registry).unwrap();
         // Demonstrations first, so the timed run is trials only.
-        usn::framework::runner::demonstrations(&recipe).unwrap();
+        usn_experiment::runner::demonstrations(&recipe).unwrap();
         let start = std::time::Instant::now();
         let report = run(
             &recipe,

@@ -10,7 +10,7 @@
 //! in relative terms) in relative terms too.
 
 use serde_json::Value;
-use usn::framework::stats::{anova, distributions, spearman, tukey};
+use usn_experiment::stats::{anova, distributions, spearman, tukey};
 
 fn fixture() -> Value {
     let text = std::fs::read_to_string(concat!(

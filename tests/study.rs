@@ -3,8 +3,8 @@
 mod common;
 
 use common::{small_recipe, write_recipe};
-use usn::framework::recipe::Recipe;
-use usn::framework::study;
+use usn_experiment::recipe::Recipe;
+use usn_experiment::study;
 
 fn study_recipe(dir: &std::path::Path, estimators: &str, dropout: &str) -> String {
     small_recipe(dir, "")

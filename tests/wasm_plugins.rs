@@ -8,7 +8,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
-use usn::framework::noise::{NoiseInput, NoiseModel};
+use usn_core::noise::{NoiseInput, NoiseModel};
 use usn_wasm_noise::twin::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
 

@@ -25,7 +25,8 @@ pub use plugin::{Limits, WasmNoise, ABI_VERSION};
 
 use std::path::Path;
 use std::sync::Arc;
-use usn_framework::registry::Registry;
+use usn_core::params::ParamError;
+use usn_core::registry::Registry;
 
 /// Register the `wasm` noise kind.
 pub fn register(registry: &mut Registry) {
@@ -33,10 +34,14 @@ pub fn register(registry: &mut Registry) {
         "wasm",
         "a sandboxed WebAssembly plugin (path = \"x.wasm\", params = {...} as JSON; sandbox: memory_mib, fuel_per_sample)",
         |args| {
-            let path = args.path.ok_or("`kind = \"wasm\"` needs `path = \"plugin.wasm\"`")?;
-            let limits = Limits::from_table(args.sandbox)?;
+            let path = args.path.ok_or_else(|| {
+                ParamError::entry("path", "`kind = \"wasm\"` needs `path = \"plugin.wasm\"`")
+            })?;
+            let limits =
+                Limits::from_table(args.sandbox).map_err(|e| ParamError::entry("sandbox", e))?;
             let params = serde_json::to_vec(args.params).map_err(|e| e.to_string())?;
-            let model = WasmNoise::load(path, params, limits, Some(&cache_dir())).map_err(|e| format!("{e:#}"))?;
+            let model = WasmNoise::load(path, params, limits, Some(&cache_dir()))
+                .map_err(|e| ParamError::entry("path", format!("{e:#}")))?;
             Ok(Arc::new(model))
         },
     );

@@ -5,7 +5,7 @@ use anyhow::{anyhow, bail, Context};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use usn_framework::noise::{NoiseInput, NoiseModel};
+use usn_core::noise::{NoiseInput, NoiseModel};
 use wasmtime::{
     Config, Engine, ExternType, Instance, Memory, Module, Store, StoreLimits, StoreLimitsBuilder,
     Trap, TypedFunc,

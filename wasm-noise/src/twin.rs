@@ -3,7 +3,7 @@
 //! `(seed, sample index)`), so the plugin run in the sandbox must give exactly its output.
 //! Tests compare the two; users can too, to trust that the sandbox changes nothing.
 
-use usn_framework::noise::{NoiseInput, NoiseModel};
+use usn_core::noise::{NoiseInput, NoiseModel};
 use usn_noise_sdk::SampleRng;
 
 /// Symmetric noise on the SDK's counter-based generator (native).

@@ -2,7 +2,7 @@
 //! chunking never changes a plugin's output. The compiled-module cache is used on reload.
 
 use rand::{Rng, SeedableRng};
-use usn_framework::noise::{corrupt, NoiseInput, NoiseModel};
+use usn_core::noise::{corrupt, NoiseInput, NoiseModel};
 use usn_wasm_noise::twin::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
 

@@ -2,7 +2,7 @@
 //! host survives. Plugins are WAT fixtures, so no wasm32 toolchain is needed.
 
 use std::path::PathBuf;
-use usn_framework::noise::{NoiseInput, NoiseModel};
+use usn_core::noise::{NoiseInput, NoiseModel};
 use usn_wasm_noise::{Limits, WasmNoise};
 
 /// A minimal valid plugin (identity noise) with pieces replaceable by name.

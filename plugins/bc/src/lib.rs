@@ -9,13 +9,15 @@
 
 use rand::seq::SliceRandom;
 use serde::Deserialize;
-use usn_framework::learner::{EpochAccumulator, Learner, LearnerPlugin, Trained, TrainingSet};
-use usn_framework::loss::{ActionLoss, LossBatch};
+use usn_core::learner::{
+    EpochAccumulator, EpochMetrics, Learner, LearnerPlugin, TrainContext, Trained,
+};
+use usn_core::loss::LossBatch;
 #[cfg(test)]
-use usn_framework::nn::NATURE_CNN;
-use usn_framework::nn::{Adam, AdamConfig, Architecture, Network, TorsoKind};
-use usn_framework::registry::params_from_table;
-use usn_framework::rng::{derive_seed, derived_rng};
+use usn_core::nn::NATURE_CNN;
+use usn_core::nn::{Adam, AdamConfig, Architecture, Network, TorsoKind};
+use usn_core::params::{params_from_table, ParamError};
+use usn_core::rng::{derive_seed, derived_rng};
 
 /// BC's hyper-parameters (a method's `params` table; every key optional).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -67,25 +69,37 @@ impl Default for BcParams {
 
 impl BcParams {
     /// Check every value is in range; the message names the key.
-    pub fn check(self) -> Result<BcLearner, String> {
+    pub fn check(self) -> Result<BcLearner, ParamError> {
         if let Some(hidden) = &self.hidden {
             if hidden.is_empty() || hidden.contains(&0) {
-                return Err(format!(
-                    "`hidden` must list at least one layer width, each ≥ 1, got {hidden:?}"
+                return Err(ParamError::param(
+                    "hidden",
+                    format!(
+                        "`hidden` must list at least one layer width, each ≥ 1, got {hidden:?}"
+                    ),
                 ));
             }
         }
         if !(0.0..1.0).contains(&self.dropout) {
-            return Err(format!("`dropout` must be in [0, 1), got {}", self.dropout));
+            return Err(ParamError::param(
+                "dropout",
+                format!("`dropout` must be in [0, 1), got {}", self.dropout),
+            ));
         }
         if self.epochs == 0 {
-            return Err("`epochs` must be at least 1".into());
+            return Err(ParamError::param("epochs", "`epochs` must be at least 1"));
         }
         if self.batch_size == 0 {
-            return Err("`batch_size` must be at least 1".into());
+            return Err(ParamError::param(
+                "batch_size",
+                "`batch_size` must be at least 1",
+            ));
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
-            return Err(format!("`lr` must be > 0, got {}", self.lr));
+            return Err(ParamError::param(
+                "lr",
+                format!("`lr` must be > 0, got {}", self.lr),
+            ));
         }
         Ok(BcLearner { params: self })
     }
@@ -104,7 +118,7 @@ impl LearnerPlugin for BcPlugin {
         "behavioural cloning: MLP policy (hidden, dropout; torso = auto|mlp|nature-cnn for images), Adam (lr), epochs, batch_size; target model = the policy"
     }
 
-    fn build(&self, params: &toml::Table) -> Result<Box<dyn Learner>, String> {
+    fn build(&self, params: &toml::Table) -> Result<Box<dyn Learner>, ParamError> {
         Ok(Box::new(params_from_table::<BcParams>(params)?.check()?))
     }
 }
@@ -138,10 +152,9 @@ impl BcLearner {
     /// metrics.
     pub fn train_network(
         &self,
-        data: &TrainingSet<'_>,
-        loss: &ActionLoss,
-        seed: u64,
-    ) -> anyhow::Result<(Network, Vec<usn_framework::learner::EpochMetrics>)> {
+        ctx: &TrainContext<'_>,
+    ) -> anyhow::Result<(Network, Vec<EpochMetrics>)> {
+        let (data, loss, seed) = (ctx.data, ctx.loss, ctx.seed);
         anyhow::ensure!(!data.is_empty(), "BC: no demonstrations to train on");
         let p = &self.params;
         let arch = self.architecture(data.state_shape, data.num_actions);
@@ -159,7 +172,7 @@ impl BcLearner {
         let d = data.state_dim;
         let mut order: Vec<usize> = (0..data.len()).collect();
         let (mut states, mut labels, mut clean) = (Vec::new(), Vec::new(), Vec::new());
-        let mut epochs = Vec::with_capacity(p.epochs);
+        let mut epochs = Vec::new();
         for epoch in 1..=p.epochs {
             order.shuffle(&mut shuffle);
             let mut acc = EpochAccumulator::default();
@@ -191,6 +204,7 @@ impl BcLearner {
                 acc.add(&diag);
             }
             epochs.push(acc.finish(epoch));
+            ctx.progress.update(epoch as u64, p.epochs as u64);
         }
         Ok((model, epochs))
     }
@@ -201,26 +215,14 @@ impl Learner for BcLearner {
         self.params.dropout > 0.0
     }
 
-    fn train(
-        &self,
-        data: &TrainingSet<'_>,
-        loss: &ActionLoss,
-        seed: u64,
-    ) -> anyhow::Result<Trained> {
-        let (model, epochs) = self.train_network(data, loss, seed)?;
+    fn train(&self, ctx: &TrainContext<'_>) -> anyhow::Result<Trained> {
+        let (model, epochs) = self.train_network(ctx)?;
         Ok(Trained {
-            policy: model.greedy_policy(),
+            policy: Some(model.greedy_policy()),
+            target: Some(Box::new(model)),
             epochs,
+            ..Trained::default()
         })
-    }
-
-    fn train_target(
-        &self,
-        data: &TrainingSet<'_>,
-        loss: &ActionLoss,
-        seed: u64,
-    ) -> anyhow::Result<Box<dyn usn_framework::model::TargetModel>> {
-        Ok(Box::new(self.train_network(data, loss, seed)?.0))
     }
 }
 
@@ -232,17 +234,31 @@ mod tests {
     fn params_are_checked_with_the_key_named() {
         let table = |s: &str| s.parse::<toml::Table>().unwrap();
         assert!(BcPlugin.build(&table("")).is_ok());
-        let err = BcPlugin.build(&table("hiden = [8]")).err().unwrap();
+        let err = BcPlugin.build(&table("hiden = [8]")).err().unwrap().message;
         assert!(err.contains("unknown field `hiden`"), "{err}");
-        let err = BcPlugin.build(&table("epochs = \"many\"")).err().unwrap();
+        let err = BcPlugin
+            .build(&table("epochs = \"many\""))
+            .err()
+            .unwrap()
+            .message;
         assert!(err.contains("invalid type"), "{err}");
-        let err = BcPlugin.build(&table("dropout = 1.0")).err().unwrap();
+        let err = BcPlugin
+            .build(&table("dropout = 1.0"))
+            .err()
+            .unwrap()
+            .message;
         assert!(err.contains("`dropout` must be in [0, 1)"), "{err}");
+        let key = BcPlugin.build(&table("dropout = 1.0")).err().unwrap().key;
+        assert_eq!(key.to_string(), "params.dropout");
         assert!(BcPlugin.build(&table("hidden = []")).is_err());
         assert!(BcPlugin.build(&table("lr = 0.0")).is_err());
         let mlp: BcParams = params_from_table(&table("torso = \"mlp\"")).unwrap();
         assert_eq!(mlp.torso, TorsoKind::Mlp);
-        let err = BcPlugin.build(&table("torso = \"resnet\"")).err().unwrap();
+        let err = BcPlugin
+            .build(&table("torso = \"resnet\""))
+            .err()
+            .unwrap()
+            .message;
         assert!(err.contains("unknown variant `resnet`"), "{err}");
     }
 

@@ -4,7 +4,7 @@ use crate::python::{self, missing_package_in, missing_package_message, PythonInf
 use pyo3::buffer::PyBuffer;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
-use usn_framework::env::{Env, StepOutcome};
+use usn_core::env::{Env, StepOutcome};
 
 /// The prefix of the environment ids the bridge serves: `gym:<gymnasium id>`.
 pub const PREFIX: &str = "gym:";

@@ -4,7 +4,7 @@
 use crate::python::{self, missing_package_in, missing_package_message};
 use pyo3::buffer::PyBuffer;
 use pyo3::prelude::*;
-use usn_framework::expert::Policy;
+use usn_core::policy::Policy;
 
 /// gymnasium's LunarLander heuristic, `heuristic(env, s)`, as a [`Policy`] on observations.
 ///

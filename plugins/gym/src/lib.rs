@@ -18,7 +18,7 @@ pub use expert::LunarLanderHeuristic;
 /// The pyo3 this crate is built with (for tests and tools that reach into the Python objects).
 pub use pyo3;
 
-use usn_framework::registry::Registry;
+use usn_core::registry::Registry;
 
 /// Register the `gym:` environments and gymnasium's experts. (The framework's `dqn` expert
 /// serves every environment, `gym:` ones included.)

@@ -1,0 +1,317 @@
+//! Demonstrations (SPEC §1): transitions `(s, a, s', terminated, truncated)` recorded from an
+//! expert, with the metadata SPEC §1 requires and optional named side columns; collection,
+//! storage as `.npy` files plus `meta.json` (readable with numpy), and a cache keyed by a hash
+//! of what produced them.
+
+pub mod cache;
+pub mod npy;
+
+use crate::env::Env;
+use crate::eval::mean_std;
+use crate::learner::{LabelKind, SideTable, TrainingSet};
+use crate::policy::Policy;
+use anyhow::{ensure, Context};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// How many demonstrations to collect.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Budget {
+    /// This many transitions (the last episode is cut where the budget ends).
+    Steps(usize),
+    /// This many whole episodes.
+    Episodes(usize),
+}
+
+/// What SPEC §1 requires a demonstration set to record about itself.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DemoMeta {
+    /// Environment id.
+    pub env_id: String,
+    /// Expert id.
+    pub expert_id: String,
+    /// Episodes started (the last may be cut by a step budget).
+    pub episodes: usize,
+    /// Transitions recorded.
+    pub steps: usize,
+    /// Mean return of the expert's complete episodes (none when no episode completed).
+    pub expert_return_mean: Option<f64>,
+    /// Standard deviation (n − 1) of those returns.
+    pub expert_return_std: Option<f64>,
+    /// Returns of the complete episodes.
+    pub episode_returns: Vec<f64>,
+    /// The seed that produced the set (episode `i` starts from `derive_seed(seed, ["episode", i])`).
+    pub seed: u64,
+    /// Length of a state.
+    pub state_dim: usize,
+    /// The state's shape (`[state_dim]` for vectors, `[c, h, w]` for images); absent in sets
+    /// written before shapes were recorded, which were all vectors (see [`DemoMeta::shape`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub state_shape: Vec<usize>,
+    /// Number of actions (label classes: actions, or commands).
+    pub num_actions: usize,
+    /// What the labels are (absent in sets of actions, the default).
+    #[serde(default, skip_serializing_if = "LabelKind::is_action")]
+    pub labels: LabelKind,
+    /// Names of the side columns (`side.npy`), none in sets collected from an expert.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub side_columns: Vec<String>,
+}
+
+impl DemoMeta {
+    /// The state's shape: `state_shape`, or `[state_dim]` when it was not recorded.
+    pub fn shape(&self) -> Vec<usize> {
+        if self.state_shape.is_empty() {
+            vec![self.state_dim]
+        } else {
+            self.state_shape.clone()
+        }
+    }
+}
+
+/// A demonstration set. Rewards are kept for reporting the expert's return only: no learner
+/// reads them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Demonstrations {
+    /// What produced the set.
+    pub meta: DemoMeta,
+    /// States, row-major `steps × state_dim`.
+    pub states: Vec<f32>,
+    /// The expert's actions.
+    pub actions: Vec<u32>,
+    /// Next states, row-major.
+    pub next_states: Vec<f32>,
+    /// The transition reached a terminal state (no value beyond it).
+    pub terminated: Vec<bool>,
+    /// The episode was cut after this transition (the environment's time limit, or the end of
+    /// a step budget): not terminal, but the next transition starts a new episode.
+    pub truncated: Vec<bool>,
+    /// Rewards (reporting only).
+    pub rewards: Vec<f32>,
+    /// Side columns (`meta.side_columns`), row-major `steps × columns`; empty without any.
+    pub side: Vec<f32>,
+}
+
+impl Demonstrations {
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+
+    /// The set as a learner sees it, trained on `labels` (noisy) with the clean labels kept
+    /// for diagnostics.
+    pub fn training_set<'a>(
+        &'a self,
+        labels: &'a [u32],
+        clean_labels: Option<&'a [u32]>,
+    ) -> TrainingSet<'a> {
+        TrainingSet {
+            states: &self.states,
+            next_states: &self.next_states,
+            terminated: &self.terminated,
+            truncated: &self.truncated,
+            state_dim: self.meta.state_dim,
+            state_shape: &self.meta.state_shape,
+            num_actions: self.meta.num_actions,
+            label_kind: self.meta.labels,
+            labels,
+            clean_labels,
+            side: (!self.meta.side_columns.is_empty()).then_some(SideTable {
+                columns: &self.meta.side_columns,
+                values: &self.side,
+            }),
+        }
+    }
+
+    /// Roll out `expert` in `env` until `budget` is met.
+    pub fn collect(
+        env: &mut dyn Env,
+        expert: &mut dyn Policy,
+        expert_id: &str,
+        budget: Budget,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
+        let d = env.observation_dim();
+        let mut demos = Demonstrations {
+            meta: DemoMeta {
+                env_id: env.id().to_string(),
+                expert_id: expert_id.to_string(),
+                episodes: 0,
+                steps: 0,
+                expert_return_mean: None,
+                expert_return_std: None,
+                episode_returns: Vec::new(),
+                seed,
+                state_dim: d,
+                state_shape: env.observation_shape(),
+                num_actions: env.num_actions(),
+                labels: LabelKind::Action,
+                side_columns: Vec::new(),
+            },
+            states: Vec::new(),
+            actions: Vec::new(),
+            next_states: Vec::new(),
+            terminated: Vec::new(),
+            truncated: Vec::new(),
+            rewards: Vec::new(),
+            side: Vec::new(),
+        };
+        let full = |demos: &Self| match budget {
+            Budget::Steps(n) => demos.len() >= n,
+            Budget::Episodes(n) => demos.meta.episodes >= n,
+        };
+        while !full(&demos) {
+            let episode = demos.meta.episodes;
+            env.reset(crate::rng::derive_seed(
+                seed,
+                &["episode", &episode.to_string()],
+            ))
+            .with_context(|| format!("resetting {} for episode {episode}", env.id()))?;
+            demos.meta.episodes += 1;
+            let mut total = 0.0;
+            loop {
+                let state = env.observation().to_vec();
+                let action = expert.act(&state);
+                let outcome = env.step(action)?;
+                total += outcome.reward;
+                demos.states.extend_from_slice(&state);
+                demos.actions.push(action);
+                demos.next_states.extend_from_slice(env.observation());
+                demos.terminated.push(outcome.terminated);
+                demos
+                    .truncated
+                    .push(outcome.truncated && !outcome.terminated);
+                demos.rewards.push(outcome.reward as f32);
+                if outcome.done() {
+                    demos.meta.episode_returns.push(total);
+                    break;
+                }
+                if matches!(budget, Budget::Steps(n) if demos.len() >= n) {
+                    // The budget cuts the episode here.
+                    *demos.truncated.last_mut().expect("a transition was pushed") = true;
+                    break;
+                }
+            }
+        }
+        demos.meta.steps = demos.len();
+        if !demos.meta.episode_returns.is_empty() {
+            let (mean, std) = mean_std(&demos.meta.episode_returns);
+            demos.meta.expert_return_mean = Some(mean);
+            demos.meta.expert_return_std = Some(std);
+        }
+        Ok(demos)
+    }
+
+    /// Write the set into the folder `dir`: `states.npy` (f32, steps × dim), `actions.npy`
+    /// (u32), `next_states.npy`, `terminated.npy` and `truncated.npy` (bool), `rewards.npy`
+    /// (f32), `side.npy` (f32, steps × columns, only with side columns) and `meta.json`.
+    pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let (n, d) = (self.len(), self.meta.state_dim);
+        npy::write_f32(&dir.join("states.npy"), &self.states, &[n, d])?;
+        npy::write_u32(&dir.join("actions.npy"), &self.actions, &[n])?;
+        npy::write_f32(&dir.join("next_states.npy"), &self.next_states, &[n, d])?;
+        npy::write_bool(&dir.join("terminated.npy"), &self.terminated, &[n])?;
+        npy::write_bool(&dir.join("truncated.npy"), &self.truncated, &[n])?;
+        npy::write_f32(&dir.join("rewards.npy"), &self.rewards, &[n])?;
+        let w = self.meta.side_columns.len();
+        if w > 0 {
+            npy::write_f32(&dir.join("side.npy"), &self.side, &[n, w])?;
+        }
+        let meta = serde_json::to_string_pretty(&self.meta)?;
+        std::fs::write(dir.join("meta.json"), meta + "\n")
+            .with_context(|| format!("writing {}/meta.json", dir.display()))
+    }
+
+    /// Whether `dir` holds a set in the layout before `terminated` and `truncated` were kept
+    /// apart (one `dones.npy`), which [`Demonstrations::load`] no longer reads.
+    pub fn is_old_layout(dir: &Path) -> bool {
+        dir.join("dones.npy").exists() && !dir.join("terminated.npy").exists()
+    }
+
+    /// Read a set written by [`Demonstrations::save`].
+    pub fn load(dir: &Path) -> anyhow::Result<Self> {
+        let meta_path = dir.join("meta.json");
+        let mut meta: DemoMeta = serde_json::from_str(
+            &std::fs::read_to_string(&meta_path)
+                .with_context(|| format!("reading {}", meta_path.display()))?,
+        )
+        .with_context(|| format!("parsing {}", meta_path.display()))?;
+        let (n, d, w) = (meta.steps, meta.state_dim, meta.side_columns.len());
+        meta.state_shape = meta.shape();
+        let demos = Self {
+            states: npy::read_f32(&dir.join("states.npy"), &[n, d])?,
+            actions: npy::read_u32(&dir.join("actions.npy"), &[n])?,
+            next_states: npy::read_f32(&dir.join("next_states.npy"), &[n, d])?,
+            terminated: npy::read_bool(&dir.join("terminated.npy"), &[n])?,
+            truncated: npy::read_bool(&dir.join("truncated.npy"), &[n])?,
+            rewards: npy::read_f32(&dir.join("rewards.npy"), &[n])?,
+            side: if w > 0 {
+                npy::read_f32(&dir.join("side.npy"), &[n, w])?
+            } else {
+                Vec::new()
+            },
+            meta,
+        };
+        ensure!(
+            demos
+                .actions
+                .iter()
+                .all(|&a| (a as usize) < demos.meta.num_actions),
+            "{}: an action is out of range 0..{}",
+            dir.display(),
+            demos.meta.num_actions
+        );
+        Ok(demos)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::CartPole;
+    use crate::expert::CartPoleHeuristic;
+
+    #[test]
+    fn collect_by_steps_and_episodes_and_round_trip() {
+        let mut env = CartPole::new();
+        let d = Demonstrations::collect(
+            &mut env,
+            &mut CartPoleHeuristic,
+            "heuristic",
+            Budget::Steps(1200),
+            3,
+        )
+        .unwrap();
+        assert_eq!(d.len(), 1200);
+        assert_eq!(d.meta.episodes, 3); // 500 + 500 + 200 (cut)
+        assert_eq!(d.meta.episode_returns, vec![500.0, 500.0]);
+        assert_eq!(d.states.len(), 1200 * 4);
+        // s'_i = s_{i+1} inside an episode.
+        assert_eq!(&d.next_states[..4], &d.states[4..8]);
+        // Both 500-step episodes hit the time limit; the budget cuts the third.
+        let cut: Vec<usize> = (0..d.len()).filter(|&i| d.truncated[i]).collect();
+        assert_eq!(cut, vec![499, 999, 1199]);
+        assert!(d.terminated.iter().all(|&t| !t));
+        let e = Demonstrations::collect(
+            &mut env,
+            &mut CartPoleHeuristic,
+            "heuristic",
+            Budget::Episodes(2),
+            3,
+        )
+        .unwrap();
+        assert_eq!(e.len(), 1000);
+        assert_eq!(&e.states[..], &d.states[..4000]);
+
+        let dir = tempfile::tempdir().unwrap();
+        d.save(dir.path()).unwrap();
+        assert_eq!(Demonstrations::load(dir.path()).unwrap(), d);
+    }
+}

@@ -1,0 +1,723 @@
+//! A DQN expert (Mnih et al. 2015, "Human-level control through deep reinforcement
+//! learning") for environments without a heuristic: an MLP Q-network ([`Network`]) trained with
+//! Adam on the Huber TD loss ([`td_huber_loss`]) against a target network copied every
+//! `target_update` steps, from a uniform replay buffer, with ε-greedy exploration decaying
+//! linearly. The TD target is `r + γ·(1 − terminated)·max_a' Q_target(s', a')`: a time-limit
+//! truncation is not a terminal state, so it still bootstraps.
+//!
+//! Options beyond the 2015 algorithm, all off by default (the defaults train exactly as before
+//! they existed, and keep their cache keys):
+//!
+//! - `train_freq` / `gradient_steps`: `gradient_steps` gradient steps every `train_freq`
+//!   environment steps (Mnih et al. 2015 update every 4 steps; Stable-Baselines3's `DQN` has
+//!   the same two knobs, its `gradient_steps = -1` being `gradient_steps = train_freq` here);
+//! - `double_dqn`: the Double DQN target (van Hasselt, Guez & Silver 2016, "Deep Reinforcement
+//!   Learning with Double Q-learning"), `r + γ·(1 − terminated)·Q_target(s', argmax_a' Q(s', a'))`:
+//!   the online network picks the action, the target network values it, which removes most of
+//!   the max operator's over-estimation;
+//! - `checkpoint_every`: keep the best of periodic greedy evaluations instead of the last
+//!   network (what Stable-Baselines3's `EvalCallback` with `best_model_save_path` does, and
+//!   how rl-baselines3-zoo keeps `best_model`): DQN's greedy return fluctuates strongly during
+//!   training (LunarLander, seed 0, checkpoints 10 K steps apart: 118, −9, 258, 226, 211), so
+//!   the last network is a lottery. The checkpoints are measured on
+//!   episode seeds of their own; the returned network's `mean_return` is measured afterwards
+//!   on the independent `eval_episodes` seeds, so it carries no selection bias.
+//!
+//! Training is deterministic from `seed`. The trained network is cached with its measured
+//! mean return under `<cache_dir>/experts/<hash>.{safetensors,json}` (`cache_dir` being the
+//! recipe's `experiment.cache_dir`), the hash covering the environment id, its `[env] params`
+//! and the DQN parameters; a later build loads it. The expert itself is the greedy policy
+//! `argmax_a Q(s, a)`. It is registered for every environment ([`crate::builtins`]); a recipe's
+//! validation only checks its parameters ([`DqnParams::check`]), training happens when the
+//! demonstrations are first collected.
+
+use crate::env::Env;
+use crate::expert::ExpertArgs;
+use crate::nn::{td_huber_loss, Adam, AdamConfig, Architecture, InferenceMlp, Network, TorsoKind};
+use crate::params::{params_from_table, ParamError};
+use crate::policy::Policy;
+use anyhow::{bail, Context};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::path::Path;
+
+/// Bump when the training procedure or the cache layout changes.
+const FORMAT_VERSION: u32 = 1;
+
+/// DQN's parameters (`[expert] params` of `kind = "dqn"`); every one has a default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DqnParams {
+    /// The Q-network's torso (default `auto`: the Nature-DQN convolutions for image
+    /// observations such as `atari = true`'s 4 × 84 × 84 frames, none for vectors).
+    #[serde(skip_serializing_if = "is_auto")]
+    pub torso: TorsoKind,
+    /// Hidden layer widths of the Q-network's dense part (the Nature DQN has `[512]` after
+    /// its torso).
+    pub hidden: Vec<usize>,
+    /// Adam's learning rate.
+    pub lr: f32,
+    /// Discount factor γ.
+    pub gamma: f32,
+    /// Transitions per gradient step.
+    pub batch_size: usize,
+    /// Replay buffer capacity (oldest transitions are overwritten).
+    pub buffer: usize,
+    /// Environment steps of pure exploration before the first gradient step.
+    pub learning_starts: usize,
+    /// Total environment steps.
+    pub train_steps: usize,
+    /// Environment steps between two updates: after `learning_starts`, every `train_freq`-th
+    /// step runs `gradient_steps` gradient steps (default 1 and 1: one gradient step per
+    /// environment step; Stable-Baselines3's `train_freq`).
+    #[serde(skip_serializing_if = "is_one")]
+    pub train_freq: usize,
+    /// Gradient steps per update (default 1; Stable-Baselines3's `gradient_steps`, whose −1
+    /// is `gradient_steps = train_freq` here).
+    #[serde(skip_serializing_if = "is_one")]
+    pub gradient_steps: usize,
+    /// Double DQN targets (van Hasselt et al. 2016): the online network chooses the next
+    /// action, the target network values it. Default false (the 2015 max target).
+    #[serde(skip_serializing_if = "is_false")]
+    pub double_dqn: bool,
+    /// Every this many environment steps (at the end of the episode then running), measure
+    /// the greedy policy on `checkpoint_episodes` episodes and keep the best network; training
+    /// returns the best of these and the final network. 0 (default): off, the final network.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub checkpoint_every: usize,
+    /// Greedy episodes per checkpoint evaluation (default 10; their seeds are distinct from
+    /// those of `eval_episodes`).
+    #[serde(skip_serializing_if = "is_ten")]
+    pub checkpoint_episodes: usize,
+    /// The target network is copied from the online one every this many steps.
+    pub target_update: usize,
+    /// ε at step 0.
+    pub epsilon_start: f64,
+    /// ε after the decay.
+    pub epsilon_end: f64,
+    /// Fraction of `train_steps` over which ε decays linearly.
+    pub epsilon_fraction: f64,
+    /// Seed of the network, exploration, replay sampling and episodes.
+    pub seed: u64,
+    /// Greedy episodes measuring the trained policy's mean return.
+    pub eval_episodes: usize,
+    /// Training fails if the measured mean return is below this.
+    pub min_return: f64,
+}
+
+// Options added after the first cached networks are left out of their serialisation (the
+// cache key) at their defaults, so those networks keep their keys.
+fn is_auto(v: &TorsoKind) -> bool {
+    *v == TorsoKind::Auto
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
+}
+
+fn is_false(v: &bool) -> bool {
+    !*v
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
+
+fn is_ten(v: &usize) -> bool {
+    *v == 10
+}
+
+impl Default for DqnParams {
+    fn default() -> Self {
+        Self {
+            torso: TorsoKind::Auto,
+            hidden: vec![64, 64],
+            lr: 3e-4,
+            gamma: 0.99,
+            batch_size: 128,
+            buffer: 50_000,
+            learning_starts: 1_000,
+            train_steps: 40_000,
+            train_freq: 1,
+            gradient_steps: 1,
+            double_dqn: false,
+            checkpoint_every: 0,
+            checkpoint_episodes: 10,
+            target_update: 500,
+            epsilon_start: 1.0,
+            epsilon_end: 0.01,
+            epsilon_fraction: 0.1,
+            seed: 0,
+            eval_episodes: 20,
+            min_return: f64::MIN,
+        }
+    }
+}
+
+impl DqnParams {
+    /// Reject out-of-range values, naming the parameter.
+    pub fn check(&self) -> Result<(), ParamError> {
+        let bad = |what: &str, v: String, want: &str| {
+            Err(ParamError::param(what, format!("`{what}` = {v}: {want}")))
+        };
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad(
+                "hidden",
+                format!("{:?}", self.hidden),
+                "need ≥ 1 positive widths",
+            );
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return bad("lr", self.lr.to_string(), "must be > 0");
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("gamma", self.gamma.to_string(), "must be in [0, 1]");
+        }
+        for (what, v) in [
+            ("batch_size", self.batch_size),
+            ("buffer", self.buffer),
+            ("train_steps", self.train_steps),
+            ("train_freq", self.train_freq),
+            ("gradient_steps", self.gradient_steps),
+            ("target_update", self.target_update),
+            ("eval_episodes", self.eval_episodes),
+            ("checkpoint_episodes", self.checkpoint_episodes),
+        ] {
+            if v == 0 {
+                return bad(what, v.to_string(), "must be ≥ 1");
+            }
+        }
+        if self.batch_size > self.buffer {
+            return bad(
+                "batch_size",
+                self.batch_size.to_string(),
+                "must be ≤ `buffer`",
+            );
+        }
+        if self.learning_starts < self.batch_size {
+            return bad(
+                "learning_starts",
+                self.learning_starts.to_string(),
+                "must be ≥ `batch_size`",
+            );
+        }
+        for (what, v) in [
+            ("epsilon_start", self.epsilon_start),
+            ("epsilon_end", self.epsilon_end),
+            ("epsilon_fraction", self.epsilon_fraction),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(what, v.to_string(), "must be in [0, 1]");
+            }
+        }
+        if self.min_return.is_nan() {
+            return bad("min_return", "NaN".into(), "must be a number");
+        }
+        Ok(())
+    }
+
+    /// ε at environment step `t`: linear from `epsilon_start` to `epsilon_end` over the first
+    /// `epsilon_fraction·train_steps` steps, then constant.
+    pub fn epsilon(&self, t: usize) -> f64 {
+        let span = self.epsilon_fraction * self.train_steps as f64;
+        let frac = if span <= 0.0 {
+            1.0
+        } else {
+            (t as f64 / span).min(1.0)
+        };
+        self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
+    }
+}
+
+/// Whether a DQN was loaded from the cache or trained now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DqnOrigin {
+    /// Read from the cache.
+    Cached,
+    /// Trained by this call (and stored).
+    Trained,
+}
+
+/// A trained Q-network and its measured mean greedy return.
+#[derive(Debug, Clone)]
+pub struct TrainedDqn {
+    /// The Q-network.
+    pub q: Network,
+    /// Mean return over `eval_episodes` greedy episodes.
+    pub mean_return: f64,
+    /// Seconds its training took (recorded in the cache; `None` in entries older than it).
+    pub train_seconds: Option<f64>,
+    /// Cached or trained now.
+    pub source: DqnOrigin,
+}
+
+impl TrainedDqn {
+    /// The greedy policy `argmax_a Q(s, a)`.
+    pub fn policy(&self) -> Box<dyn Policy> {
+        self.q.greedy_policy()
+    }
+}
+
+/// The cache key: SHA-256 (first 16 bytes, hex) of the canonical JSON of the format version,
+/// environment id, environment parameters and DQN parameters.
+pub fn cache_key(env_id: &str, env_params: &toml::Table, params: &DqnParams) -> String {
+    let text = serde_json::json!({
+        "format": FORMAT_VERSION,
+        "expert": "dqn",
+        "env": env_id,
+        "env_params": env_params,
+        "params": params,
+    })
+    .to_string();
+    Sha256::digest(text.as_bytes())
+        .iter()
+        .take(16)
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+#[derive(Serialize, Deserialize)]
+struct CacheMeta {
+    env: String,
+    #[serde(default)]
+    env_params: toml::Table,
+    params: DqnParams,
+    mean_return: f64,
+    #[serde(default)]
+    train_seconds: Option<f64>,
+}
+
+/// Load the DQN for `(env_id, env_params, params)` from `cache_dir` (the folder holding the
+/// entries, e.g. `<recipe cache_dir>/experts`), or train it on a fresh environment from
+/// `make_env` (and store it, atomically). Fails if the mean return is below
+/// `params.min_return`. Training reports its progress on stderr.
+pub fn load_or_train(
+    cache_dir: &Path,
+    env_id: &str,
+    env_params: &toml::Table,
+    params: &DqnParams,
+    make_env: impl Fn() -> anyhow::Result<Box<dyn Env>>,
+) -> anyhow::Result<TrainedDqn> {
+    params.check().map_err(anyhow::Error::msg)?;
+    let key = cache_key(env_id, env_params, params);
+    let (weights, meta_path) = (
+        cache_dir.join(format!("{key}.safetensors")),
+        cache_dir.join(format!("{key}.json")),
+    );
+    if meta_path.exists() && weights.exists() {
+        let meta: CacheMeta = serde_json::from_str(
+            &std::fs::read_to_string(&meta_path)
+                .with_context(|| format!("reading {}", meta_path.display()))?,
+        )
+        .with_context(|| format!("parsing {}", meta_path.display()))?;
+        let q = Network::load(&weights, params.seed)?;
+        return Ok(TrainedDqn {
+            q,
+            mean_return: meta.mean_return,
+            train_seconds: meta.train_seconds,
+            source: DqnOrigin::Cached,
+        });
+    }
+    eprintln!(
+        "dqn: no network for {env_id} in {} (key {key}): training {} steps",
+        cache_dir.display(),
+        params.train_steps
+    );
+    let start = std::time::Instant::now();
+    let mut env = make_env()?;
+    let q = train_logged(env.as_mut(), params, true)?;
+    let train_seconds = start.elapsed().as_secs_f64();
+    let eval_seeds: Vec<u64> = (0..params.eval_episodes as u64)
+        .map(|k| crate::rng::derive_seed(params.seed, &["dqn", "eval"]).wrapping_add(k))
+        .collect();
+    let returns = crate::eval::evaluate(env.as_mut(), q.greedy_policy().as_mut(), &eval_seeds)?;
+    let mean_return = returns.iter().sum::<f64>() / returns.len() as f64;
+    eprintln!(
+        "dqn: {env_id}: trained in {train_seconds:.1} s; greedy mean return {mean_return:.1} \
+         over {} episodes",
+        params.eval_episodes
+    );
+    if mean_return < params.min_return {
+        bail!(
+            "DQN on {env_id}: the trained policy's mean return over {} episodes is \
+             {mean_return:.1}, below `min_return` = {}; train longer (`train_steps`) or tune it",
+            params.eval_episodes,
+            params.min_return
+        );
+    }
+    std::fs::create_dir_all(cache_dir)
+        .with_context(|| format!("creating {}", cache_dir.display()))?;
+    let tmp = |p: &Path| {
+        let mut name = p.file_name().expect("a file name").to_os_string();
+        name.push(format!(".tmp-{}", std::process::id()));
+        p.with_file_name(name)
+    };
+    q.save(&tmp(&weights))?;
+    let meta = CacheMeta {
+        env: env_id.into(),
+        env_params: env_params.clone(),
+        params: params.clone(),
+        mean_return,
+        train_seconds: Some(train_seconds),
+    };
+    std::fs::write(tmp(&meta_path), serde_json::to_string_pretty(&meta)? + "\n")?;
+    // Weights first: an entry counts once its JSON exists.
+    std::fs::rename(tmp(&weights), &weights)?;
+    std::fs::rename(tmp(&meta_path), &meta_path)?;
+    Ok(TrainedDqn {
+        q,
+        mean_return,
+        train_seconds: Some(train_seconds),
+        source: DqnOrigin::Trained,
+    })
+}
+
+/// The `[expert] params` of `kind = "dqn"`, parsed and range-checked (what validation runs).
+pub fn params_of(args: &ExpertArgs<'_>) -> Result<DqnParams, ParamError> {
+    let params: DqnParams = params_from_table(args.params)?;
+    params.check()?;
+    Ok(params)
+}
+
+/// Build expert `dqn` (registered for every environment by [`crate::builtins`]): train (or load
+/// from `<cache_dir>/experts`) a DQN on fresh instances of the recipe's environment, built with
+/// the recipe's `[env] params`, and return its greedy policy. Validation runs [`params_of`]
+/// only.
+pub fn build(args: &ExpertArgs<'_>) -> anyhow::Result<Box<dyn Policy>> {
+    let params = params_of(args).map_err(anyhow::Error::msg)?;
+    let trained = load_or_train(
+        &args.cache_dir.join("experts"),
+        &args.env.id,
+        &args.env.params,
+        &params,
+        || args.env.build(),
+    )?;
+    Ok(trained.policy())
+}
+
+/// Uniform replay buffer of `(s, a, r, s', terminated)`, a ring of `capacity`.
+struct Replay {
+    dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    states: Vec<f32>,
+    next_states: Vec<f32>,
+    actions: Vec<u32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+}
+
+impl Replay {
+    fn new(dim: usize, capacity: usize) -> Self {
+        Self {
+            dim,
+            capacity,
+            len: 0,
+            next: 0,
+            states: vec![0.0; dim * capacity],
+            next_states: vec![0.0; dim * capacity],
+            actions: vec![0; capacity],
+            rewards: vec![0.0; capacity],
+            terminated: vec![false; capacity],
+        }
+    }
+
+    fn push(&mut self, s: &[f32], a: u32, r: f32, s2: &[f32], terminated: bool) {
+        let i = self.next;
+        self.states[i * self.dim..(i + 1) * self.dim].copy_from_slice(s);
+        self.next_states[i * self.dim..(i + 1) * self.dim].copy_from_slice(s2);
+        self.actions[i] = a;
+        self.rewards[i] = r;
+        self.terminated[i] = terminated;
+        self.next = (i + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+}
+
+/// Train a Q-network on `env` with DQN; deterministic from `params.seed`.
+pub fn train(env: &mut dyn Env, params: &DqnParams) -> anyhow::Result<Network> {
+    train_logged(env, params, false)
+}
+
+/// [`train`], printing progress (ten lines) on stderr when `log`.
+fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Result<Network> {
+    params.check().map_err(anyhow::Error::msg)?;
+    let start = std::time::Instant::now();
+    let (dim, n_actions) = (env.observation_dim(), env.num_actions());
+    let arch = Architecture::for_observations(
+        params.torso,
+        &env.observation_shape(),
+        params.hidden.clone(),
+        n_actions,
+        0.0,
+    );
+    let mut q = Network::build(&arch, params.seed)
+        .map_err(|e| anyhow::anyhow!("dqn on {}: {e}", env.id()))?;
+    let mut target = q.clone();
+    let mut adam = Adam::new(
+        &q,
+        AdamConfig {
+            lr: params.lr,
+            ..AdamConfig::default()
+        },
+    );
+    let mut rng = crate::rng::derived_rng(params.seed, &["dqn", "train"]);
+    let episode_seed = crate::rng::derive_seed(params.seed, &["dqn", "episodes"]);
+    let mut replay = Replay::new(dim, params.buffer);
+    let b = params.batch_size;
+    let (mut bs, mut bs2) = (vec![0.0f32; b * dim], vec![0.0f32; b * dim]);
+    let (mut ba, mut by, mut bt) = (vec![0u32; b], vec![0.0f32; b], vec![false; b]);
+    let mut episodes = 0u64;
+    env.reset(episode_seed)?;
+    // Acting greedily: a plain-Rust copy of a dense network (refreshed after each update),
+    // the network itself when it has a torso.
+    let mut greedy = (q.torso_layers() == 0).then(|| q.to_inference());
+    let mut s = env.observation().to_vec();
+    let (mut ep_return, mut recent) = (0.0f64, std::collections::VecDeque::new());
+    let (mut gradient_steps, mut env_seconds) = (0usize, 0.0f64);
+    let checkpoint_seeds: Vec<u64> = (0..params.checkpoint_episodes as u64)
+        .map(|k| crate::rng::derive_seed(params.seed, &["dqn", "checkpoint"]).wrapping_add(k))
+        .collect();
+    // `changed`: the network was updated since the last checkpoint (or none was taken yet).
+    let (mut next_checkpoint, mut changed) = (params.checkpoint_every, true);
+    // (greedy mean return, step, network) of the best checkpoint so far.
+    let mut best: Option<(f64, usize, Network)> = None;
+    let mut checkpoint = |env: &mut dyn Env,
+                          greedy: &mut Option<InferenceMlp>,
+                          q: &Network,
+                          step: usize|
+     -> anyhow::Result<()> {
+        let returns = match greedy {
+            Some(g) => crate::eval::evaluate(env, g, &checkpoint_seeds)?,
+            None => crate::eval::evaluate(env, &mut q.clone(), &checkpoint_seeds)?,
+        };
+        let mean = returns.iter().sum::<f64>() / returns.len() as f64;
+        let improved = best.as_ref().is_none_or(|(b, _, _)| mean > *b);
+        if improved {
+            best = Some((mean, step, q.clone()));
+        }
+        if log {
+            eprintln!(
+                "dqn: checkpoint at step {step}: greedy return {mean:.1} over {} episodes{}",
+                returns.len(),
+                if improved { " (best so far)" } else { "" }
+            );
+        }
+        Ok(())
+    };
+    for t in 0..params.train_steps {
+        let action = if rng.gen::<f64>() < params.epsilon(t) {
+            rng.gen_range(0..n_actions as u32)
+        } else {
+            match &greedy {
+                Some(g) => crate::nn::argmax(&g.logits(&s)) as u32,
+                None => crate::nn::argmax(&q.logits(&s, 1, false)) as u32,
+            }
+        };
+        let env_start = std::time::Instant::now();
+        let out = env.step(action)?;
+        env_seconds += env_start.elapsed().as_secs_f64();
+        let s2 = env.observation().to_vec();
+        replay.push(&s, action, out.reward as f32, &s2, out.terminated);
+        ep_return += out.reward;
+        if out.done() {
+            episodes += 1;
+            recent.push_back(ep_return);
+            if recent.len() > 20 {
+                recent.pop_front();
+            }
+            ep_return = 0.0;
+            if params.checkpoint_every > 0 && t + 1 >= next_checkpoint {
+                checkpoint(env, &mut greedy, &q, t + 1)?;
+                changed = false;
+                while next_checkpoint <= t + 1 {
+                    next_checkpoint += params.checkpoint_every;
+                }
+            }
+            env.reset(episode_seed.wrapping_add(episodes))?;
+            s = env.observation().to_vec();
+        } else {
+            s = s2;
+        }
+        let update = t + 1 >= params.learning_starts && (t + 1) % params.train_freq == 0;
+        for _ in 0..if update { params.gradient_steps } else { 0 } {
+            gradient_steps += 1;
+            for k in 0..b {
+                let i = rng.gen_range(0..replay.len);
+                bs[k * dim..(k + 1) * dim].copy_from_slice(&replay.states[i * dim..(i + 1) * dim]);
+                bs2[k * dim..(k + 1) * dim]
+                    .copy_from_slice(&replay.next_states[i * dim..(i + 1) * dim]);
+                ba[k] = replay.actions[i];
+                by[k] = replay.rewards[i];
+                bt[k] = replay.terminated[i];
+            }
+            // y = r + γ·(1 − terminated)·max_a' Q_target(s', a'), or with Double DQN
+            // y = r + γ·(1 − terminated)·Q_target(s', argmax_a' Q(s', a')).
+            let next_q = target.logits(&bs2, b, false);
+            let online_next = params.double_dqn.then(|| q.logits(&bs2, b, false));
+            for (k, row) in next_q.chunks(n_actions).enumerate() {
+                if !bt[k] {
+                    let next = match &online_next {
+                        None => row.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+                        Some(online) => {
+                            row[crate::nn::argmax(&online[k * n_actions..(k + 1) * n_actions])]
+                        }
+                    };
+                    by[k] += params.gamma * next;
+                }
+            }
+            let loss = td_huber_loss(q.forward_taped(&bs, b, false), &ba, &by);
+            adam.step(&mut q, &loss.backward());
+        }
+        if update {
+            if greedy.is_some() {
+                greedy = Some(q.to_inference());
+            }
+            changed = true;
+        }
+        if (t + 1) % params.target_update == 0 {
+            target = q.clone();
+        }
+        if log && (t + 1) % (params.train_steps / 10).max(1) == 0 {
+            let mean = recent.iter().sum::<f64>() / recent.len().max(1) as f64;
+            eprintln!(
+                "dqn: step {}/{}: {episodes} episodes, last {} returns {mean:.1} on average, \
+                 ε {:.3}, {gradient_steps} gradient steps, {:.0} s ({:.0} s in env.step)",
+                t + 1,
+                params.train_steps,
+                recent.len(),
+                params.epsilon(t),
+                start.elapsed().as_secs_f64(),
+                env_seconds
+            );
+        }
+    }
+    if params.checkpoint_every == 0 {
+        return Ok(q);
+    }
+    if changed {
+        checkpoint(env, &mut greedy, &q, params.train_steps)?;
+    }
+    let (mean, step, best) = best.expect("the final network was evaluated");
+    if log {
+        eprintln!("dqn: keeping the checkpoint of step {step} (greedy return {mean:.1})");
+    }
+    Ok(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::CartPole;
+
+    /// The defaults with seed 0 reach 500 on CartPole in ≈ 10 s of release-mode training
+    /// (seeds 1–3: 283, 201, 207).
+    fn cartpole_params() -> DqnParams {
+        DqnParams {
+            min_return: 195.0,
+            ..DqnParams::default()
+        }
+    }
+
+    #[test]
+    fn params_are_range_checked() {
+        assert!(DqnParams::default().check().is_ok());
+        let bad = DqnParams {
+            gamma: 1.5,
+            ..DqnParams::default()
+        };
+        assert!(bad.check().unwrap_err().message.contains("`gamma`"));
+        let bad = DqnParams {
+            learning_starts: 10,
+            ..DqnParams::default()
+        };
+        assert!(bad.check().unwrap_err().key.to_string() == "params.learning_starts");
+        let p = DqnParams::default();
+        assert_eq!(p.epsilon(0), 1.0);
+        assert!((p.epsilon(p.train_steps) - 0.01).abs() < 1e-12);
+    }
+
+    /// The options added after the first cached networks are not in the serialisation (the
+    /// cache key) at their defaults, so those networks keep their keys; set, they are.
+    #[test]
+    fn default_options_keep_the_cache_key() {
+        let json = serde_json::to_value(DqnParams::default()).unwrap();
+        for k in ["train_freq", "gradient_steps", "double_dqn"] {
+            assert!(json.get(k).is_none(), "{k} in {json}");
+        }
+        let none = toml::Table::new();
+        let key = |p: &DqnParams| cache_key("CartPole-v1", &none, p);
+        let d = DqnParams::default();
+        assert_ne!(
+            key(&d),
+            key(&DqnParams {
+                double_dqn: true,
+                ..d.clone()
+            })
+        );
+        assert_ne!(
+            key(&d),
+            key(&DqnParams {
+                train_freq: 4,
+                ..d.clone()
+            })
+        );
+        let back: DqnParams = serde_json::from_value(json).unwrap();
+        assert_eq!(back, d);
+    }
+
+    /// Double DQN and `train_freq`/`gradient_steps` train (a smoke run, deterministic).
+    #[test]
+    fn double_dqn_with_train_freq_is_deterministic() {
+        let params = DqnParams {
+            hidden: vec![16],
+            lr: 0.01,
+            batch_size: 32,
+            learning_starts: 100,
+            train_steps: 600,
+            train_freq: 4,
+            gradient_steps: 2,
+            target_update: 50,
+            double_dqn: true,
+            ..DqnParams::default()
+        };
+        let a = train(&mut CartPole::new(), &params).unwrap();
+        let b = train(&mut CartPole::new(), &params).unwrap();
+        assert_eq!(a.named_parameters(), b.named_parameters());
+        let c = train(
+            &mut CartPole::new(),
+            &DqnParams {
+                double_dqn: false,
+                ..params
+            },
+        )
+        .unwrap();
+        assert_ne!(a.named_parameters(), c.named_parameters());
+    }
+
+    #[test]
+    fn dqn_solves_cartpole_and_the_second_build_loads_the_cache() {
+        let dir = tempfile::tempdir().unwrap();
+        let params = cartpole_params();
+        let make = || -> anyhow::Result<Box<dyn Env>> { Ok(Box::new(CartPole::new())) };
+        let none = toml::Table::new();
+        let start = std::time::Instant::now();
+        let a = load_or_train(dir.path(), "CartPole-v1", &none, &params, make).unwrap();
+        eprintln!(
+            "DQN CartPole: mean return {} in {:.1?}",
+            a.mean_return,
+            start.elapsed()
+        );
+        assert_eq!(a.source, DqnOrigin::Trained);
+        assert!(a.mean_return >= 195.0, "{}", a.mean_return);
+        let b = load_or_train(dir.path(), "CartPole-v1", &none, &params, || {
+            panic!("must not train again")
+        })
+        .unwrap();
+        assert_eq!(b.source, DqnOrigin::Cached);
+        assert_eq!(b.mean_return, a.mean_return);
+        assert_eq!(a.q.named_parameters(), b.q.named_parameters());
+    }
+}

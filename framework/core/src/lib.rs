@@ -1,0 +1,42 @@
+//! # usn-core — the core of usn
+//!
+//! Imitation learning from demonstrations whose discrete labels (actions, or commands) are
+//! noisy, and the USN method that makes a learner robust to that noise (`../shared/SPEC.md`).
+//! Learner plugins depend on this crate alone; the experiment machinery (recipes, runner,
+//! reports, statistics) is `usn-experiment`.
+//!
+//! Where things live:
+//! - [`mod@env`]: the [`env::Env`] trait and the native environments (CartPole-v1,
+//!   Acrobot-v1, MountainCar-v0).
+//! - [`policy`]: the [`policy::Policy`] trait (what acts in an environment).
+//! - [`expert`]: heuristic experts, the DQN expert and what an expert's factory receives.
+//! - [`demos`]: [`demos::Demonstrations`] (SPEC §1), collection, `.npy` storage, the cache.
+//! - [`noise`]: the [`noise::NoiseModel`] trait and the built-in noise models (SPEC §2).
+//! - [`uncertainty`]: the [`uncertainty::UncertaintyEstimator`] trait and ECE, entropy,
+//!   MaxProb, MC dropout (SPEC §3).
+//! - [`loss`]: CE, GCE and the USN loss (SPEC §4–§5).
+//! - [`nn`]: the only module that names the tensor backend (dfdx): networks (MLP, optional
+//!   convolutional torso), Adam, save/load.
+//! - [`model`]: the [`model::TargetModel`] trait (the network USN inspects).
+//! - [`learner`]: the [`learner::Learner`] contract that learner plugins implement.
+//! - [`eval`]: evaluation of a policy by its return over fixed episode seeds.
+//! - [`registry`]: where plugins register by name and recipes look names up;
+//!   [`builtins`] registers the framework's own parts; [`params`] turns `params` tables into
+//!   typed parameters with typed errors.
+//! - [`rng`]: how every seed is derived from the recipe seed and trial coordinates.
+
+pub mod builtins;
+pub mod demos;
+pub mod env;
+pub mod eval;
+pub mod expert;
+pub mod learner;
+pub mod loss;
+pub mod model;
+pub mod nn;
+pub mod noise;
+pub mod params;
+pub mod policy;
+pub mod registry;
+pub mod rng;
+pub mod uncertainty;

@@ -1,0 +1,555 @@
+//! The policy/value network on dfdx tensors with run-time sizes: an optional convolutional
+//! torso for image observations ([`super::conv`], e.g. the Nature-DQN one), then
+//! `Linear → ReLU (→ dropout)` per hidden layer, then a linear output layer of logits. With no
+//! torso it is a multi-layer perceptron (the paper's 3 × 32 MLP).
+
+use super::conv::{ConvSpec, Torso};
+use super::{Device, Matrix, Vector};
+use crate::policy::Policy;
+use dfdx::shapes::{Axis, HasShape};
+use dfdx::tensor::{Tape, Tensor, TensorFromVec, Trace};
+use dfdx::tensor_ops::{BroadcastTo, TryMatMul};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// The hidden layers' non-linearity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Activation {
+    /// `max(0, x)`.
+    Relu,
+}
+
+/// The part of a network before its dense layers, as recipes choose it (`torso = …`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TorsoKind {
+    /// [`TorsoKind::NatureCnn`] for image observations (`[c, h, w]`), none for vectors.
+    #[default]
+    Auto,
+    /// None: the flattened observation feeds the dense layers.
+    Mlp,
+    /// The Nature-DQN convolutions ([`super::NATURE_CNN`]); image observations only.
+    NatureCnn,
+}
+
+impl TorsoKind {
+    /// Whether observations of `shape` get the Nature-DQN torso.
+    pub fn is_cnn(self, shape: &[usize]) -> bool {
+        match self {
+            TorsoKind::Auto => shape.len() == 3,
+            TorsoKind::Mlp => false,
+            TorsoKind::NatureCnn => true,
+        }
+    }
+}
+
+/// What a [`Network`] looks like (stored in its checkpoints).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Architecture {
+    /// The observation's shape: `[d]` for a vector; `[channels, height, width]` for images,
+    /// which need a convolutional torso.
+    pub input_shape: Vec<usize>,
+    /// The convolutional torso, applied first (empty: none).
+    pub conv: Vec<ConvSpec>,
+    /// Widths of the dense hidden layers.
+    pub hidden: Vec<usize>,
+    /// Number of outputs (logits).
+    pub outputs: usize,
+    /// Dropout probability after each dense hidden layer, in `[0, 1)`.
+    pub dropout: f32,
+}
+
+impl Architecture {
+    /// The network for observations of `shape` with `outputs` logits: the torso `torso`
+    /// chooses (see [`TorsoKind`]), then dense layers of widths `hidden`.
+    pub fn for_observations(
+        torso: TorsoKind,
+        shape: &[usize],
+        hidden: Vec<usize>,
+        outputs: usize,
+        dropout: f32,
+    ) -> Self {
+        let cnn = torso.is_cnn(shape);
+        Self {
+            // Without a torso the observation is a flat vector, whatever its shape.
+            input_shape: if cnn {
+                shape.to_vec()
+            } else {
+                vec![shape.iter().product()]
+            },
+            conv: if cnn {
+                super::NATURE_CNN.to_vec()
+            } else {
+                Vec::new()
+            },
+            hidden,
+            outputs,
+            dropout,
+        }
+    }
+
+    /// An MLP with layer sizes `sizes = [input, hidden…, output]`.
+    pub fn mlp(sizes: &[usize], dropout: f32) -> Self {
+        let (input, output) = (sizes.first(), sizes.last());
+        Self {
+            input_shape: input.into_iter().copied().collect(),
+            conv: Vec::new(),
+            hidden: sizes[1.min(sizes.len())..sizes.len().saturating_sub(1)].to_vec(),
+            outputs: output.copied().unwrap_or(0),
+            dropout,
+        }
+    }
+
+    /// Number of input values (the product of `input_shape`).
+    pub fn input_dim(&self) -> usize {
+        self.input_shape.iter().product()
+    }
+
+    /// The dense part's sizes `[features, hidden…, outputs]`, where `features` is the
+    /// flattened torso output (or the input length without a torso); or why the architecture
+    /// is impossible.
+    pub fn dense_sizes(&self) -> Result<Vec<usize>, String> {
+        if self.input_shape.is_empty() || self.input_shape.contains(&0) {
+            return Err(format!("bad input shape {:?}", self.input_shape));
+        }
+        if self.outputs == 0 || self.hidden.contains(&0) {
+            return Err(format!(
+                "layer widths must be ≥ 1, got hidden {:?} and {} outputs",
+                self.hidden, self.outputs
+            ));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(format!("dropout {} not in [0, 1)", self.dropout));
+        }
+        let features = match (self.conv.is_empty(), self.image()) {
+            (true, _) => self.input_dim(),
+            (false, Some(image)) => {
+                let (c, h, w) = *super::output_shapes(image, &self.conv)?
+                    .last()
+                    .expect("a non-empty torso");
+                c * h * w
+            }
+            (false, None) => {
+                return Err(format!(
+                    "a convolutional torso needs image observations (channels × height × \
+                     width), but the observations have the shape {:?}",
+                    self.input_shape
+                ))
+            }
+        };
+        let mut sizes = vec![features];
+        sizes.extend(&self.hidden);
+        sizes.push(self.outputs);
+        Ok(sizes)
+    }
+
+    fn image(&self) -> Option<(usize, usize, usize)> {
+        match self.input_shape[..] {
+            [c, h, w] => Some((c, h, w)),
+            _ => None,
+        }
+    }
+}
+
+/// One fully connected layer: `y = x·W + b`, `W: in × out`.
+#[derive(Clone, Debug)]
+pub(crate) struct Dense {
+    pub(crate) w: Matrix,
+    pub(crate) b: Vector,
+}
+
+/// A classifier (or Q-network) producing logits: optional convolutional torso, dense layers.
+#[derive(Clone, Debug)]
+pub struct Network {
+    dev: Device,
+    /// The convolutional torso, shared with the tapes of recorded forward passes.
+    pub(crate) torso: Option<Arc<Torso>>,
+    pub(crate) layers: Vec<Dense>,
+    arch: Architecture,
+    sizes: Vec<usize>,
+}
+
+impl Network {
+    /// An MLP with layer sizes `sizes = [input, hidden…, output]` and dropout probability
+    /// `dropout` after each hidden activation (0 = none); see [`Network::build`].
+    ///
+    /// # Panics
+    /// On impossible sizes (an empty list, a zero width, dropout outside `[0, 1)`).
+    pub fn new(sizes: &[usize], dropout: f32, seed: u64) -> Self {
+        assert!(sizes.len() >= 2, "bad MLP sizes {sizes:?}");
+        Self::build(&Architecture::mlp(sizes, dropout), seed)
+            .unwrap_or_else(|e| panic!("bad MLP sizes {sizes:?}: {e}"))
+    }
+
+    /// A network of `arch`, initialised like PyTorch's `Conv2d` and `Linear` (weights and
+    /// biases uniform in `±1/√fan_in`) from `seed`, torso first. The dropout masks come from
+    /// a device generator also derived from `seed`.
+    pub fn build(arch: &Architecture, seed: u64) -> Result<Self, String> {
+        let sizes = arch.dense_sizes()?;
+        let dev = Device::seed_from_u64(crate::rng::derive_seed(seed, &["mlp", "dropout"]));
+        let mut rng = crate::rng::derived_rng(seed, &["mlp", "init"]);
+        let mut draw = |n: usize, bound: f32| {
+            (0..n)
+                .map(|_| rng.gen_range(-bound..bound))
+                .collect::<Vec<f32>>()
+        };
+        let torso = match arch.image() {
+            Some(image) if !arch.conv.is_empty() => {
+                Some(Arc::new(Torso::new(image, &arch.conv, &mut draw)?))
+            }
+            _ => None,
+        };
+        let layers = sizes
+            .windows(2)
+            .map(|io| {
+                let (fan_in, fan_out) = (io[0], io[1]);
+                let bound = 1.0 / (fan_in as f32).sqrt();
+                Dense {
+                    w: dev.tensor_from_vec(draw(fan_in * fan_out, bound), (fan_in, fan_out)),
+                    b: dev.tensor_from_vec(draw(fan_out, bound), (fan_out,)),
+                }
+            })
+            .collect();
+        Ok(Self {
+            dev,
+            torso,
+            layers,
+            arch: arch.clone(),
+            sizes,
+        })
+    }
+
+    /// Number of convolution layers before the dense part (0 for an MLP).
+    pub fn torso_layers(&self) -> usize {
+        self.torso.as_ref().map_or(0, |t| t.layers.len())
+    }
+
+    /// The architecture.
+    pub fn architecture(&self) -> &Architecture {
+        &self.arch
+    }
+
+    /// The dense part's sizes `[features, hidden…, output]`.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// The dropout probability after each hidden layer.
+    pub fn dropout(&self) -> f32 {
+        self.arch.dropout
+    }
+
+    /// Input length (values per observation).
+    pub fn input_dim(&self) -> usize {
+        self.arch.input_dim()
+    }
+
+    /// Output width (number of logits).
+    pub fn output_dim(&self) -> usize {
+        self.arch.outputs
+    }
+
+    /// Forward a batch (row-major `n × input`) recording the graph for back-propagation.
+    /// Dropout is applied when `train_dropout` is true (and the model has dropout).
+    ///
+    /// With a torso, the torso runs first (recording its own tape) and its features enter the
+    /// dfdx graph as a leaf whose gradient [`super::Loss::backward`] hands back to the torso.
+    pub fn forward_taped(&self, states: &[f32], n: usize, train_dropout: bool) -> super::Logits {
+        self.check_batch(states, n);
+        match &self.torso {
+            None => {
+                let x = self.matrix(states.to_vec(), n).leaky_traced();
+                super::Logits::new(self.forward_dense(x, train_dropout))
+            }
+            Some(torso) => {
+                let (features, tape) = torso.forward_taped(states, n);
+                let leaf = self.matrix(features, n);
+                let logits = self.forward_dense(leaf.clone().leaky_traced(), train_dropout);
+                super::Logits::with_torso(
+                    logits,
+                    super::TorsoGraph {
+                        torso: torso.clone(),
+                        tape,
+                        features: leaf,
+                    },
+                )
+            }
+        }
+    }
+
+    /// Logits of a batch without recording a graph; dropout active only if `stochastic`.
+    pub fn logits(&self, states: &[f32], n: usize, stochastic: bool) -> Vec<f32> {
+        self.check_batch(states, n);
+        let x = match &self.torso {
+            None => self.matrix(states.to_vec(), n),
+            Some(torso) => self.matrix(torso.forward(states, n), n),
+        };
+        self.forward_dense(x, stochastic).as_vec()
+    }
+
+    fn check_batch(&self, states: &[f32], n: usize) {
+        assert_eq!(
+            states.len(),
+            n * self.input_dim(),
+            "batch of {n} needs {} values",
+            n * self.input_dim()
+        );
+    }
+
+    /// `n` rows of the dense part's input width.
+    fn matrix(&self, values: Vec<f32>, n: usize) -> Matrix {
+        self.dev.tensor_from_vec(values, (n, self.sizes[0]))
+    }
+
+    fn forward_dense<T>(
+        &self,
+        mut x: Tensor<(usize, usize), f32, Device, T>,
+        dropout: bool,
+    ) -> Tensor<(usize, usize), f32, Device, T>
+    where
+        T: Tape<f32, Device> + dfdx::tensor::Merge<dfdx::tensor::NoneTape>,
+    {
+        let n = x.shape().0;
+        let last = self.layers.len() - 1;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let out = layer.b.shape().0;
+            x = x.matmul(layer.w.clone()) + layer.b.clone().broadcast_like::<_, Axis<0>>(&(n, out));
+            if i < last {
+                x = x.relu();
+                if dropout && self.arch.dropout > 0.0 {
+                    x = x.dropout(self.arch.dropout);
+                }
+            }
+        }
+        x
+    }
+
+    /// A plain-Rust copy of a dense-only network for fast greedy inference (no dropout).
+    ///
+    /// # Panics
+    /// If the network has a convolutional torso (use [`Network::greedy_policy`]).
+    pub fn to_inference(&self) -> super::InferenceMlp {
+        assert!(
+            self.torso.is_none(),
+            "InferenceMlp is for dense networks; use greedy_policy"
+        );
+        super::InferenceMlp::new(
+            self.layers
+                .iter()
+                .map(|l| (l.w.as_vec(), l.b.as_vec()))
+                .collect(),
+            self.sizes.clone(),
+        )
+    }
+
+    /// The greedy policy `argmax` of the logits: a plain-Rust [`super::InferenceMlp`] for a
+    /// dense network, the network itself (one-observation batches) with a torso.
+    pub fn greedy_policy(&self) -> Box<dyn Policy> {
+        if self.torso.is_none() {
+            Box::new(self.to_inference())
+        } else {
+            Box::new(self.clone())
+        }
+    }
+
+    /// Every parameter as `(name, shape, values)`, in a fixed order (`conv{i}.weight`,
+    /// `conv{i}.bias` for the torso, then `layer{i}.weight`, `layer{i}.bias`); used by
+    /// checkpoints.
+    pub fn named_parameters(&self) -> Vec<(String, Vec<usize>, Vec<f32>)> {
+        let mut out = Vec::new();
+        if let Some(torso) = &self.torso {
+            for (i, c) in torso.layers.iter().enumerate() {
+                out.push((format!("conv{i}.weight"), c.weight_shape(), c.w.clone()));
+                out.push((format!("conv{i}.bias"), vec![c.b.len()], c.b.clone()));
+            }
+        }
+        for (i, l) in self.layers.iter().enumerate() {
+            let (fi, fo) = *l.w.shape();
+            out.push((format!("layer{i}.weight"), vec![fi, fo], l.w.as_vec()));
+            out.push((format!("layer{i}.bias"), vec![fo], l.b.as_vec()));
+        }
+        out
+    }
+
+    /// Replace every parameter from values in [`Network::named_parameters`] order and shapes.
+    pub(crate) fn set_parameters(&mut self, values: Vec<Vec<f32>>) {
+        let mut it = values.into_iter();
+        if let Some(torso) = &mut self.torso {
+            for c in &mut Arc::make_mut(torso).layers {
+                c.w = it.next().expect("filters");
+                c.b = it.next().expect("bias");
+            }
+        }
+        for l in &mut self.layers {
+            let (fi, fo) = *l.w.shape();
+            l.w = self
+                .dev
+                .tensor_from_vec(it.next().expect("weight"), (fi, fo));
+            l.b = self.dev.tensor_from_vec(it.next().expect("bias"), (fo,));
+        }
+    }
+}
+
+impl Policy for Network {
+    fn act(&mut self, observation: &[f32]) -> u32 {
+        super::argmax(&self.logits(observation, 1, false)) as u32
+    }
+
+    fn action_probs(&mut self, observation: &[f32]) -> Option<Vec<f32>> {
+        Some(super::softmax_rows(
+            &self.logits(observation, 1, false),
+            self.output_dim(),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inference_copy_matches_the_tensor_forward() {
+        let mlp = Network::new(&[3, 5, 4, 2], 0.0, 1);
+        let states = [0.1, -0.5, 2.0, 1.0, 0.0, -1.0];
+        let logits = mlp.logits(&states, 2, false);
+        let inf = mlp.to_inference();
+        for r in 0..2 {
+            let got = inf.logits(&states[r * 3..r * 3 + 3]);
+            for c in 0..2 {
+                assert!((got[c] - logits[r * 2 + c]).abs() < 1e-5);
+            }
+        }
+    }
+
+    fn small_cnn() -> Architecture {
+        Architecture {
+            input_shape: vec![2, 8, 8],
+            conv: vec![
+                ConvSpec {
+                    out_channels: 4,
+                    kernel: 3,
+                    stride: 2,
+                },
+                ConvSpec {
+                    out_channels: 3,
+                    kernel: 2,
+                    stride: 1,
+                },
+            ],
+            hidden: vec![6],
+            outputs: 3,
+            dropout: 0.0,
+        }
+    }
+
+    /// The whole chain (torso by hand, dense head by dfdx, CE loss) against central finite
+    /// differences of the loss in a filter weight of each torso layer and a dense weight.
+    #[test]
+    fn cnn_gradient_through_the_torso_matches_finite_differences() {
+        use crate::nn::{LossGraph, PositiveKind};
+        let net = Network::build(&small_cnn(), 4).unwrap();
+        assert_eq!(net.sizes(), &[3 * 2 * 2, 6, 3]);
+        let n = 3;
+        let x: Vec<f32> = (0..n * 128).map(|i| ((i as f32) * 0.77).sin()).collect();
+        let labels = [0, 2, 1];
+        let loss = |m: &Network| {
+            LossGraph::new(m.forward_taped(&x, n, false), &labels, PositiveKind::Ce)
+                .finish(None)
+                .value()
+        };
+        let grads = LossGraph::new(net.forward_taped(&x, n, false), &labels, PositiveKind::Ce)
+            .finish(None)
+            .backward();
+        let params = net.named_parameters();
+        let analytic: Vec<Vec<f32>> = grads
+            .torso
+            .iter()
+            .flat_map(|(w, b)| [w.clone(), b.clone()])
+            .chain(net.layers.iter().flat_map(|l| {
+                [
+                    grads.dense.get(&l.w).as_vec(),
+                    grads.dense.get(&l.b).as_vec(),
+                ]
+            }))
+            .collect();
+        assert_eq!(analytic.len(), params.len());
+        let h = 1e-3f32;
+        for (p, (name, _, values)) in params.iter().enumerate() {
+            for j in (0..values.len()).step_by(values.len().div_ceil(5)) {
+                let at = |delta: f32| {
+                    let mut all: Vec<Vec<f32>> = params.iter().map(|(_, _, v)| v.clone()).collect();
+                    all[p][j] += delta;
+                    let mut m = net.clone();
+                    m.set_parameters(all);
+                    loss(&m)
+                };
+                let numeric = (at(h) - at(-h)) / (2.0 * f64::from(h));
+                let got = f64::from(analytic[p][j]);
+                assert!(
+                    (numeric - got).abs() < 2e-3,
+                    "{name}[{j}]: finite difference {numeric}, gradient {got}"
+                );
+            }
+        }
+    }
+
+    /// A torso network learns which of two channels holds a bright pixel (Adam on the torso
+    /// and the head), and its greedy policy agrees with its logits.
+    #[test]
+    fn cnn_learns_a_visual_rule() {
+        use crate::nn::{Adam, AdamConfig, LossGraph, PositiveKind};
+        let mut arch = small_cnn();
+        arch.outputs = 2;
+        let mut net = Network::build(&arch, 1).unwrap();
+        let mut adam = Adam::new(
+            &net,
+            AdamConfig {
+                lr: 3e-3,
+                ..AdamConfig::default()
+            },
+        );
+        let mut rng = crate::rng::derived_rng(5, &["images"]);
+        let batch = |rng: &mut crate::rng::Rng| {
+            let mut x = vec![0.0f32; 16 * 128];
+            let mut y = vec![0u32; 16];
+            for i in 0..16 {
+                // Rows and columns 0..7: the stride-2 3×3 filters never see the eighth.
+                let (c, r, col) = (
+                    rng.gen_range(0..2),
+                    rng.gen_range(0..7),
+                    rng.gen_range(0..7),
+                );
+                x[i * 128 + c * 64 + r * 8 + col] = 1.0;
+                y[i] = c as u32;
+            }
+            (x, y)
+        };
+        for _ in 0..1000 {
+            let (x, y) = batch(&mut rng);
+            let loss =
+                LossGraph::new(net.forward_taped(&x, 16, false), &y, PositiveKind::Ce).finish(None);
+            adam.step(&mut net, &loss.backward());
+        }
+        let (x, y) = batch(&mut rng);
+        let mut policy = net.greedy_policy();
+        let correct = (0..16)
+            .filter(|&i| policy.act(&x[i * 128..(i + 1) * 128]) == y[i])
+            .count();
+        assert_eq!(correct, 16, "{correct}/16 correct");
+    }
+
+    #[test]
+    fn same_seed_same_weights_and_dropout_only_when_asked() {
+        let a = Network::new(&[2, 8, 3], 0.5, 7);
+        let b = Network::new(&[2, 8, 3], 0.5, 7);
+        assert_eq!(a.named_parameters(), b.named_parameters());
+        let x = [0.3, -0.2];
+        assert_eq!(a.logits(&x, 1, false), a.logits(&x, 1, false));
+        let draws: Vec<Vec<f32>> = (0..8).map(|_| a.logits(&x, 1, true)).collect();
+        assert!(
+            draws.iter().any(|d| d != &draws[0]),
+            "dropout never changed the output"
+        );
+    }
+}

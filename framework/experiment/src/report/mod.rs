@@ -1,0 +1,277 @@
+//! Reports built from trial records alone (`trials.jsonl`), so `usn report <dir>` can rebuild
+//! them without re-training: the mean ± std table (Markdown and CSV), the significance tests
+//! of SPEC §7 and SVG figures (box plots and bar charts like the paper's).
+
+pub mod figures;
+pub mod significance;
+pub mod table;
+
+use crate::record::{Status, TrialRecord};
+use std::collections::BTreeMap;
+use std::path::Path;
+use usn_core::eval::mean_std;
+
+/// A method as reports see it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MethodInfo {
+    /// Its name.
+    pub name: String,
+    /// Its loss (`ce`, `gce`, `usn`).
+    pub loss: String,
+}
+
+impl MethodInfo {
+    /// Whether this is a USN method (the others are its baselines).
+    pub fn is_usn(&self) -> bool {
+        self.loss == "usn"
+    }
+}
+
+/// The results of one noise entry: per noise rate and method, the trials' scores (the
+/// recipe's metric: mean return by default).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseResults {
+    /// The noise entry's label.
+    pub label: String,
+    /// Its noise rates, ascending.
+    pub rates: Vec<f64>,
+    /// `returns[r][m]`: the score of each finished trial (ordered by seed) at rate
+    /// `rates[r]` for method `m` (its mean evaluation return unless the recipe names another
+    /// metric).
+    pub returns: Vec<Vec<Vec<f64>>>,
+    /// Mean realised flip rate per rate.
+    pub flip_rates: Vec<f64>,
+}
+
+/// Everything a report shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResultSet {
+    /// The recipe's name.
+    pub title: String,
+    /// The metric the values are (`return` unless the recipe names another).
+    pub metric: String,
+    /// The methods, in recipe order.
+    pub methods: Vec<MethodInfo>,
+    /// The noise entries, in recipe order.
+    pub noise: Vec<NoiseResults>,
+    /// Trials that failed (with coordinates but no result).
+    pub failed: usize,
+}
+
+impl ResultSet {
+    /// Group records by noise entry, rate and method. Later records with the same key replace
+    /// earlier ones; failed trials give coordinates but no value.
+    pub fn from_records(records: &[TrialRecord]) -> Self {
+        let mut latest: BTreeMap<&str, &TrialRecord> = BTreeMap::new();
+        let mut order: Vec<&str> = Vec::new();
+        for r in records {
+            if latest.insert(&r.key, r).is_none() {
+                order.push(&r.key);
+            }
+            // A failure never hides a success recorded earlier for the same key.
+            if r.status == Status::Failed {
+                if let Some(ok) = records
+                    .iter()
+                    .find(|o| o.key == r.key && o.status == Status::Ok)
+                {
+                    latest.insert(&r.key, ok);
+                }
+            }
+        }
+        let recs: Vec<&TrialRecord> = order.iter().map(|k| latest[k]).collect();
+        let title = recs
+            .first()
+            .map(|r| r.experiment.clone())
+            .unwrap_or_default();
+        let metric = recs
+            .first()
+            .map(|r| r.metric.clone())
+            .unwrap_or_else(|| usn_core::learner::RETURN.to_string());
+        let mut methods: BTreeMap<(usize, String), String> = BTreeMap::new();
+        let mut noise: BTreeMap<(usize, String), Vec<f64>> = BTreeMap::new();
+        for r in &recs {
+            methods
+                .entry((r.method_index, r.method.clone()))
+                .or_insert_with(|| r.loss.clone());
+            let rates = noise.entry((r.noise_index, r.noise.clone())).or_default();
+            if !rates.contains(&r.epsilon) {
+                rates.push(r.epsilon);
+            }
+        }
+        let methods: Vec<MethodInfo> = methods
+            .into_iter()
+            .map(|((_, name), loss)| MethodInfo { name, loss })
+            .collect();
+        let noise = noise
+            .into_iter()
+            .map(|((_, label), mut rates)| {
+                rates.sort_by(f64::total_cmp);
+                let mut returns = vec![vec![Vec::new(); methods.len()]; rates.len()];
+                let mut flips = vec![Vec::new(); rates.len()];
+                let mut mine: Vec<&&TrialRecord> = recs
+                    .iter()
+                    .filter(|r| r.noise == label && r.status == Status::Ok)
+                    .collect();
+                mine.sort_by_key(|r| r.seed);
+                for r in mine {
+                    let ri = rates
+                        .iter()
+                        .position(|&e| e == r.epsilon)
+                        .expect("rate collected above");
+                    let mi = methods
+                        .iter()
+                        .position(|m| m.name == r.method)
+                        .expect("method collected above");
+                    returns[ri][mi].push(r.score.unwrap_or(f64::NAN));
+                    flips[ri].push(r.flip_rate);
+                }
+                let flip_rates = flips
+                    .iter()
+                    .map(|f| {
+                        if f.is_empty() {
+                            f64::NAN
+                        } else {
+                            mean_std(f).0
+                        }
+                    })
+                    .collect();
+                NoiseResults {
+                    label,
+                    rates,
+                    returns,
+                    flip_rates,
+                }
+            })
+            .collect();
+        let failed = recs.iter().filter(|r| r.status == Status::Failed).count();
+        ResultSet {
+            title,
+            metric,
+            methods,
+            noise,
+            failed,
+        }
+    }
+}
+
+impl ResultSet {
+    /// The metric as text names it (`return`, `accuracy`, …).
+    pub fn metric_name(&self) -> &str {
+        &self.metric
+    }
+
+    /// The metric as a figure's value axis names it.
+    pub fn metric_axis(&self) -> String {
+        if self.metric == usn_core::learner::RETURN {
+            "mean evaluation return".to_string()
+        } else {
+            self.metric.clone()
+        }
+    }
+}
+
+/// Write `summary.md`, `summary.csv`, `significance.csv` and `figures/*.svg` into `dir`;
+/// returns the Markdown.
+pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<String> {
+    let figures_dir = dir.join("figures");
+    std::fs::create_dir_all(&figures_dir)?;
+    let figures = figures::write_all(&figures_dir, results)?;
+    let tests = significance::tests(results);
+    let mut md = table::markdown(results, header);
+    md.push_str(&significance::markdown_improvements(results, &tests));
+    if results.methods.len() > 1 {
+        md.push_str("## Significance per setting (SPEC §7)\n\n");
+        for ni in 0..results.noise.len() {
+            md.push_str(&significance::markdown_for_noise(results, &tests, ni));
+        }
+    }
+    if !figures.is_empty() {
+        md.push_str("## Figures\n\n");
+        for f in &figures {
+            let rel = f.strip_prefix(dir).unwrap_or(f);
+            md.push_str(&format!("![{}]({})\n\n", rel.display(), rel.display()));
+        }
+    }
+    std::fs::write(dir.join("summary.md"), &md)?;
+    std::fs::write(dir.join("summary.csv"), table::csv(results))?;
+    std::fs::write(
+        dir.join("significance.csv"),
+        significance::csv(results, &tests),
+    )?;
+    Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(
+        key: &str,
+        noise: (usize, &str),
+        eps: f64,
+        method: (usize, &str, &str),
+        seed: u64,
+        ret: f64,
+        status: Status,
+    ) -> TrialRecord {
+        TrialRecord {
+            key: key.into(),
+            experiment: "t".into(),
+            noise: noise.1.into(),
+            noise_index: noise.0,
+            epsilon: eps,
+            method: method.1.into(),
+            method_index: method.0,
+            loss: method.2.into(),
+            seed,
+            status,
+            error: None,
+            flip_rate: eps,
+            return_mean: ret,
+            return_std: 0.0,
+            returns: vec![ret],
+            metric: "return".into(),
+            score: (status == Status::Ok).then_some(ret),
+            scores: Default::default(),
+            epochs: vec![],
+            seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn groups_in_recipe_order_and_ignores_failures_and_duplicates() {
+        let usn = (1, "BC-USN", "usn");
+        let bc = (0, "BC", "ce");
+        let sym = (1, "symmetric");
+        let pf = (0, "pair-flip");
+        let records = vec![
+            rec("a", sym, 0.4, usn, 1, 10.0, Status::Ok),
+            rec("b", sym, 0.2, bc, 0, 20.0, Status::Ok),
+            rec("c", pf, 0.2, bc, 0, 30.0, Status::Failed),
+            rec("d", sym, 0.4, usn, 0, 40.0, Status::Ok),
+            rec("a", sym, 0.4, usn, 1, 10.0, Status::Failed), // a retry that failed
+        ];
+        let r = ResultSet::from_records(&records);
+        assert_eq!(
+            r.methods
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+            ["BC", "BC-USN"]
+        );
+        assert!(r.methods[1].is_usn() && !r.methods[0].is_usn());
+        assert_eq!(
+            r.noise.iter().map(|n| n.label.as_str()).collect::<Vec<_>>(),
+            ["pair-flip", "symmetric"]
+        );
+        let sym = &r.noise[1];
+        assert_eq!(sym.rates, vec![0.2, 0.4]);
+        assert_eq!(sym.returns[1][1], vec![40.0, 10.0]); // by seed
+        assert_eq!(sym.returns[0][0], vec![20.0]);
+        assert!(r.noise[0].returns[0][0].is_empty());
+        assert_eq!(r.failed, 1);
+        let md = table::markdown(&r, "# t\n\n");
+        assert!(md.contains("| BC | — |"), "{md}");
+        assert!(md.contains("| BC-USN | — | 25.0 ± 21.2 (n=2) |"), "{md}");
+    }
+}

@@ -1,0 +1,330 @@
+//! Significance of the differences between methods (SPEC §7; the paper's Tables 7, 8 and
+//! 14–16): at each (noise entry, rate), a one-way ANOVA across methods and Tukey's HSD for every
+//! pair of methods over the per-seed returns; and the "ratio of significant improvements" of
+//! each USN method over each baseline — the share of settings where the USN method's mean is
+//! higher and Tukey's HSD rejects equality at α = 0.05.
+
+use super::ResultSet;
+use crate::stats::anova::{one_way, Anova};
+use crate::stats::tukey::{hsd, TukeyPair};
+use std::fmt::Write;
+use usn_core::eval::mean_std;
+
+/// The significance level of Tukey's HSD.
+pub const ALPHA: f64 = 0.05;
+
+/// The tests at one (noise entry, rate).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SettingTests {
+    /// Index of the noise entry.
+    pub noise: usize,
+    /// Index of the rate.
+    pub rate: usize,
+    /// ANOVA across methods.
+    pub anova: Anova,
+    /// Tukey's HSD for every pair of methods (indices into `ResultSet::methods`).
+    pub pairs: Vec<TukeyPair>,
+}
+
+/// Run the tests at every setting.
+pub fn tests(r: &ResultSet) -> Vec<SettingTests> {
+    let mut out = Vec::new();
+    for (ni, n) in r.noise.iter().enumerate() {
+        for (ri, per_method) in n.returns.iter().enumerate() {
+            let groups: Vec<&[f64]> = per_method.iter().map(|v| v.as_slice()).collect();
+            out.push(SettingTests {
+                noise: ni,
+                rate: ri,
+                anova: one_way(&groups),
+                pairs: hsd(&groups, ALPHA),
+            });
+        }
+    }
+    out
+}
+
+/// A USN method against one baseline: settings where it is significantly better, of all
+/// settings where the test was defined.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Improvement {
+    /// Index of the USN method.
+    pub usn: usize,
+    /// Index of the baseline.
+    pub baseline: usize,
+    /// Settings with a higher USN mean and `reject`.
+    pub significant: usize,
+    /// Settings where Tukey's p-value was defined.
+    pub settings: usize,
+}
+
+/// The ratio of significant improvements of every USN method over every other method, over
+/// the settings of noise entry `noise` (all entries when `None`).
+pub fn improvements(
+    r: &ResultSet,
+    tests: &[SettingTests],
+    noise: Option<usize>,
+) -> Vec<Improvement> {
+    let mut out = Vec::new();
+    for (u, um) in r.methods.iter().enumerate().filter(|(_, m)| m.is_usn()) {
+        for (b, _) in r.methods.iter().enumerate().filter(|(_, m)| !m.is_usn()) {
+            let mut imp = Improvement {
+                usn: u,
+                baseline: b,
+                significant: 0,
+                settings: 0,
+            };
+            for t in tests.iter().filter(|t| noise.is_none_or(|n| n == t.noise)) {
+                let Some(pair) = t.pairs.iter().find(|p| (p.i, p.j) == (u.min(b), u.max(b))) else {
+                    continue;
+                };
+                let (Some(diff), Some(_)) = (pair.mean_diff, pair.p) else {
+                    continue;
+                };
+                imp.settings += 1;
+                // mean_diff = mean_i − mean_j: USN is better when its side is larger.
+                let usn_better = if u == pair.i { diff > 0.0 } else { diff < 0.0 };
+                imp.significant += usize::from(usn_better && pair.reject);
+            }
+            let _ = um;
+            out.push(imp);
+        }
+    }
+    out
+}
+
+/// A p-value for a table: 4 decimals, or scientific below 10⁻³.
+pub fn format_p(p: f64) -> String {
+    if p == 0.0 {
+        "0".into()
+    } else if p < 1e-3 {
+        format!("{p:.2e}")
+    } else {
+        format!("{p:.4}")
+    }
+}
+
+fn opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.map_or_else(|| "—".to_string(), f)
+}
+
+/// The Markdown sections of one noise entry: ANOVA per rate, Tukey's HSD per rate and pair.
+pub fn markdown_for_noise(r: &ResultSet, tests: &[SettingTests], ni: usize) -> String {
+    let n = &r.noise[ni];
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### {}: one-way ANOVA across methods\n\n| ε | F | df | p | note |\n|---|---|---|---|---|",
+        n.label
+    );
+    for t in tests.iter().filter(|t| t.noise == ni) {
+        let a = &t.anova;
+        let _ = writeln!(
+            s,
+            "| {} | {} | ({}, {}) | {} | {} |",
+            n.rates[t.rate],
+            opt(a.f, |f| format!("{f:.3}")),
+            a.df_between,
+            a.df_within,
+            opt(a.p, format_p),
+            a.note.as_deref().unwrap_or("")
+        );
+    }
+    let _ = writeln!(s, "\n### {}: Tukey HSD (α = {ALPHA})\n\n| ε | pair | mean diff | q | p | reject |\n|---|---|---|---|---|---|", n.label);
+    for t in tests.iter().filter(|t| t.noise == ni) {
+        for p in &t.pairs {
+            let _ = writeln!(
+                s,
+                "| {} | {} − {} | {} | {} | {} | {} |",
+                n.rates[t.rate],
+                r.methods[p.i].name,
+                r.methods[p.j].name,
+                opt(p.mean_diff, |d| format!("{d:.1}")),
+                opt(p.q, |q| format!("{q:.3}")),
+                opt(p.p, format_p),
+                if p.p.is_none() {
+                    "—".to_string()
+                } else if p.reject {
+                    "**yes**".to_string()
+                } else {
+                    "no".to_string()
+                }
+            );
+        }
+    }
+    s.push('\n');
+    s
+}
+
+/// The Markdown table of the ratios of significant improvements (one column per noise entry
+/// and one over all).
+pub fn markdown_improvements(r: &ResultSet, tests: &[SettingTests]) -> String {
+    let all = improvements(r, tests, None);
+    if all.is_empty() {
+        return String::new();
+    }
+    let mut s = format!("## Ratio of significant improvements\n\nShare of settings (noise rate × noise entry) where the USN method's mean {} is higher than the baseline's and Tukey's HSD rejects equality at α = 0.05.\n\n| USN method | baseline |", r.metric_name());
+    for n in &r.noise {
+        let _ = write!(s, " {} |", n.label);
+    }
+    s.push_str(" all |\n|---|---|");
+    for _ in 0..=r.noise.len() {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    let cell = |i: &Improvement| {
+        if i.settings == 0 {
+            "—".to_string()
+        } else {
+            format!(
+                "{}/{} ({:.2})",
+                i.significant,
+                i.settings,
+                i.significant as f64 / i.settings as f64
+            )
+        }
+    };
+    for imp in &all {
+        let _ = write!(
+            s,
+            "| {} | {} |",
+            r.methods[imp.usn].name, r.methods[imp.baseline].name
+        );
+        for ni in 0..r.noise.len() {
+            let per = improvements(r, tests, Some(ni));
+            let mine = per
+                .iter()
+                .find(|x| x.usn == imp.usn && x.baseline == imp.baseline)
+                .expect("same pairs");
+            let _ = write!(s, " {} |", cell(mine));
+        }
+        let _ = writeln!(s, " {} |", cell(imp));
+    }
+    s.push('\n');
+    s
+}
+
+/// The CSV of every test: one row per (noise, ε, pair), with the ANOVA of the setting.
+pub fn csv(r: &ResultSet, tests: &[SettingTests]) -> String {
+    let mut s = String::from(
+        "noise,epsilon,anova_f,anova_p,method_i,method_j,mean_i,mean_j,mean_diff,q,p,reject\n",
+    );
+    let num = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
+    for t in tests {
+        let n = &r.noise[t.noise];
+        for p in &t.pairs {
+            let mean = |m: usize| {
+                let v = &n.returns[t.rate][m];
+                if v.is_empty() {
+                    String::new()
+                } else {
+                    mean_std(v).0.to_string()
+                }
+            };
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
+                n.label,
+                n.rates[t.rate],
+                num(t.anova.f),
+                num(t.anova.p),
+                r.methods[p.i].name,
+                r.methods[p.j].name,
+                mean(p.i),
+                mean(p.j),
+                num(p.mean_diff),
+                num(p.q),
+                num(p.p),
+                p.reject
+            );
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::{MethodInfo, NoiseResults};
+
+    fn results(returns: Vec<Vec<Vec<f64>>>) -> ResultSet {
+        let rates = (0..returns.len()).map(|i| i as f64 / 10.0).collect();
+        ResultSet {
+            title: "t".into(),
+            metric: "return".into(),
+            methods: vec![
+                MethodInfo {
+                    name: "BC".into(),
+                    loss: "ce".into(),
+                },
+                MethodInfo {
+                    name: "BC-USN".into(),
+                    loss: "usn".into(),
+                },
+                MethodInfo {
+                    name: "BC-GCE".into(),
+                    loss: "gce".into(),
+                },
+            ],
+            noise: vec![NoiseResults {
+                label: "symmetric".into(),
+                rates,
+                flip_rates: vec![0.0; returns.len()],
+                returns,
+            }],
+            failed: 0,
+        }
+    }
+
+    #[test]
+    fn counts_only_significant_improvements_of_usn() {
+        let r = results(vec![
+            // USN far above BC, level with GCE: one significant improvement (over BC).
+            vec![
+                vec![0.0, 1.0, 2.0],
+                vec![100.0, 101.0, 102.0],
+                vec![100.5, 101.5, 99.0],
+            ],
+            // USN far *below* BC: significant, but not an improvement.
+            vec![
+                vec![100.0, 101.0, 102.0],
+                vec![0.0, 1.0, 2.0],
+                vec![50.0, 51.0, 52.0],
+            ],
+        ]);
+        let t = tests(&r);
+        assert_eq!(t.len(), 2);
+        assert!(t[0].anova.p.unwrap() < 1e-6);
+        let imp = improvements(&r, &t, None);
+        assert_eq!(
+            imp,
+            vec![
+                Improvement {
+                    usn: 1,
+                    baseline: 0,
+                    significant: 1,
+                    settings: 2
+                },
+                Improvement {
+                    usn: 1,
+                    baseline: 2,
+                    significant: 0,
+                    settings: 2
+                },
+            ]
+        );
+        let md = markdown_improvements(&r, &t);
+        assert!(
+            md.contains("| BC-USN | BC | 1/2 (0.50) | 1/2 (0.50) |"),
+            "{md}"
+        );
+        let per = markdown_for_noise(&r, &t, 0);
+        assert!(per.contains("| 0 | BC − BC-USN | -100.0 |"), "{per}");
+    }
+
+    #[test]
+    fn p_values_are_readable() {
+        assert_eq!(format_p(0.5), "0.5000");
+        assert_eq!(format_p(1.234e-7), "1.23e-7");
+        assert_eq!(format_p(0.0), "0");
+    }
+}

@@ -1,0 +1,89 @@
+//! The results table: one table per noise entry, one row per method, one column per noise
+//! rate, each cell `mean ± std (n=k)` over seeds of the trials' mean returns (std with
+//! n − 1); a dash where no trial finished.
+
+use super::ResultSet;
+use std::fmt::Write;
+use usn_core::eval::mean_std;
+
+fn cell(values: &[f64]) -> String {
+    if values.is_empty() {
+        return "—".to_string();
+    }
+    let (m, s) = mean_std(values);
+    format!("{m:.1} ± {s:.1} (n={})", values.len())
+}
+
+/// The Markdown tables, after `header` (a title and a line of context).
+pub fn markdown(r: &ResultSet, header: &str) -> String {
+    let mut s = String::from(header);
+    if r.failed > 0 {
+        let _ = writeln!(
+            s,
+            "**{} trials failed** (see `trials.jsonl`; re-run the recipe to retry them).\n",
+            r.failed
+        );
+    }
+    for n in &r.noise {
+        let _ = writeln!(s, "## Noise: {}\n", n.label);
+        let _ = write!(s, "| method |");
+        for eps in &n.rates {
+            let _ = write!(s, " ε = {eps} |");
+        }
+        let _ = write!(s, "\n|---|");
+        n.rates.iter().for_each(|_| s.push_str("---|"));
+        s.push('\n');
+        for (mi, m) in r.methods.iter().enumerate() {
+            let _ = write!(s, "| {} |", m.name);
+            for per_rate in &n.returns {
+                let _ = write!(s, " {} |", cell(&per_rate[mi]));
+            }
+            s.push('\n');
+        }
+        let _ = write!(s, "| *realised flip rate* |");
+        for f in &n.flip_rates {
+            if f.is_nan() {
+                s.push_str(" — |");
+            } else {
+                let _ = write!(s, " {f:.3} |");
+            }
+        }
+        s.push_str("\n\n");
+    }
+    s
+}
+
+/// One CSV row per (noise, rate, method): mean, std, n, mean flip rate.
+pub fn csv(r: &ResultSet) -> String {
+    let mut s = String::from("noise,epsilon,method,loss,mean,std,n,flip_rate\n");
+    for n in &r.noise {
+        for (ri, eps) in n.rates.iter().enumerate() {
+            for (mi, m) in r.methods.iter().enumerate() {
+                let v = &n.returns[ri][mi];
+                let (mean, std) = if v.is_empty() {
+                    (f64::NAN, f64::NAN)
+                } else {
+                    mean_std(v)
+                };
+                let _ = writeln!(
+                    s,
+                    "{},{eps},{},{},{mean},{std},{},{}",
+                    quote(&n.label),
+                    quote(&m.name),
+                    m.loss,
+                    v.len(),
+                    n.flip_rates[ri]
+                );
+            }
+        }
+    }
+    s
+}
+
+fn quote(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}

@@ -1,0 +1,96 @@
+//! `trials.jsonl`: one JSON line per finished trial, appended and flushed as each trial ends,
+//! so a crash or Ctrl-C keeps every finished trial. A line cut short by a crash is dropped
+//! (and the file truncated back to its last complete line) when the journal is reopened.
+
+use crate::record::TrialRecord;
+use anyhow::Context;
+use std::fs::{File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Read the complete records of a journal without changing it (an incomplete last line and
+/// unreadable lines are skipped with a warning).
+pub fn read(path: &Path) -> anyhow::Result<Vec<TrialRecord>> {
+    let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let complete = complete_len(&text);
+    Ok(parse(path, &text[..complete]))
+}
+
+/// The length of the complete lines at the start of `text` (up to its last newline).
+fn complete_len(text: &[u8]) -> usize {
+    text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
+}
+
+fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
+    let mut records = Vec::new();
+    for (i, line) in String::from_utf8_lossy(text).lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<TrialRecord>(line) {
+            Ok(mut r) => {
+                r.upgrade();
+                records.push(r)
+            }
+            Err(e) => eprintln!(
+                "warning: {}:{}: ignoring an unreadable record ({e})",
+                path.display(),
+                i + 1
+            ),
+        }
+    }
+    records
+}
+
+/// The append-only trial log of an output directory.
+pub struct Journal {
+    path: PathBuf,
+    file: File,
+}
+
+impl Journal {
+    /// Open (or create) the journal at `path` and read back its complete records.
+    pub fn open(path: &Path) -> anyhow::Result<(Self, Vec<TrialRecord>)> {
+        let text = match std::fs::read(path) {
+            Ok(bytes) => bytes,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+        };
+        let complete = complete_len(&text);
+        if complete < text.len() {
+            eprintln!(
+                "warning: {}: dropping an incomplete last line ({} bytes) left by an interrupted run",
+                path.display(),
+                text.len() - complete
+            );
+            let f = OpenOptions::new().write(true).open(path)?;
+            f.set_len(complete as u64)
+                .with_context(|| format!("truncating {}", path.display()))?;
+        }
+        let records = parse(path, &text[..complete]);
+        let file = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        Ok((
+            Self {
+                path: path.to_path_buf(),
+                file,
+            },
+            records,
+        ))
+    }
+
+    /// Append one record as a single write of a whole line, then flush it to disk.
+    pub fn append(&mut self, record: &TrialRecord) -> anyhow::Result<()> {
+        let mut line = serde_json::to_string(record)?;
+        line.push('\n');
+        self.file
+            .write_all(line.as_bytes())
+            .with_context(|| format!("appending to {}", self.path.display()))?;
+        self.file
+            .sync_data()
+            .with_context(|| format!("syncing {}", self.path.display()))
+    }
+}

@@ -1,0 +1,255 @@
+//! The runner: expands a recipe into trials (noise × ε × method × seed), runs the missing
+//! ones in parallel, appends each finished trial to `<output>/trials.jsonl`, and writes
+//! `summary.md` and `summary.csv`. Re-running a recipe skips every trial already recorded.
+//!
+//! Determinism: each trial's generators derive from the master seed and its coordinates, and
+//! each trial runs on a one-thread pool (so the tensor backend never splits a matrix product
+//! differently), hence a parallel run gives bit-identical numbers to a serial one.
+
+pub mod journal;
+pub mod trial;
+
+use crate::recipe::Recipe;
+use crate::record::{Status, TrialRecord};
+use crate::report::ResultSet;
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use journal::Journal;
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use usn_core::demos::DemoMeta;
+use usn_core::demos::{cache, Demonstrations};
+
+/// How to run a recipe.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Worker threads; overrides the recipe's `threads` (None: the recipe's, else all cores).
+    pub threads: Option<usize>,
+    /// Run at most this many of the missing trials, then stop (the rest stay missing).
+    pub max_trials: Option<usize>,
+    /// Show a progress bar on the terminal.
+    pub progress: bool,
+}
+
+/// What a run did.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// Trials run now.
+    pub executed: usize,
+    /// Trials found already recorded.
+    pub skipped: usize,
+    /// Trials run now that failed.
+    pub failed: usize,
+    /// Trials still missing (not run because of `max_trials`).
+    pub remaining: usize,
+    /// Whether the demonstrations came from the cache.
+    pub demos_cached: bool,
+    /// The Markdown summary.
+    pub summary: String,
+    /// The output directory.
+    pub output: PathBuf,
+}
+
+/// Shows a running trial's progress (epochs, updates) on the progress bar's message line.
+struct TrialProgress<'a> {
+    bar: &'a ProgressBar,
+    label: String,
+}
+
+impl usn_core::learner::Progress for TrialProgress<'_> {
+    fn update(&self, done: u64, total: u64) {
+        self.bar
+            .set_message(format!("{}: training {done}/{total}", self.label));
+    }
+}
+
+/// Load (or collect and cache) the recipe's demonstrations. The expert is built only on a
+/// cache miss (building it may train it, e.g. `dqn`).
+pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache::DemosOrigin)> {
+    let description = recipe.demos_description();
+    let (demos, source, _) = cache::load_or_collect(&recipe.cache_dir, &description, || {
+        let mut env = recipe.env.build()?;
+        let mut expert = recipe.build_expert()?;
+        Demonstrations::collect(
+            env.as_mut(),
+            expert.as_mut(),
+            &recipe.expert.kind,
+            recipe.demos.budget,
+            recipe.demos.seed,
+        )
+    })?;
+    Ok((demos, source))
+}
+
+/// The report's title and context line.
+pub fn header(name: &str, demos: &DemoMeta, metric: &str, eval_episodes: usize) -> String {
+    let expert = demos
+        .expert_return_mean
+        .map(|m| format!(", return {m:.1}"))
+        .unwrap_or_default();
+    let what = if metric == usn_core::learner::RETURN {
+        format!("a policy's mean return over {eval_episodes} evaluation episodes")
+    } else {
+        format!("each trial's `{metric}`")
+    };
+    format!(
+        "# {name}\n\nEnvironment `{}`, {} demonstration steps from expert `{}`{expert}. Each cell: mean ± std over seeds (n = seeds finished) of {what}.\n\n",
+        demos.env_id, demos.steps, demos.expert_id
+    )
+}
+
+/// Rebuild the report of an output folder from its `trials.jsonl` alone (and its
+/// `demonstrations.json` for the context line, when present). No training.
+pub fn report(out: &std::path::Path) -> anyhow::Result<String> {
+    let records = journal::read(&out.join("trials.jsonl"))?;
+    anyhow::ensure!(
+        !records.is_empty(),
+        "{}: no trial records",
+        out.join("trials.jsonl").display()
+    );
+    let results = ResultSet::from_records(&records);
+    let header = match std::fs::read_to_string(out.join("demonstrations.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<DemoMeta>(&t).ok())
+    {
+        Some(meta) => header(
+            &results.title,
+            &meta,
+            &results.metric,
+            records.iter().map(|r| r.returns.len()).max().unwrap_or(0),
+        ),
+        None => format!("# {}\n\n", results.title),
+    };
+    crate::report::write(out, &results, &header)
+}
+
+/// Run `recipe`: every trial not yet in `<output>/trials.jsonl`.
+pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
+    let out = &recipe.output;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(out.join("recipe.toml"), &recipe.source)?;
+    let (demos, source) = demonstrations(recipe)?;
+    std::fs::write(
+        out.join("demonstrations.json"),
+        serde_json::to_string_pretty(&demos.meta)? + "\n",
+    )?;
+
+    let (journal, mut records) = Journal::open(&out.join("trials.jsonl"))?;
+    let done: BTreeSet<String> = records
+        .iter()
+        .filter(|r| r.status == Status::Ok)
+        .map(|r| r.key.clone())
+        .collect();
+    let trials = trial::expand(recipe);
+    let missing: Vec<&trial::Trial> = trials.iter().filter(|t| !done.contains(&t.key)).collect();
+    let skipped = trials.len() - missing.len();
+    let todo = &missing[..opts.max_trials.unwrap_or(usize::MAX).min(missing.len())];
+
+    let bar = if opts.progress {
+        ProgressBar::new(todo.len() as u64)
+    } else {
+        ProgressBar::with_draw_target(Some(todo.len() as u64), ProgressDrawTarget::hidden())
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} trials (eta {eta}) {msg}",
+        )
+        .expect("valid template"),
+    );
+    if skipped > 0 {
+        bar.println(format!(
+            "resuming: {skipped} of {} trials already in {}",
+            trials.len(),
+            out.join("trials.jsonl").display()
+        ));
+    }
+    let threads = match opts.threads.or(recipe.threads).unwrap_or(0) {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    };
+    let journal = Mutex::new(journal);
+    let finished = Mutex::new(Vec::new());
+    let write_error = Mutex::new(None);
+    let next = AtomicUsize::new(0);
+    // `threads` plain worker threads take the trials in order. Each runs its trials inside a
+    // one-thread rayon pool of its own, so whatever a trial parallelises internally stays on
+    // its thread and results do not depend on the thread count. (Installing such pools from
+    // the workers of a rayon pool would not do: a rayon worker waiting on another pool keeps
+    // taking work from its own, so every trial would start at once.)
+    std::thread::scope(|scope| {
+        for _ in 0..threads.min(todo.len()) {
+            scope.spawn(|| {
+                let one = rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .build()
+                    .expect("a one-thread pool");
+                while let Some(t) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    let progress = TrialProgress {
+                        bar: &bar,
+                        label: format!(
+                            "{} ε={} {} seed {}",
+                            recipe.noise[t.noise].label,
+                            t.epsilon,
+                            recipe.methods[t.method].name,
+                            t.seed
+                        ),
+                    };
+                    let record = one.install(|| trial::run(recipe, &demos, t, &progress));
+                    if let Err(e) = journal.lock().expect("journal lock").append(&record) {
+                        write_error.lock().expect("lock").get_or_insert(e);
+                    }
+                    if let Some(score) = record.score {
+                        bar.set_message(format!(
+                            "{}: {} {score:.3}",
+                            progress.label, record.metric
+                        ));
+                    }
+                    if let Some(err) = &record.error {
+                        bar.println(format!(
+                            "trial {} ε={} {} seed {} failed: {err}",
+                            record.noise, record.epsilon, record.method, record.seed
+                        ));
+                    }
+                    bar.inc(1);
+                    finished.lock().expect("lock").push(record);
+                }
+            });
+        }
+    });
+    bar.finish_and_clear();
+    if let Some(e) = write_error.into_inner().expect("lock") {
+        return Err(e);
+    }
+    let finished: Vec<TrialRecord> = finished.into_inner().expect("lock");
+    let failed = finished
+        .iter()
+        .filter(|r| r.status == Status::Failed)
+        .count();
+    let executed = finished.len();
+    records.extend(finished);
+
+    // Only this recipe's trials: an output folder reused by an edited recipe keeps old lines.
+    let keys: BTreeSet<&str> = trials.iter().map(|t| t.key.as_str()).collect();
+    records.retain(|r| keys.contains(r.key.as_str()));
+    let md = crate::report::write(
+        out,
+        &ResultSet::from_records(&records),
+        &header(
+            &recipe.name,
+            &demos.meta,
+            &recipe.metric,
+            recipe.eval_seeds.len(),
+        ),
+    )?;
+    Ok(RunReport {
+        executed,
+        skipped,
+        failed,
+        remaining: missing.len() - todo.len(),
+        demos_cached: source == cache::DemosOrigin::Cached,
+        summary: md,
+        output: out.clone(),
+    })
+}

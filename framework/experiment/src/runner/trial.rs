@@ -1,0 +1,213 @@
+//! One trial: corrupt the demonstrations with (noise, ε), train one method with one seed,
+//! evaluate the policy. Every generator is derived from the recipe's master seed and the
+//! trial's coordinates, so a trial's result does not depend on when or where it runs.
+
+use crate::recipe::Recipe;
+use crate::record::{Status, TrialRecord};
+use anyhow::Context;
+use sha2::{Digest, Sha256};
+use usn_core::demos::Demonstrations;
+use usn_core::eval::{evaluate_with, mean_std, EvalPolicy};
+use usn_core::learner::{Progress, TrainContext, RETURN};
+use usn_core::noise::{corrupt, NoiseInput};
+use usn_core::rng::derive_seed;
+
+/// Bump when a change makes old records incomparable with new ones.
+const TRIAL_FORMAT: u32 = 2;
+
+/// The coordinates of one trial in a recipe.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trial {
+    /// Index into `recipe.noise`.
+    pub noise: usize,
+    /// The noise rate.
+    pub epsilon: f64,
+    /// Index into `recipe.methods`.
+    pub method: usize,
+    /// The trial seed.
+    pub seed: u64,
+    /// Hash of everything that determines the result.
+    pub key: String,
+}
+
+/// Every trial of a recipe, in recipe order (noise × ε × method × seed).
+pub fn expand(recipe: &Recipe) -> Vec<Trial> {
+    let mut out = Vec::with_capacity(recipe.trial_count());
+    for (ni, noise) in recipe.noise.iter().enumerate() {
+        for &epsilon in &noise.rates {
+            for mi in 0..recipe.methods.len() {
+                for &seed in &recipe.seeds {
+                    let mut t = Trial {
+                        noise: ni,
+                        epsilon,
+                        method: mi,
+                        seed,
+                        key: String::new(),
+                    };
+                    t.key = key(recipe, &t);
+                    out.push(t);
+                }
+            }
+        }
+    }
+    out
+}
+
+fn key(recipe: &Recipe, t: &Trial) -> String {
+    let noise = &recipe.noise[t.noise];
+    let mut noise_description =
+        serde_json::json!({ "label": noise.label, "kind": noise.kind, "params": noise.params });
+    let fingerprint = noise.model.fingerprint();
+    if !fingerprint.is_empty() {
+        noise_description["fingerprint"] = fingerprint.into();
+    }
+    let mut description = serde_json::json!({
+        "format": TRIAL_FORMAT,
+        "master_seed": recipe.master_seed,
+        "demos": recipe.demos_description(),
+        "noise": noise_description,
+        "epsilon": t.epsilon,
+        "method": { "name": recipe.methods[t.method].name, "config": recipe.methods[t.method].description },
+        "eval_seeds": recipe.eval_seeds,
+        "seed": t.seed,
+    });
+    // Added only when not the default, so that greedy trials keep the keys they had.
+    if recipe.eval_policy != EvalPolicy::Greedy {
+        description["eval_policy"] = serde_json::to_value(recipe.eval_policy).expect("an enum");
+    }
+    if recipe.metric != RETURN {
+        description["metric"] = recipe.metric.clone().into();
+    }
+    let digest = Sha256::digest(description.to_string().as_bytes());
+    digest.iter().take(12).map(|b| format!("{b:02x}")).collect()
+}
+
+/// The seed of the noise instance of a trial: shared by every method at the same
+/// (noise, ε, seed), so methods are compared on the same noisy labels.
+pub fn noise_seed(recipe: &Recipe, t: &Trial) -> u64 {
+    derive_seed(
+        recipe.master_seed,
+        &[
+            "noise",
+            &recipe.noise[t.noise].label,
+            &t.epsilon.to_string(),
+            &t.seed.to_string(),
+        ],
+    )
+}
+
+/// The seed of the learner in a trial.
+pub fn train_seed(recipe: &Recipe, t: &Trial) -> u64 {
+    let method = &recipe.methods[t.method].name;
+    derive_seed(
+        recipe.master_seed,
+        &[
+            "train",
+            &recipe.noise[t.noise].label,
+            &t.epsilon.to_string(),
+            method,
+            &t.seed.to_string(),
+        ],
+    )
+}
+
+/// Run one trial to a record (a failure becomes a `failed` record, not an error); the
+/// learner reports its progress to `progress`.
+pub fn run(
+    recipe: &Recipe,
+    demos: &Demonstrations,
+    t: &Trial,
+    progress: &dyn Progress,
+) -> TrialRecord {
+    let start = std::time::Instant::now();
+    let mut record = TrialRecord {
+        key: t.key.clone(),
+        experiment: recipe.name.clone(),
+        noise: recipe.noise[t.noise].label.clone(),
+        noise_index: t.noise,
+        epsilon: t.epsilon,
+        method: recipe.methods[t.method].name.clone(),
+        method_index: t.method,
+        loss: recipe.methods[t.method].loss_name.clone(),
+        seed: t.seed,
+        status: Status::Ok,
+        error: None,
+        flip_rate: 0.0,
+        return_mean: 0.0,
+        return_std: 0.0,
+        returns: Vec::new(),
+        metric: recipe.metric.clone(),
+        score: None,
+        scores: Default::default(),
+        epochs: Vec::new(),
+        seconds: 0.0,
+    };
+    if let Err(e) = train_and_evaluate(recipe, demos, t, progress, &mut record) {
+        record.status = Status::Failed;
+        record.error = Some(format!("{e:#}"));
+    }
+    record.seconds = start.elapsed().as_secs_f64();
+    record
+}
+
+/// Corrupt the labels, train the method, evaluate its policy (when it has one) and fill the
+/// record's results.
+fn train_and_evaluate(
+    recipe: &Recipe,
+    demos: &Demonstrations,
+    t: &Trial,
+    progress: &dyn Progress,
+    record: &mut TrialRecord,
+) -> anyhow::Result<()> {
+    let noise = &recipe.noise[t.noise];
+    let input = NoiseInput {
+        states: &demos.states,
+        state_dim: demos.meta.state_dim,
+        actions: &demos.actions,
+        num_actions: demos.meta.num_actions,
+        epsilon: t.epsilon,
+        seed: noise_seed(recipe, t),
+    };
+    let (noisy, report) = corrupt(noise.model.as_ref(), &input)
+        .map_err(|e| e.context(format!("noise `{}` at ε = {}", noise.label, t.epsilon)))?;
+    record.flip_rate = report.flip_rate;
+    let set = demos.training_set(&noisy, Some(&demos.actions));
+    let method = &recipe.methods[t.method];
+    let ctx = TrainContext {
+        data: &set,
+        loss: &method.loss,
+        seed: train_seed(recipe, t),
+        env: method
+            .learner
+            .needs()
+            .environment
+            .then_some(&recipe.env.builder),
+        progress,
+    };
+    let trained = method.learner.train(&ctx)?;
+    record.epochs = trained.epochs;
+    record.scores = trained.scores;
+    if let Some(mut policy) = trained.policy {
+        let mut env = recipe.env.build()?;
+        record.returns = evaluate_with(
+            env.as_mut(),
+            policy.as_mut(),
+            &recipe.eval_seeds,
+            recipe.eval_policy,
+            // Shared by every method at the same (noise, ε, seed), like the noisy labels.
+            derive_seed(noise_seed(recipe, t), &["evaluation"]),
+        )?;
+        (record.return_mean, record.return_std) = mean_std(&record.returns);
+        record.scores.insert(RETURN.to_string(), record.return_mean);
+    }
+    let score = record.scores.get(&recipe.metric).copied();
+    record.score = Some(score.with_context(|| {
+        format!(
+            "method `{}` reported no `{}` score (it reported {:?})",
+            method.name,
+            recipe.metric,
+            record.scores.keys().collect::<Vec<_>>()
+        )
+    })?);
+    Ok(())
+}
