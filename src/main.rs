@@ -233,12 +233,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 println!("  {name:<18} {summary}");
             }
             println!("\nlosses:");
-            println!("  {:<18} softmax cross-entropy (SPEC §5)", "ce");
-            println!(
-                "  {:<18} generalised cross-entropy (1 − p_a^q)/q, q = 0.7 (SPEC §5)",
-                "gce"
-            );
-            println!("  {:<18} USN: positive loss + soft negative learning on the B·(1−U) largest losses (SPEC §4)", "usn");
+            for kind in usn_core::loss::LossKind::ALL {
+                println!("  {:<18} {}", kind.name(), kind.summary());
+            }
         }
     }
     Ok(())

@@ -233,7 +233,7 @@ fn a_dqn_expert_validates_and_reports_a_low_return() {
         "kind = \"dqn\"\nparams = { gamma = 2.0 }",
     );
     assert!(
-        e.contains("`expert.params`: `gamma` = 2: must be in [0, 1]"),
+        e.contains("`expert.params.gamma`: `gamma` = 2: must be in [0, 1]"),
         "{e}"
     );
     let e = error_of(
@@ -241,7 +241,7 @@ fn a_dqn_expert_validates_and_reports_a_low_return() {
         "kind = \"dqn\"\nparams = { train_freq = 0 }",
     );
     assert!(
-        e.contains("`expert.params`: `train_freq` = 0: must be ≥ 1"),
+        e.contains("`expert.params.train_freq`: `train_freq` = 0: must be ≥ 1"),
         "{e}"
     );
 }

@@ -13,6 +13,66 @@ use crate::rng::Rng;
 use crate::uncertainty::UncertaintyEstimator;
 use std::sync::Arc;
 
+/// The losses a recipe's method can name (`loss = "ce" | "gce" | "usn"`): the one place that
+/// owns their names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum LossKind {
+    /// Softmax cross-entropy (SPEC §5).
+    Ce,
+    /// Generalised cross-entropy (SPEC §5).
+    Gce,
+    /// USN (SPEC §4): a positive loss plus soft negative learning.
+    Usn,
+}
+
+impl LossKind {
+    /// Every kind, in the order `usn list` shows them.
+    pub const ALL: [LossKind; 3] = [Self::Ce, Self::Gce, Self::Usn];
+    /// The positive losses USN can be built on (`positive = ...`).
+    pub const POSITIVE: [LossKind; 2] = [Self::Ce, Self::Gce];
+
+    /// The name recipes and trial records use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ce => "ce",
+            Self::Gce => "gce",
+            Self::Usn => "usn",
+        }
+    }
+
+    /// The kind called `name`.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == name)
+    }
+
+    /// One line for `usn list`.
+    pub fn summary(self) -> &'static str {
+        match self {
+            Self::Ce => "softmax cross-entropy (SPEC §5)",
+            Self::Gce => "generalised cross-entropy (1 − p_a^q)/q, q = 0.7 (SPEC §5)",
+            Self::Usn => {
+                "USN: positive loss + soft negative learning on the B·(1−U) largest losses (SPEC §4)"
+            }
+        }
+    }
+
+    /// `` `a`, `b` or `c` `` for messages.
+    pub fn list(kinds: &[LossKind]) -> String {
+        let names: Vec<String> = kinds.iter().map(|k| format!("`{}`", k.name())).collect();
+        match names.split_last() {
+            None => String::new(),
+            Some((last, [])) => last.clone(),
+            Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+        }
+    }
+}
+
+impl std::fmt::Display for LossKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The loss a learner trains its target model with.
 #[derive(Clone)]
 pub enum ActionLoss {

@@ -16,7 +16,7 @@ use usn_core::demos::Budget;
 use usn_core::env::EnvBuilder;
 use usn_core::expert::{ExpertArgs, ExpertFactory};
 use usn_core::learner::Learner;
-use usn_core::loss::ActionLoss;
+use usn_core::loss::{ActionLoss, LossKind};
 use usn_core::noise::NoiseModel;
 use usn_core::registry::Registry;
 
@@ -141,8 +141,8 @@ pub struct MethodSpec {
     pub learner: Arc<dyn Learner>,
     /// The action loss.
     pub loss: ActionLoss,
-    /// The loss's recipe name: `ce`, `gce` or `usn`.
-    pub loss_name: String,
+    /// Which loss it is.
+    pub loss_kind: LossKind,
     /// A canonical description of everything that configures it (for trial keys).
     pub description: serde_json::Value,
 }

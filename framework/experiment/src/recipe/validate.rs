@@ -11,7 +11,7 @@ use usn_core::demos::Budget;
 use usn_core::env::EnvBuilder;
 use usn_core::expert::ExpertArgs;
 use usn_core::learner::{LabelKind, Offer, RETURN};
-use usn_core::loss::{ActionLoss, PositiveKind, UsnConfig};
+use usn_core::loss::{ActionLoss, LossKind, PositiveKind, UsnConfig};
 use usn_core::params::ParamKey;
 use usn_core::registry::{Category, NoiseArgs, Registry};
 
@@ -509,12 +509,16 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     let key = |k: &str| format!("methods[{i}].{k}");
     let start = v.list.len();
     let loss_name = m.loss.get_ref().as_str();
-    let is_usn = loss_name == "usn";
-    if !["ce", "gce", "usn"].contains(&loss_name) {
+    let loss_kind = LossKind::parse(loss_name);
+    let is_usn = loss_kind == Some(LossKind::Usn);
+    if loss_kind.is_none() {
         v.at(
             &m.loss.span(),
             key("loss"),
-            format!("unknown loss `{loss_name}`; expected `ce`, `gce` or `usn`"),
+            format!(
+                "unknown loss `{loss_name}`; expected {}",
+                LossKind::list(&LossKind::ALL)
+            ),
         );
     }
     // Keys that only some losses take.
@@ -536,17 +540,22 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         .positive
         .as_ref()
         .map(|p| p.get_ref().as_str())
-        .unwrap_or("ce");
+        .unwrap_or(LossKind::Ce.name());
+    let positive_kind = LossKind::parse(positive_name).filter(|k| LossKind::POSITIVE.contains(k));
     if let Some(p) = &m.positive {
-        if !["ce", "gce"].contains(&positive_name) {
+        if positive_kind.is_none() {
             v.at(
                 &p.span(),
                 key("positive"),
-                format!("unknown positive loss `{positive_name}`; expected `ce` or `gce`"),
+                format!(
+                    "unknown positive loss `{positive_name}`; expected {}",
+                    LossKind::list(&LossKind::POSITIVE)
+                ),
             );
         }
     }
-    let uses_gce = loss_name == "gce" || (is_usn && positive_name == "gce");
+    let uses_gce = loss_kind == Some(LossKind::Gce)
+        || (is_usn && positive_kind == Some(LossKind::Gce));
     let q = match &m.q {
         Some(q) if !uses_gce => {
             v.at(&q.span(), key("q"), "`q` applies only to GCE (`loss = \"gce\"`, or `loss = \"usn\"` with `positive = \"gce\"`)");
@@ -706,7 +715,7 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         learner_name: learner_name.clone(),
         learner: learner.expect("no issue ⇒ learner built").into(),
         loss,
-        loss_name: loss_name.to_string(),
+        loss_kind: loss_kind.expect("no issue ⇒ a known loss"),
         description,
     })
 }

@@ -10,6 +10,7 @@ use crate::record::{Status, TrialRecord};
 use std::collections::BTreeMap;
 use std::path::Path;
 use usn_core::eval::mean_std;
+use usn_core::loss::LossKind;
 
 /// A method as reports see it.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -23,7 +24,7 @@ pub struct MethodInfo {
 impl MethodInfo {
     /// Whether this is a USN method (the others are its baselines).
     pub fn is_usn(&self) -> bool {
-        self.loss == "usn"
+        LossKind::parse(&self.loss) == Some(LossKind::Usn)
     }
 }
 

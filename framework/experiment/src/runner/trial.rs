@@ -128,7 +128,7 @@ pub fn run(
         epsilon: t.epsilon,
         method: recipe.methods[t.method].name.clone(),
         method_index: t.method,
-        loss: recipe.methods[t.method].loss_name.clone(),
+        loss: recipe.methods[t.method].loss_kind.name().to_string(),
         seed: t.seed,
         status: Status::Ok,
         error: None,
