@@ -12,6 +12,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use rand::Rng;
 use std::sync::Arc;
+use usn_core::batch::Labelled;
 use usn_core::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
 use usn_core::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
 use usn_core::rng::rng_from;
@@ -37,8 +38,12 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
     let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(0.0..1.0)).collect();
     let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..k as u32)).collect();
     let batch = LossBatch {
-        states: &states,
-        labels: &labels,
+        samples: Labelled {
+            states: &states,
+            state_dim: d,
+            labels: &labels,
+            num_classes: k,
+        },
         clean_labels: None,
     };
     let adam = Adam::new(&model, AdamConfig::default());

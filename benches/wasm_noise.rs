@@ -9,6 +9,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use rand::{Rng, SeedableRng};
 use std::path::Path;
+use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel, Symmetric};
 use usn_wasm_noise::twin::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
@@ -19,10 +20,12 @@ fn bench(c: &mut Criterion) {
     let states: Vec<f32> = (0..n * d).map(|_| rng.gen_range(-1.0..1.0)).collect();
     let actions: Vec<u32> = (0..n).map(|_| rng.gen_range(0..k as u32)).collect();
     let input = NoiseInput {
-        states: &states,
-        state_dim: d,
-        actions: &actions,
-        num_actions: k,
+        samples: Labelled {
+            states: &states,
+            state_dim: d,
+            labels: &actions,
+            num_classes: k,
+        },
         epsilon: 0.3,
         seed: 7,
     };

@@ -5,6 +5,7 @@ use anyhow::{bail, Context};
 use rand::{Rng, SeedableRng};
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
+use usn_core::batch::Labelled;
 use usn_core::noise::{corrupt, NoiseInput};
 use usn_wasm_noise::{Limits, WasmNoise};
 
@@ -132,10 +133,12 @@ pub fn inspect(o: &Inspect) -> anyhow::Result<String> {
         .map(|_| rng.gen_range(0..o.actions as u32))
         .collect();
     let input = NoiseInput {
-        states: &states,
-        state_dim: o.state_dim,
-        actions: &actions,
-        num_actions: o.actions,
+        samples: Labelled {
+            states: &states,
+            state_dim: o.state_dim,
+            labels: &actions,
+            num_classes: o.actions,
+        },
         epsilon: o.epsilon,
         seed: o.seed,
     };

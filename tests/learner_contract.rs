@@ -29,13 +29,13 @@ struct Centroids {
 
 impl Centroids {
     fn fit(data: &TrainingSet<'_>) -> Self {
-        let d = data.state_dim;
-        let mut sums = vec![vec![0.0f64; d]; data.num_actions];
-        let mut counts = vec![0usize; data.num_actions];
+        let d = data.samples.state_dim;
+        let mut sums = vec![vec![0.0f64; d]; data.samples.num_classes];
+        let mut counts = vec![0usize; data.samples.num_classes];
         for i in 0..data.len() {
-            let a = data.labels[i] as usize;
+            let a = data.samples.labels[i] as usize;
             counts[a] += 1;
-            for (s, &x) in sums[a].iter_mut().zip(data.state(i)) {
+            for (s, &x) in sums[a].iter_mut().zip(data.samples.state(i)) {
                 *s += f64::from(x);
             }
         }

@@ -3,6 +3,7 @@
 
 use std::sync::Arc;
 use usn_bc::BcParams;
+use usn_core::batch::Labelled;
 use usn_core::demos::{Budget, Demonstrations};
 use usn_core::env::CartPole;
 use usn_core::eval::{evaluate, mean_std};
@@ -55,10 +56,12 @@ fn bc_with_ce_on_clean_demonstrations_reaches_475() {
 fn usn_selects_noisy_samples_more_often_than_chance() {
     let d = demos(3000);
     let input = NoiseInput {
-        states: &d.states,
-        state_dim: 4,
-        actions: &d.actions,
-        num_actions: 2,
+        samples: Labelled {
+            states: &d.states,
+            state_dim: 4,
+            labels: &d.actions,
+            num_classes: 2,
+        },
         epsilon: 0.3,
         seed: 4,
     };
@@ -131,10 +134,12 @@ fn bc_learns_from_images_through_the_cnn_torso() {
     let noisy = corrupt(
         &Symmetric,
         &NoiseInput {
-            states: &states,
-            state_dim: len,
-            actions: &clean,
-            num_actions: c,
+            samples: Labelled {
+                states: &states,
+                state_dim: len,
+                labels: &clean,
+                num_classes: c,
+            },
             epsilon: 0.2,
             seed: 1,
         },
@@ -180,10 +185,12 @@ fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
     let (noisy, report) = corrupt(
         &Symmetric,
         &NoiseInput {
-            states: &states,
-            state_dim: 2,
-            actions: &clean,
-            num_actions: 4,
+            samples: Labelled {
+                states: &states,
+                state_dim: 2,
+                labels: &clean,
+                num_classes: 4,
+            },
             epsilon: 0.4,
             seed: 3,
         },

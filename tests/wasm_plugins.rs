@@ -8,6 +8,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Mutex;
+use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
 use usn_wasm_noise::twin::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
@@ -75,10 +76,12 @@ fn rust_symmetric_plugin_equals_its_native_twin_and_the_wat_version() {
         .collect();
     let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 4).collect();
     let input = NoiseInput {
-        states: &states,
-        state_dim: 8,
-        actions: &actions,
-        num_actions: 4,
+        samples: Labelled {
+            states: &states,
+            state_dim: 8,
+            labels: &actions,
+            num_classes: 4,
+        },
         epsilon: 0.35,
         seed: 2024,
     };

@@ -378,7 +378,7 @@ impl WasmNoise {
 
     /// Run the plugin over `input` in calls of `chunk` samples.
     pub fn run(&self, input: &NoiseInput<'_>, chunk: usize) -> anyhow::Result<Vec<u32>> {
-        let (n, d) = (input.len(), input.state_dim);
+        let (n, d) = (input.samples.len(), input.samples.state_dim);
         let (mut store, x) = self.instantiate()?;
         let store = &mut store;
         let cfg_ptr = self.put(&x, store, &self.params)?;
@@ -388,7 +388,7 @@ impl WasmNoise {
             .call(
                 &mut *store,
                 (
-                    input.num_actions as i32,
+                    input.samples.num_classes as i32,
                     d as i32,
                     input.epsilon as f32,
                     input.seed as i64,
@@ -412,13 +412,15 @@ impl WasmNoise {
             write_le(
                 memory,
                 states_ptr,
-                input.states[start * d..end * d].iter().map(|v| v.to_bits()),
+                input.samples.states[start * d..end * d]
+                    .iter()
+                    .map(|v| v.to_bits()),
             )
             .map_err(|()| self.bad_block())?;
             write_le(
                 memory,
                 actions_ptr,
-                input.actions[start..end].iter().copied(),
+                input.samples.labels[start..end].iter().copied(),
             )
             .map_err(|()| self.bad_block())?;
             store.set_fuel(self.limits.fuel_base + self.limits.fuel_per_sample * m as u64)?;
@@ -446,13 +448,13 @@ impl WasmNoise {
                 .ok_or_else(|| self.bad_block())?;
             for (j, c) in out.chunks_exact(4).enumerate() {
                 let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-                if a as usize >= input.num_actions {
+                if a as usize >= input.samples.num_classes {
                     bail!(
                         "{}: `usn_noise_batch` returned action {a} for sample {}, outside 0..{} (|A| = {}); a plugin must return a valid action index",
                         self.file(),
                         start + j,
-                        input.num_actions,
-                        input.num_actions
+                        input.samples.num_classes,
+                        input.samples.num_classes
                     );
                 }
                 noisy.push(a);

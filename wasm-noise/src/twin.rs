@@ -19,13 +19,14 @@ impl NoiseModel for CounterSymmetric {
         // The plugin receives ε as f32 (ABI v1), so the twin rounds it the same way.
         let epsilon = f64::from(input.epsilon as f32);
         Ok(input
-            .actions
+            .samples
+            .labels
             .iter()
             .enumerate()
             .map(|(g, &a)| {
                 let mut rng = SampleRng::new(input.seed, g as u64);
                 if rng.next_f64() < epsilon {
-                    rng.other_than(a, input.num_actions as u32)
+                    rng.other_than(a, input.samples.num_classes as u32)
                 } else {
                     a
                 }

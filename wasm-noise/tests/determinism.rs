@@ -2,6 +2,7 @@
 //! chunking never changes a plugin's output. The compiled-module cache is used on reload.
 
 use rand::{Rng, SeedableRng};
+use usn_core::batch::Labelled;
 use usn_core::noise::{corrupt, NoiseInput, NoiseModel};
 use usn_wasm_noise::twin::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
@@ -24,10 +25,12 @@ fn wat_symmetric_equals_the_native_twin_in_any_chunking() {
     let plugin = WasmNoise::load(&wat_plugin(), vec![], Limits::default(), None).unwrap();
     for eps in [0.0, 0.2, 0.45] {
         let input = NoiseInput {
-            states: &states,
-            state_dim: 8,
-            actions: &actions,
-            num_actions: 4,
+            samples: Labelled {
+                states: &states,
+                state_dim: 8,
+                labels: &actions,
+                num_classes: 4,
+            },
             epsilon: eps,
             seed: 77,
         };

@@ -2,6 +2,7 @@
 //! host survives. Plugins are WAT fixtures, so no wasm32 toolchain is needed.
 
 use std::path::PathBuf;
+use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
 use usn_wasm_noise::{Limits, WasmNoise};
 
@@ -75,10 +76,12 @@ fn run(text: &str) -> String {
     let states = vec![0.5f32; 64 * 3];
     let actions: Vec<u32> = (0..64).map(|i| i % 4).collect();
     let input = NoiseInput {
-        states: &states,
-        state_dim: 3,
-        actions: &actions,
-        num_actions: 4,
+        samples: Labelled {
+            states: &states,
+            state_dim: 3,
+            labels: &actions,
+            num_classes: 4,
+        },
         epsilon: 0.3,
         seed: 1,
     };
@@ -101,10 +104,12 @@ fn a_valid_plugin_runs() {
     let actions: Vec<u32> = (0..10_000).map(|i| i % 4).collect();
     let states = vec![0.0f32; 10_000 * 2];
     let input = NoiseInput {
-        states: &states,
-        state_dim: 2,
-        actions: &actions,
-        num_actions: 4,
+        samples: Labelled {
+            states: &states,
+            state_dim: 2,
+            labels: &actions,
+            num_classes: 4,
+        },
         epsilon: 0.1,
         seed: 0,
     };

@@ -23,8 +23,10 @@
 //! - [`registry`]: where plugins register by name and recipes look names up;
 //!   [`builtins`] registers the framework's own parts; [`params`] turns `params` tables into
 //!   typed parameters with typed errors.
+//! - [`batch`]: [`batch::Labelled`], the one view of labelled states every part shares.
 //! - [`rng`]: how every seed is derived from the recipe seed and trial coordinates.
 
+pub mod batch;
 pub mod builtins;
 pub mod demos;
 pub mod env;

@@ -9,6 +9,7 @@
 
 use rand::seq::SliceRandom;
 use serde::Deserialize;
+use usn_core::batch::Labelled;
 use usn_core::learner::{
     EpochAccumulator, EpochMetrics, Learner, LearnerPlugin, TrainContext, Trained,
 };
@@ -157,7 +158,7 @@ impl BcLearner {
         let (data, loss, seed) = (ctx.data, ctx.loss, ctx.seed);
         anyhow::ensure!(!data.is_empty(), "BC: no demonstrations to train on");
         let p = &self.params;
-        let arch = self.architecture(data.state_shape, data.num_actions);
+        let arch = self.architecture(data.state_shape, data.samples.num_classes);
         let mut model = Network::build(&arch, derive_seed(seed, &["bc", "model"]))
             .map_err(|e| anyhow::anyhow!("BC (torso = {:?}): {e}", p.torso))?;
         let mut adam = Adam::new(
@@ -169,7 +170,7 @@ impl BcLearner {
         );
         let mut shuffle = derived_rng(seed, &["bc", "shuffle"]);
         let mut loss_rng = derived_rng(seed, &["bc", "loss"]);
-        let d = data.state_dim;
+        let d = data.samples.state_dim;
         let mut order: Vec<usize> = (0..data.len()).collect();
         let (mut states, mut labels, mut clean) = (Vec::new(), Vec::new(), Vec::new());
         let mut epochs = Vec::new();
@@ -181,16 +182,20 @@ impl BcLearner {
                 labels.clear();
                 clean.clear();
                 for &i in chunk {
-                    states.extend_from_slice(&data.states[i * d..(i + 1) * d]);
-                    labels.push(data.labels[i]);
+                    states.extend_from_slice(data.samples.state(i));
+                    labels.push(data.samples.labels[i]);
                     if let Some(c) = data.clean_labels {
                         clean.push(c[i]);
                     }
                 }
                 let logits = model.forward_taped(&states, chunk.len(), true);
                 let batch = LossBatch {
-                    states: &states,
-                    labels: &labels,
+                    samples: Labelled {
+                        states: &states,
+                        state_dim: d,
+                        labels: &labels,
+                        num_classes: data.samples.num_classes,
+                    },
                     clean_labels: data.clean_labels.map(|_| clean.as_slice()),
                 };
                 let (value, diag) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);

@@ -6,6 +6,7 @@
 pub mod cache;
 pub mod npy;
 
+use crate::batch::Labelled;
 use crate::env::Env;
 use crate::eval::mean_std;
 use crate::learner::{LabelKind, SideTable, TrainingSet};
@@ -112,15 +113,17 @@ impl Demonstrations {
         clean_labels: Option<&'a [u32]>,
     ) -> TrainingSet<'a> {
         TrainingSet {
-            states: &self.states,
+            samples: Labelled {
+                states: &self.states,
+                state_dim: self.meta.state_dim,
+                labels,
+                num_classes: self.meta.num_actions,
+            },
             next_states: &self.next_states,
             terminated: &self.terminated,
             truncated: &self.truncated,
-            state_dim: self.meta.state_dim,
             state_shape: &self.meta.state_shape,
-            num_actions: self.meta.num_actions,
             label_kind: self.meta.labels,
-            labels,
             clean_labels,
             side: (!self.meta.side_columns.is_empty()).then_some(SideTable {
                 columns: &self.meta.side_columns,

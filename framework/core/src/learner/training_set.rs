@@ -1,6 +1,7 @@
 //! The data a learner trains on: states with one discrete label each (actions, or commands
 //! for conditional imitation), transitions, and optional side columns.
 
+use crate::batch::Labelled;
 use serde::{Deserialize, Serialize};
 
 /// What the discrete labels of a demonstration set are. Noise models and uncertainty
@@ -58,8 +59,9 @@ impl<'a> SideTable<'a> {
 /// when known, only for diagnostics — a learner must never train on them).
 #[derive(Debug, Clone, Copy)]
 pub struct TrainingSet<'a> {
-    /// States, row-major `n × state_dim`.
-    pub states: &'a [f32],
+    /// The states and their (noisy) labels; `samples.num_classes` is the number of actions
+    /// (or commands).
+    pub samples: Labelled<'a>,
     /// Next states, row-major `n × state_dim` (for learners that use transitions).
     pub next_states: &'a [f32],
     /// The transition ended in a terminal state (no bootstrapping past it).
@@ -67,17 +69,11 @@ pub struct TrainingSet<'a> {
     /// The episode was cut after the transition (a time limit or the end of the budget): not
     /// a terminal state, but the next transition starts a new episode.
     pub truncated: &'a [bool],
-    /// Length of a state.
-    pub state_dim: usize,
     /// The state's shape (`[state_dim]`, or `[c, h, w]` for images; its product is
     /// `state_dim`).
     pub state_shape: &'a [usize],
-    /// Number of label classes (actions, or commands).
-    pub num_actions: usize,
     /// What the labels are.
     pub label_kind: LabelKind,
-    /// The (noisy) labels.
-    pub labels: &'a [u32],
     /// The clean labels, for USN's selection precision only.
     pub clean_labels: Option<&'a [u32]>,
     /// Side columns, when the demonstrations have any.
@@ -95,15 +91,17 @@ impl<'a> TrainingSet<'a> {
         clean_labels: Option<&'a [u32]>,
     ) -> Self {
         Self {
-            states,
+            samples: Labelled {
+                states,
+                state_dim: state_shape.iter().product(),
+                labels,
+                num_classes: num_actions,
+            },
             next_states: &[],
             terminated: &[],
             truncated: &[],
-            state_dim: state_shape.iter().product(),
             state_shape,
-            num_actions,
             label_kind: LabelKind::Action,
-            labels,
             clean_labels,
             side: None,
         }
@@ -111,17 +109,12 @@ impl<'a> TrainingSet<'a> {
 
     /// Number of samples.
     pub fn len(&self) -> usize {
-        self.labels.len()
+        self.samples.len()
     }
 
     /// Whether the set is empty.
     pub fn is_empty(&self) -> bool {
-        self.labels.is_empty()
-    }
-
-    /// State `i`.
-    pub fn state(&self, i: usize) -> &'a [f32] {
-        &self.states[i * self.state_dim..(i + 1) * self.state_dim]
+        self.samples.is_empty()
     }
 
     /// The episode ended after transition `i` (terminated or truncated).

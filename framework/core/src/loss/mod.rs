@@ -7,6 +7,7 @@ pub mod usn;
 pub use crate::nn::PositiveKind;
 pub use usn::UsnConfig;
 
+use crate::batch::Labelled;
 use crate::model::TargetModel;
 use crate::nn::{Logits, Loss, LossGraph};
 use crate::rng::Rng;
@@ -100,10 +101,9 @@ impl std::fmt::Debug for ActionLoss {
 /// One mini-batch as the loss sees it.
 #[derive(Debug, Clone, Copy)]
 pub struct LossBatch<'a> {
-    /// States, row-major `B × |S|` (for estimators that run the model again).
-    pub states: &'a [f32],
-    /// The (noisy) labels the model is trained on.
-    pub labels: &'a [u32],
+    /// States (for estimators that run the model again) and the (noisy) labels the model is
+    /// trained on.
+    pub samples: Labelled<'a>,
     /// The clean labels, when known (synthetic benchmarks), for USN's selection precision.
     pub clean_labels: Option<&'a [u32]>,
 }
@@ -145,7 +145,7 @@ impl ActionLoss {
         model: &dyn TargetModel,
         rng: &mut Rng,
     ) -> (Loss, StepDiagnostics) {
-        let graph = LossGraph::new(logits, batch.labels, self.positive());
+        let graph = LossGraph::new(logits, batch.samples.labels, self.positive());
         let mean_l_pos = mean(graph.per_sample_positive());
         match self {
             Self::Positive(_) => {

@@ -100,16 +100,14 @@ pub(crate) fn negative_targets(
 ) -> (Vec<f32>, UsnDiagnostics) {
     let (b, k) = (graph.batch_size(), graph.num_actions());
     let eb = EstimatorBatch {
+        samples: batch.samples,
         probs: graph.probs(),
-        num_actions: k,
-        labels: batch.labels,
-        states: batch.states,
     };
     let u = estimator.estimate(&eb, model);
     let selected = select_largest(graph.per_sample_positive(), selected_count(b, u));
     let mut targets = vec![0.0f32; b * k];
     for &i in &selected {
-        let bar = uniform_other(rng, batch.labels[i], k);
+        let bar = uniform_other(rng, batch.samples.labels[i], k);
         soft_target(&mut targets[i * k..(i + 1) * k], bar, config.alpha);
     }
     let precision = batch
@@ -118,7 +116,7 @@ pub(crate) fn negative_targets(
         .map(|clean| {
             selected
                 .iter()
-                .filter(|&&i| clean[i] != batch.labels[i])
+                .filter(|&&i| clean[i] != batch.samples.labels[i])
                 .count() as f64
                 / selected.len() as f64
         });
@@ -137,6 +135,7 @@ pub(crate) fn negative_targets(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::batch::Labelled;
     use crate::loss::{ActionLoss, LossBatch};
     use crate::nn::Network;
     use crate::uncertainty::{MaxProb, UncertaintyEstimator};
@@ -188,8 +187,12 @@ mod tests {
             estimator: estimator.clone(),
         };
         let batch = LossBatch {
-            states: &states,
-            labels: &labels,
+            samples: Labelled {
+                states: &states,
+                state_dim: states.len() / labels.len(),
+                labels: &labels,
+                num_classes: 4,
+            },
             clean_labels: Some(&clean),
         };
         let mut rng = crate::rng::rng_from(1);
@@ -197,10 +200,13 @@ mod tests {
             loss.batch_loss(mlp.forward_taped(&states, 8, false), &batch, &mlp, &mut rng);
         let d = diag.usn.unwrap();
         let eb = EstimatorBatch {
+            samples: Labelled {
+                states: &states,
+                state_dim: states.len() / labels.len(),
+                labels: &labels,
+                num_classes: 4,
+            },
             probs: &probs,
-            num_actions: 4,
-            labels: &labels,
-            states: &states,
         };
         let u = estimator.estimate(&eb, &mlp);
         assert!((d.u - u).abs() < 1e-6);

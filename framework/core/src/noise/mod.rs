@@ -13,40 +13,19 @@ pub use pair_flip::PairFlip;
 pub use state_dependent::StateDependent;
 pub use symmetric::Symmetric;
 
+use crate::batch::Labelled;
 use anyhow::{bail, ensure};
 
-/// What a noise model is given: a batch of samples and the noise instance's settings.
+/// What a noise model is given: the samples with their clean labels, and the noise instance's
+/// settings.
 #[derive(Debug, Clone, Copy)]
 pub struct NoiseInput<'a> {
-    /// States, row-major `n × state_dim`.
-    pub states: &'a [f32],
-    /// Length of one state vector (|S|).
-    pub state_dim: usize,
-    /// The expert's (clean) actions, one per sample.
-    pub actions: &'a [u32],
-    /// Number of discrete actions (|A|).
-    pub num_actions: usize,
+    /// The states and the expert's (clean) labels, one per sample; `num_classes` is |A|.
+    pub samples: Labelled<'a>,
     /// The noise rate ε ∈ [0, 1).
     pub epsilon: f64,
     /// Seed of this noise instance.
     pub seed: u64,
-}
-
-impl NoiseInput<'_> {
-    /// Number of samples.
-    pub fn len(&self) -> usize {
-        self.actions.len()
-    }
-
-    /// Whether the batch is empty.
-    pub fn is_empty(&self) -> bool {
-        self.actions.is_empty()
-    }
-
-    /// The state of sample `i`.
-    pub fn state(&self, i: usize) -> &[f32] {
-        &self.states[i * self.state_dim..(i + 1) * self.state_dim]
-    }
 }
 
 /// A model of how annotators corrupt action labels.
@@ -121,47 +100,48 @@ pub fn corrupt(
     input: &NoiseInput<'_>,
 ) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
     ensure!(
-        input.states.len() == input.len() * input.state_dim,
+        input.samples.states.len() == input.samples.len() * input.samples.state_dim,
         "noise input: {} state values for {} samples of dimension {}",
-        input.states.len(),
-        input.len(),
-        input.state_dim
+        input.samples.states.len(),
+        input.samples.len(),
+        input.samples.state_dim
     );
     ensure!(
-        input.num_actions >= 2,
+        input.samples.num_classes >= 2,
         "noise needs at least 2 actions, got {}",
-        input.num_actions
+        input.samples.num_classes
     );
     if let Some(bad) = input
-        .actions
+        .samples
+        .labels
         .iter()
-        .find(|&&a| a as usize >= input.num_actions)
+        .find(|&&a| a as usize >= input.samples.num_classes)
     {
         bail!(
             "expert action {bad} is out of range 0..{}",
-            input.num_actions
+            input.samples.num_classes
         );
     }
     let noisy = model.corrupt(input)?;
     ensure!(
-        noisy.len() == input.len(),
+        noisy.len() == input.samples.len(),
         "noise model `{}` returned {} actions for {} samples",
         model.name(),
         noisy.len(),
-        input.len()
+        input.samples.len()
     );
     if let Some((i, bad)) = noisy
         .iter()
         .enumerate()
-        .find(|(_, &a)| a as usize >= input.num_actions)
+        .find(|(_, &a)| a as usize >= input.samples.num_classes)
     {
         bail!(
             "noise model `{}` returned action {bad} for sample {i}, outside 0..{}",
             model.name(),
-            input.num_actions
+            input.samples.num_classes
         );
     }
-    let report = NoiseReport::from_labels(input.actions, &noisy, input.num_actions);
+    let report = NoiseReport::from_labels(input.samples.labels, &noisy, input.samples.num_classes);
     Ok((noisy, report))
 }
 
@@ -218,12 +198,14 @@ pub(crate) mod test_support {
     pub fn assert_seeded(model: &dyn NoiseModel, num_actions: usize) {
         let (states, actions) = synthetic(2_000, 4, num_actions, 9);
         let input = |seed| NoiseInput {
-            states: &states,
-            state_dim: 4,
-            actions: &actions,
-            num_actions,
+            samples: Labelled {
+                states: &states,
+                state_dim: 4,
+                labels: &actions,
+                num_classes: num_actions,
+            },
             epsilon: 0.3,
-            seed,
+            seed: seed,
         };
         let a = model.corrupt(&input(1)).unwrap();
         assert_eq!(a, model.corrupt(&input(1)).unwrap());
@@ -241,7 +223,7 @@ mod tests {
             "out-of-range"
         }
         fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
-            Ok(vec![input.num_actions as u32; input.len()])
+            Ok(vec![input.samples.num_classes as u32; input.samples.len()])
         }
     }
 
@@ -256,10 +238,12 @@ mod tests {
     #[test]
     fn out_of_range_actions_from_a_model_are_rejected() {
         let input = NoiseInput {
-            states: &[0.0; 2],
-            state_dim: 1,
-            actions: &[0, 1],
-            num_actions: 2,
+            samples: Labelled {
+                states: &[0.0; 2],
+                state_dim: 1,
+                labels: &[0, 1],
+                num_classes: 2,
+            },
             epsilon: 0.1,
             seed: 0,
         };

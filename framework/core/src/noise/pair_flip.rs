@@ -14,9 +14,10 @@ impl NoiseModel for PairFlip {
 
     fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
         let mut rng = crate::rng::derived_rng(input.seed, &["noise", "pair-flip"]);
-        let n = input.num_actions as u32;
+        let n = input.samples.num_classes as u32;
         Ok(input
-            .actions
+            .samples
+            .labels
             .iter()
             .map(|&a| {
                 if rng.gen_bool(input.epsilon) {
@@ -47,6 +48,7 @@ mod tests {
     use super::super::test_support::*;
     use super::super::{corrupt, NoiseInput, NoiseModel};
     use super::*;
+    use crate::batch::Labelled;
 
     #[test]
     fn flip_rate_and_transition_match_spec() {
@@ -54,11 +56,13 @@ mod tests {
             let n = 40_000;
             let (states, actions) = synthetic(n, 3, num_actions, 3);
             let input = NoiseInput {
-                states: &states,
-                state_dim: 3,
-                actions: &actions,
-                num_actions,
-                epsilon,
+                samples: Labelled {
+                    states: &states,
+                    state_dim: 3,
+                    labels: &actions,
+                    num_classes: num_actions,
+                },
+                epsilon: epsilon,
                 seed: 11,
             };
             let (_, report) = corrupt(&PairFlip, &input).unwrap();

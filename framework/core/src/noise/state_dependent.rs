@@ -33,7 +33,11 @@ impl NoiseModel for StateDependent {
     }
 
     fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
-        let (n, d, k) = (input.len(), input.state_dim, input.num_actions);
+        let (n, d, k) = (
+            input.samples.len(),
+            input.samples.state_dim,
+            input.samples.num_classes,
+        );
         let mut rng = crate::rng::derived_rng(input.seed, &["noise", "state-dependent"]);
         let rates = TruncatedNormal::new(input.epsilon, FLIP_RATE_STD, 0.0, 1.0)?;
         let q: Vec<f64> = (0..n).map(|_| rates.sample(&mut rng)).collect();
@@ -49,9 +53,9 @@ impl NoiseModel for StateDependent {
         let mut p = vec![0.0f64; k];
         let mut noisy = Vec::with_capacity(n);
         for (i, &qi) in q.iter().enumerate() {
-            let a = input.actions[i] as usize;
+            let a = input.samples.labels[i] as usize;
             let wc = &w[if self.shared_weights { 0 } else { a }];
-            let s = input.state(i);
+            let s = input.samples.state(i);
             for (m, pm) in p.iter_mut().enumerate() {
                 *pm = s
                     .iter()
@@ -97,6 +101,7 @@ mod tests {
     use super::super::test_support::*;
     use super::super::{corrupt, NoiseInput, NoiseReport};
     use super::*;
+    use crate::batch::Labelled;
 
     #[test]
     fn flip_rate_is_the_truncated_normal_mean() {
@@ -104,11 +109,13 @@ mod tests {
         for &(num_actions, epsilon) in &[(4, 0.3), (3, 0.4), (2, 0.5)] {
             let (states, actions) = synthetic(n, 5, num_actions, 4);
             let input = NoiseInput {
-                states: &states,
-                state_dim: 5,
-                actions: &actions,
-                num_actions,
-                epsilon,
+                samples: Labelled {
+                    states: &states,
+                    state_dim: 5,
+                    labels: &actions,
+                    num_classes: num_actions,
+                },
+                epsilon: epsilon,
                 seed: 8,
             };
             let (_, report) = corrupt(&StateDependent::default(), &input).unwrap();
@@ -118,10 +125,12 @@ mod tests {
         // ε = 0.1: a true truncated normal has mean 0.12876 (a clamp would give 0.1083).
         let (states, actions) = synthetic(n, 5, 4, 4);
         let input = NoiseInput {
-            states: &states,
-            state_dim: 5,
-            actions: &actions,
-            num_actions: 4,
+            samples: Labelled {
+                states: &states,
+                state_dim: 5,
+                labels: &actions,
+                num_classes: 4,
+            },
             epsilon: 0.1,
             seed: 8,
         };
@@ -147,10 +156,12 @@ mod tests {
         }
         let actions = vec![0u32; 2 * n];
         let input = NoiseInput {
-            states: &states,
-            state_dim: d,
-            actions: &actions,
-            num_actions: k,
+            samples: Labelled {
+                states: &states,
+                state_dim: d,
+                labels: &actions,
+                num_classes: k,
+            },
             epsilon: 0.4,
             seed: 2,
         };
@@ -177,10 +188,12 @@ mod tests {
         assert_seeded(&StateDependent::default(), 4);
         let (states, actions) = synthetic(2_000, 4, 4, 1);
         let input = NoiseInput {
-            states: &states,
-            state_dim: 4,
-            actions: &actions,
-            num_actions: 4,
+            samples: Labelled {
+                states: &states,
+                state_dim: 4,
+                labels: &actions,
+                num_classes: 4,
+            },
             epsilon: 0.3,
             seed: 1,
         };

@@ -17,11 +17,12 @@ impl NoiseModel for Symmetric {
     fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
         let mut rng = crate::rng::derived_rng(input.seed, &["noise", "symmetric"]);
         Ok(input
-            .actions
+            .samples
+            .labels
             .iter()
             .map(|&a| {
                 if rng.gen_bool(input.epsilon) {
-                    uniform_other(&mut rng, a, input.num_actions)
+                    uniform_other(&mut rng, a, input.samples.num_classes)
                 } else {
                     a
                 }
@@ -48,6 +49,7 @@ mod tests {
     use super::super::test_support::*;
     use super::super::{corrupt, NoiseInput, NoiseModel};
     use super::*;
+    use crate::batch::Labelled;
 
     #[test]
     fn flip_rate_and_transition_match_spec() {
@@ -55,11 +57,13 @@ mod tests {
             let n = 40_000;
             let (states, actions) = synthetic(n, 3, num_actions, 1);
             let input = NoiseInput {
-                states: &states,
-                state_dim: 3,
-                actions: &actions,
-                num_actions,
-                epsilon,
+                samples: Labelled {
+                    states: &states,
+                    state_dim: 3,
+                    labels: &actions,
+                    num_classes: num_actions,
+                },
+                epsilon: epsilon,
                 seed: 5,
             };
             let (_, report) = corrupt(&Symmetric, &input).unwrap();
@@ -80,10 +84,12 @@ mod tests {
     fn zero_rate_changes_nothing() {
         let (states, actions) = synthetic(1000, 2, 3, 2);
         let input = NoiseInput {
-            states: &states,
-            state_dim: 2,
-            actions: &actions,
-            num_actions: 3,
+            samples: Labelled {
+                states: &states,
+                state_dim: 2,
+                labels: &actions,
+                num_classes: 3,
+            },
             epsilon: 0.0,
             seed: 1,
         };

@@ -36,16 +36,16 @@ impl UncertaintyEstimator for Ece {
         let mut count = vec![0usize; self.bins];
         let mut correct = vec![0usize; self.bins];
         let mut conf_sum = vec![0f64; self.bins];
-        for i in 0..batch.len() {
+        for i in 0..batch.samples.len() {
             let row = batch.row(i);
             let pred = crate::nn::argmax(row);
             let conf = f64::from(row[pred]);
             let b = self.bin_of(conf);
             count[b] += 1;
-            correct[b] += usize::from(pred == batch.labels[i] as usize);
+            correct[b] += usize::from(pred == batch.samples.labels[i] as usize);
             conf_sum[b] += conf;
         }
-        let n = batch.len() as f64;
+        let n = batch.samples.len() as f64;
         (0..self.bins)
             .filter(|&b| count[b] > 0)
             .map(|b| {
@@ -60,6 +60,7 @@ impl UncertaintyEstimator for Ece {
 mod tests {
     use super::super::test_support::unused;
     use super::*;
+    use crate::batch::Labelled;
 
     #[test]
     fn six_sample_known_answer() {
@@ -84,10 +85,13 @@ mod tests {
         // bin 7: acc 1, conf 0.5 → 0.5.
         let expected = (0.1 + 0.95 + 0.42 + 2.0 * 0.13 + 0.5) / 6.0;
         let batch = EstimatorBatch {
+            samples: Labelled {
+                states: &[],
+                state_dim: 0,
+                labels: &labels,
+                num_classes: 2,
+            },
             probs: &probs,
-            num_actions: 2,
-            labels: &labels,
-            states: &[],
         };
         let got = e.estimate(&batch, &unused(2));
         assert!((got - expected).abs() < 1e-6, "{got} vs {expected}");
@@ -105,10 +109,13 @@ mod tests {
     fn perfectly_calibrated_confident_batch_is_clamped_to_the_minimum() {
         let probs = [1.0, 0.0, 0.0, 1.0];
         let batch = EstimatorBatch {
+            samples: Labelled {
+                states: &[],
+                state_dim: 0,
+                labels: &[0, 1],
+                num_classes: 2,
+            },
             probs: &probs,
-            num_actions: 2,
-            labels: &[0, 1],
-            states: &[],
         };
         assert_eq!(
             Ece::default().estimate(&batch, &unused(2)),

@@ -13,8 +13,8 @@ impl UncertaintyEstimator for Entropy {
     }
 
     fn raw_estimate(&self, batch: &EstimatorBatch<'_>, _model: &dyn TargetModel) -> f64 {
-        let norm = (batch.num_actions as f64).ln();
-        let total: f64 = (0..batch.len())
+        let norm = (batch.samples.num_classes as f64).ln();
+        let total: f64 = (0..batch.samples.len())
             .map(|i| {
                 let h: f64 = batch
                     .row(i)
@@ -26,7 +26,7 @@ impl UncertaintyEstimator for Entropy {
                 h / norm
             })
             .sum();
-        total / batch.len() as f64
+        total / batch.samples.len() as f64
     }
 }
 
@@ -34,6 +34,7 @@ impl UncertaintyEstimator for Entropy {
 mod tests {
     use super::super::test_support::unused;
     use super::*;
+    use crate::batch::Labelled;
 
     #[test]
     fn known_answer() {
@@ -42,10 +43,13 @@ mod tests {
             0.25, 0.25, 0.25, 0.25, 0.0, 1.0, 0.0, 0.0, 0.5, 0.25, 0.25, 0.0,
         ];
         let batch = EstimatorBatch {
+            samples: Labelled {
+                states: &[],
+                state_dim: 0,
+                labels: &[0, 1, 2],
+                num_classes: 4,
+            },
             probs: &probs,
-            num_actions: 4,
-            labels: &[0, 1, 2],
-            states: &[],
         };
         let got = Entropy.estimate(&batch, &unused(4));
         assert!((got - (1.0 + 0.0 + 0.75) / 3.0).abs() < 1e-6, "{got}");

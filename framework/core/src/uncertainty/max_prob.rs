@@ -13,10 +13,10 @@ impl UncertaintyEstimator for MaxProb {
     }
 
     fn raw_estimate(&self, batch: &EstimatorBatch<'_>, _model: &dyn TargetModel) -> f64 {
-        let total: f64 = (0..batch.len())
+        let total: f64 = (0..batch.samples.len())
             .map(|i| 1.0 - f64::from(batch.row(i).iter().copied().fold(f32::MIN, f32::max)))
             .sum();
-        total / batch.len() as f64
+        total / batch.samples.len() as f64
     }
 }
 
@@ -24,15 +24,19 @@ impl UncertaintyEstimator for MaxProb {
 mod tests {
     use super::super::test_support::unused;
     use super::*;
+    use crate::batch::Labelled;
 
     #[test]
     fn known_answer() {
         let probs = [0.7, 0.2, 0.1, 0.3, 0.3, 0.4];
         let batch = EstimatorBatch {
+            samples: Labelled {
+                states: &[],
+                state_dim: 0,
+                labels: &[0, 0],
+                num_classes: 3,
+            },
             probs: &probs,
-            num_actions: 3,
-            labels: &[0, 0],
-            states: &[],
         };
         let got = MaxProb.estimate(&batch, &unused(3));
         assert!((got - (0.3 + 0.6) / 2.0).abs() < 1e-6, "{got}");

@@ -36,12 +36,12 @@ impl UncertaintyEstimator for McDropout {
     }
 
     fn raw_estimate(&self, batch: &EstimatorBatch<'_>, model: &dyn TargetModel) -> f64 {
-        let n = batch.len();
-        let cells = n * batch.num_actions;
+        let n = batch.samples.len();
+        let cells = n * batch.samples.num_classes;
         let mut sum = vec![0f64; cells];
         let mut sum_sq = vec![0f64; cells];
         for _ in 0..self.passes {
-            let p = model.stochastic_probs(batch.states, n);
+            let p = model.stochastic_probs(batch.samples.states, n);
             for ((s, q), &v) in sum.iter_mut().zip(&mut sum_sq).zip(&p) {
                 *s += f64::from(v);
                 *q += f64::from(v) * f64::from(v);
@@ -62,6 +62,7 @@ impl UncertaintyEstimator for McDropout {
 mod tests {
     use super::super::test_support::FixedModel;
     use super::*;
+    use crate::batch::Labelled;
 
     #[test]
     fn known_answer_from_fixed_passes() {
@@ -73,10 +74,13 @@ mod tests {
             calls: Default::default(),
         };
         let batch = EstimatorBatch {
+            samples: Labelled {
+                states: &[0.0, 0.0],
+                state_dim: 1,
+                labels: &[0, 0],
+                num_classes: 2,
+            },
             probs: &[0.5, 0.5, 0.5, 0.5],
-            num_actions: 2,
-            labels: &[0, 0],
-            states: &[0.0, 0.0],
         };
         let est = McDropout { passes: 2 };
         assert!((est.raw_estimate(&batch, &model) - 0.5).abs() < 1e-12);

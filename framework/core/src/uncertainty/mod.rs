@@ -11,6 +11,7 @@ pub use entropy::Entropy;
 pub use max_prob::MaxProb;
 pub use mc_dropout::McDropout;
 
+use crate::batch::Labelled;
 use crate::model::TargetModel;
 
 /// The lower and upper clamp of every estimate (SPEC §3).
@@ -21,30 +22,17 @@ pub const U_MAX: f64 = 1.0 - 1e-6;
 /// One mini-batch as an estimator sees it.
 #[derive(Debug, Clone, Copy)]
 pub struct EstimatorBatch<'a> {
+    /// The batch's states (for estimators that run the model again) and (noisy) labels.
+    pub samples: Labelled<'a>,
     /// The target model's softmax output, row-major `B × |A|`.
     pub probs: &'a [f32],
-    /// Number of actions |A|.
-    pub num_actions: usize,
-    /// The batch's (noisy) labels.
-    pub labels: &'a [u32],
-    /// The batch's states, row-major (for estimators that run the model again).
-    pub states: &'a [f32],
 }
 
 impl EstimatorBatch<'_> {
-    /// Batch size `B`.
-    pub fn len(&self) -> usize {
-        self.labels.len()
-    }
-
-    /// Whether the batch is empty.
-    pub fn is_empty(&self) -> bool {
-        self.labels.is_empty()
-    }
-
     /// Row `i` of the probabilities.
     pub fn row(&self, i: usize) -> &[f32] {
-        &self.probs[i * self.num_actions..(i + 1) * self.num_actions]
+        let k = self.samples.num_classes;
+        &self.probs[i * k..(i + 1) * k]
     }
 }
 

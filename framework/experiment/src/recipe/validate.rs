@@ -554,8 +554,8 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             );
         }
     }
-    let uses_gce = loss_kind == Some(LossKind::Gce)
-        || (is_usn && positive_kind == Some(LossKind::Gce));
+    let uses_gce =
+        loss_kind == Some(LossKind::Gce) || (is_usn && positive_kind == Some(LossKind::Gce));
     let q = match &m.q {
         Some(q) if !uses_gce => {
             v.at(&q.span(), key("q"), "`q` applies only to GCE (`loss = \"gce\"`, or `loss = \"usn\"` with `positive = \"gce\"`)");

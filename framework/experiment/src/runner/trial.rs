@@ -6,6 +6,7 @@ use crate::recipe::Recipe;
 use crate::record::{Status, TrialRecord};
 use anyhow::Context;
 use sha2::{Digest, Sha256};
+use usn_core::batch::Labelled;
 use usn_core::demos::Demonstrations;
 use usn_core::eval::{evaluate_with, mean_std, EvalPolicy};
 use usn_core::learner::{Progress, TrainContext, RETURN};
@@ -161,10 +162,12 @@ fn train_and_evaluate(
 ) -> anyhow::Result<()> {
     let noise = &recipe.noise[t.noise];
     let input = NoiseInput {
-        states: &demos.states,
-        state_dim: demos.meta.state_dim,
-        actions: &demos.actions,
-        num_actions: demos.meta.num_actions,
+        samples: Labelled {
+            states: &demos.states,
+            state_dim: demos.meta.state_dim,
+            labels: &demos.actions,
+            num_classes: demos.meta.num_actions,
+        },
         epsilon: t.epsilon,
         seed: noise_seed(recipe, t),
     };

@@ -14,6 +14,7 @@ use anyhow::Context;
 use rand::seq::SliceRandom;
 use std::fmt::Write;
 use std::path::PathBuf;
+use usn_core::batch::Labelled;
 use usn_core::learner::TrainContext;
 use usn_core::loss::positive::per_sample;
 use usn_core::loss::{ActionLoss, PositiveKind};
@@ -107,10 +108,12 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
     for (ni, noise) in recipe.noise.iter().enumerate() {
         for &eps in &noise.rates {
             let input = NoiseInput {
-                states: &demos.states,
-                state_dim: d,
-                actions: &demos.actions,
-                num_actions: k,
+                samples: Labelled {
+                    states: &demos.states,
+                    state_dim: d,
+                    labels: &demos.actions,
+                    num_classes: k,
+                },
                 epsilon: eps,
                 seed: derive_seed(
                     recipe.master_seed,
@@ -131,10 +134,13 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
                     .sum::<f64>()
                     / chunk.len() as f64;
                 let eb = EstimatorBatch {
+                    samples: Labelled {
+                        states: &states,
+                        state_dim: d,
+                        labels: &labels,
+                        num_classes: k,
+                    },
                     probs: &probs,
-                    num_actions: k,
-                    labels: &labels,
-                    states: &states,
                 };
                 let u = spec
                     .estimators
