@@ -697,6 +697,96 @@ mod tests {
         assert_ne!(a.named_parameters(), c.named_parameters());
     }
 
+    /// SHA-256 of every parameter of `q` (names, shapes and the `f32`s' little-endian bytes,
+    /// in [`Network::named_parameters`] order), hex.
+    fn parameter_digest(q: &Network) -> String {
+        let mut h = Sha256::new();
+        for (name, shape, values) in q.named_parameters() {
+            h.update(name.as_bytes());
+            for d in shape {
+                h.update((d as u64).to_le_bytes());
+            }
+            for v in values {
+                h.update(v.to_le_bytes());
+            }
+        }
+        h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// Pinned numbers of the training procedure: two small CartPole runs (the 2015 target with
+    /// a buffer that wraps; Double DQN with `train_freq`/`gradient_steps` and checkpoints),
+    /// their trained parameters' digest and greedy mean return, recorded from the code before
+    /// the replay buffer, TD targets and target copies moved to [`crate::rl`]. Any change to
+    /// the arithmetic or to the order of random draws changes them; so does a change of
+    /// dfdx's kernels (then re-record, with `FORMAT_VERSION` bumped if cached networks would
+    /// no longer be what their key says).
+    #[test]
+    fn training_is_pinned_bit_for_bit() {
+        let small = DqnParams {
+            hidden: vec![32, 32],
+            lr: 1e-3,
+            batch_size: 64,
+            buffer: 1_000,
+            learning_starts: 500,
+            train_steps: 3_000,
+            target_update: 200,
+            eval_episodes: 5,
+            seed: 7,
+            ..DqnParams::default()
+        };
+        let double = DqnParams {
+            double_dqn: true,
+            train_freq: 4,
+            gradient_steps: 2,
+            checkpoint_every: 1_000,
+            checkpoint_episodes: 3,
+            ..small.clone()
+        };
+        let none = toml::Table::new();
+        let mut got = Vec::new();
+        for params in [&small, &double] {
+            let dir = tempfile::tempdir().unwrap();
+            let make = || -> anyhow::Result<Box<dyn Env>> { Ok(Box::new(CartPole::new())) };
+            let t = load_or_train(dir.path(), "CartPole-v1", &none, params, make).unwrap();
+            got.push((
+                cache_key("CartPole-v1", &none, params),
+                parameter_digest(&t.q),
+                t.mean_return,
+            ));
+        }
+        let want = [
+            (
+                "5ed2afe583b862b80355677311452fcb",
+                "38d091ac33390af1dca85299e657556dfcab5291f56074975f610c90260d69ac",
+                65.4,
+            ),
+            (
+                "e35f08a87067a368c355ba76abee2266",
+                "e5d76907094ffb8144a348a2ba91f32381dd401c851a09123959d883d1c866cc",
+                10.0,
+            ),
+        ];
+        // What to paste into `want` when re-recording (shown with `--nocapture`).
+        for (key, digest, mean) in &got {
+            eprintln!("(\"{key}\", \"{digest}\", {mean:?}),");
+        }
+        for ((key, digest, mean), (wk, wd, wm)) in got.iter().zip(want) {
+            assert_eq!((key.as_str(), digest.as_str()), (wk, wd));
+            assert_eq!(mean.to_bits(), f64::to_bits(wm), "{mean} vs {wm}");
+        }
+    }
+
+    /// The cache key of the default parameters on CartPole-v1, as computed when the first
+    /// networks were cached: it must not change, or those networks are no longer found.
+    #[test]
+    fn the_default_cache_key_is_stable() {
+        let none = toml::Table::new();
+        assert_eq!(
+            cache_key("CartPole-v1", &none, &DqnParams::default()),
+            "8697f65503066ec09566610157bc141a"
+        );
+    }
+
     #[test]
     fn dqn_solves_cartpole_and_the_second_build_loads_the_cache() {
         let dir = tempfile::tempdir().unwrap();
