@@ -17,6 +17,8 @@
 //! - [`loss`]: CE, GCE and the USN loss (SPEC §4–§5).
 //! - [`nn`]: the only module that names the tensor backend (dfdx): networks (MLP, optional
 //!   convolutional torso), Adam, save/load.
+//! - [`rl`]: value-based RL pieces shared by the DQN expert and offline learners: the replay
+//!   buffer, TD targets (max, Double DQN, masked argmax), the target-network copy schedule.
 //! - [`model`]: the [`model::TargetModel`] trait (the network USN inspects).
 //! - [`learner`]: the [`learner::Learner`] contract that learner plugins implement.
 //! - [`eval`]: evaluation of a policy by its return over fixed episode seeds.
@@ -38,5 +40,6 @@ pub mod noise;
 pub mod params;
 pub mod policy;
 pub mod registry;
+pub mod rl;
 pub mod rng;
 pub mod uncertainty;

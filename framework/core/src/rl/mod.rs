@@ -1,0 +1,28 @@
+//! Value-based reinforcement learning pieces shared by the DQN expert ([`crate::expert::dqn`])
+//! and offline learners that bootstrap Q-values from demonstrations (discrete BCQ):
+//!
+//! - [`ReplayBuffer`]: a uniform ring of transitions `(s, a, r, s', terminated)`, sampled
+//!   with replacement from a caller's seeded generator into a [`Batch`]; filled online
+//!   ([`ReplayBuffer::push_step`]) or from offline transitions with a caller's reward
+//!   ([`ReplayBuffer::from_transitions`], [`ReplayBuffer::from_training_set`]);
+//! - [`td_targets`]: the one-step TD target `y = r + γ·(1 − terminated)·Q_target(s', a*)`,
+//!   with the bootstrap action `a*` chosen by a [`NextAction`]: the target's own max (DQN,
+//!   Mnih et al. 2015), another network's argmax (Double DQN, van Hasselt et al. 2016), an
+//!   argmax over allowed actions (discrete BCQ, Fujimoto et al. 2019), or given;
+//! - [`TargetNetwork`]: the target network and its copy schedule (a hard copy of the online
+//!   network every `every` steps).
+//!
+//! Only `terminated` stops bootstrapping. A transition cut by a time limit (`truncated`) is
+//! stored as not terminated, so its target still bootstraps from `s'`: the episode did not
+//! end in a terminal state, it was merely stopped.
+//!
+//! Nothing here names the tensor backend: Q-values come in as row-major slices
+//! (`batch × actions`), as [`crate::nn::Network::logits`] returns them.
+
+mod replay;
+mod target;
+mod td;
+
+pub use replay::{Batch, ReplayBuffer, Transition};
+pub use target::TargetNetwork;
+pub use td::{masked_argmax, td_targets, NextAction};
