@@ -3,7 +3,8 @@
 //! Adam on the Huber TD loss ([`td_huber_loss`]) against a target network copied every
 //! `target_update` steps, from a uniform replay buffer, with ε-greedy exploration decaying
 //! linearly. The TD target is `r + γ·(1 − terminated)·max_a' Q_target(s', a')`: a time-limit
-//! truncation is not a terminal state, so it still bootstraps.
+//! truncation is not a terminal state, so it still bootstraps. The replay buffer, the TD
+//! targets and the target network's copy schedule are [`crate::rl`]'s.
 //!
 //! Options beyond the 2015 algorithm, all off by default (the defaults train exactly as before
 //! they existed, and keep their cache keys):
@@ -36,6 +37,7 @@ use crate::expert::ExpertArgs;
 use crate::nn::{td_huber_loss, Adam, AdamConfig, Architecture, InferenceMlp, Network, TorsoKind};
 use crate::params::{params_from_table, ParamError};
 use crate::policy::Policy;
+use crate::rl::{td_targets, Batch, NextAction, ReplayBuffer, TargetNetwork};
 use anyhow::{bail, Context};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -71,11 +73,11 @@ pub struct DqnParams {
     /// Environment steps between two updates: after `learning_starts`, every `train_freq`-th
     /// step runs `gradient_steps` gradient steps (default 1 and 1: one gradient step per
     /// environment step; Stable-Baselines3's `train_freq`).
-    #[serde(skip_serializing_if = "is_one")]
+    #[serde(skip_serializing_if = "is_default_train_freq")]
     pub train_freq: usize,
     /// Gradient steps per update (default 1; Stable-Baselines3's `gradient_steps`, whose −1
     /// is `gradient_steps = train_freq` here).
-    #[serde(skip_serializing_if = "is_one")]
+    #[serde(skip_serializing_if = "is_default_gradient_steps")]
     pub gradient_steps: usize,
     /// Double DQN targets (van Hasselt et al. 2016): the online network chooses the next
     /// action, the target network values it. Default false (the 2015 max target).
@@ -88,7 +90,7 @@ pub struct DqnParams {
     pub checkpoint_every: usize,
     /// Greedy episodes per checkpoint evaluation (default 10; their seeds are distinct from
     /// those of `eval_episodes`).
-    #[serde(skip_serializing_if = "is_ten")]
+    #[serde(skip_serializing_if = "is_default_checkpoint_episodes")]
     pub checkpoint_episodes: usize,
     /// The target network is copied from the online one every this many steps.
     pub target_update: usize,
@@ -112,8 +114,20 @@ fn is_auto(v: &TorsoKind) -> bool {
     *v == TorsoKind::Auto
 }
 
-fn is_one(v: &usize) -> bool {
-    *v == 1
+const DEFAULT_TRAIN_FREQ: usize = 1;
+const DEFAULT_GRADIENT_STEPS: usize = 1;
+const DEFAULT_CHECKPOINT_EPISODES: usize = 10;
+
+fn is_default_train_freq(v: &usize) -> bool {
+    *v == DEFAULT_TRAIN_FREQ
+}
+
+fn is_default_gradient_steps(v: &usize) -> bool {
+    *v == DEFAULT_GRADIENT_STEPS
+}
+
+fn is_default_checkpoint_episodes(v: &usize) -> bool {
+    *v == DEFAULT_CHECKPOINT_EPISODES
 }
 
 fn is_false(v: &bool) -> bool {
@@ -122,10 +136,6 @@ fn is_false(v: &bool) -> bool {
 
 fn is_zero(v: &usize) -> bool {
     *v == 0
-}
-
-fn is_ten(v: &usize) -> bool {
-    *v == 10
 }
 
 impl Default for DqnParams {
@@ -139,11 +149,11 @@ impl Default for DqnParams {
             buffer: 50_000,
             learning_starts: 1_000,
             train_steps: 40_000,
-            train_freq: 1,
-            gradient_steps: 1,
+            train_freq: DEFAULT_TRAIN_FREQ,
+            gradient_steps: DEFAULT_GRADIENT_STEPS,
             double_dqn: false,
             checkpoint_every: 0,
-            checkpoint_episodes: 10,
+            checkpoint_episodes: DEFAULT_CHECKPOINT_EPISODES,
             target_update: 500,
             epsilon_start: 1.0,
             epsilon_end: 0.01,
@@ -396,46 +406,6 @@ pub fn build(args: &ExpertArgs<'_>) -> anyhow::Result<Box<dyn Policy>> {
     Ok(trained.policy())
 }
 
-/// Uniform replay buffer of `(s, a, r, s', terminated)`, a ring of `capacity`.
-struct Replay {
-    dim: usize,
-    capacity: usize,
-    len: usize,
-    next: usize,
-    states: Vec<f32>,
-    next_states: Vec<f32>,
-    actions: Vec<u32>,
-    rewards: Vec<f32>,
-    terminated: Vec<bool>,
-}
-
-impl Replay {
-    fn new(dim: usize, capacity: usize) -> Self {
-        Self {
-            dim,
-            capacity,
-            len: 0,
-            next: 0,
-            states: vec![0.0; dim * capacity],
-            next_states: vec![0.0; dim * capacity],
-            actions: vec![0; capacity],
-            rewards: vec![0.0; capacity],
-            terminated: vec![false; capacity],
-        }
-    }
-
-    fn push(&mut self, s: &[f32], a: u32, r: f32, s2: &[f32], terminated: bool) {
-        let i = self.next;
-        self.states[i * self.dim..(i + 1) * self.dim].copy_from_slice(s);
-        self.next_states[i * self.dim..(i + 1) * self.dim].copy_from_slice(s2);
-        self.actions[i] = a;
-        self.rewards[i] = r;
-        self.terminated[i] = terminated;
-        self.next = (i + 1) % self.capacity;
-        self.len = (self.len + 1).min(self.capacity);
-    }
-}
-
 /// Train a Q-network on `env` with DQN; deterministic from `params.seed`.
 pub fn train(env: &mut dyn Env, params: &DqnParams) -> anyhow::Result<Network> {
     train_logged(env, params, false)
@@ -455,7 +425,7 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
     );
     let mut q = Network::build(&arch, params.seed)
         .map_err(|e| anyhow::anyhow!("dqn on {}: {e}", env.id()))?;
-    let mut target = q.clone();
+    let mut target = TargetNetwork::new(&q, params.target_update);
     let mut adam = Adam::new(
         &q,
         AdamConfig {
@@ -465,10 +435,8 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
     );
     let mut rng = crate::rng::derived_rng(params.seed, &["dqn", "train"]);
     let episode_seed = crate::rng::derive_seed(params.seed, &["dqn", "episodes"]);
-    let mut replay = Replay::new(dim, params.buffer);
-    let b = params.batch_size;
-    let (mut bs, mut bs2) = (vec![0.0f32; b * dim], vec![0.0f32; b * dim]);
-    let (mut ba, mut by, mut bt) = (vec![0u32; b], vec![0.0f32; b], vec![false; b]);
+    let mut replay = ReplayBuffer::new(dim, params.buffer);
+    let mut batch = Batch::new(dim, params.batch_size);
     let mut episodes = 0u64;
     env.reset(episode_seed)?;
     // Acting greedily: a plain-Rust copy of a dense network (refreshed after each update),
@@ -520,7 +488,8 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
         let out = env.step(action)?;
         env_seconds += env_start.elapsed().as_secs_f64();
         let s2 = env.observation().to_vec();
-        replay.push(&s, action, out.reward as f32, &s2, out.terminated);
+        // Stores `terminated` only: a time-limit truncation bootstraps.
+        replay.push_step(&s, action, &out, &s2);
         ep_return += out.reward;
         if out.done() {
             episodes += 1;
@@ -544,31 +513,28 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
         let update = t + 1 >= params.learning_starts && (t + 1) % params.train_freq == 0;
         for _ in 0..if update { params.gradient_steps } else { 0 } {
             gradient_steps += 1;
-            for k in 0..b {
-                let i = rng.gen_range(0..replay.len);
-                bs[k * dim..(k + 1) * dim].copy_from_slice(&replay.states[i * dim..(i + 1) * dim]);
-                bs2[k * dim..(k + 1) * dim]
-                    .copy_from_slice(&replay.next_states[i * dim..(i + 1) * dim]);
-                ba[k] = replay.actions[i];
-                by[k] = replay.rewards[i];
-                bt[k] = replay.terminated[i];
-            }
+            // The replay sampling shares `rng` with exploration: one draw per row.
+            replay.sample_into(&mut rng, &mut batch);
+            let b = batch.len();
             // y = r + γ·(1 − terminated)·max_a' Q_target(s', a'), or with Double DQN
             // y = r + γ·(1 − terminated)·Q_target(s', argmax_a' Q(s', a')).
-            let next_q = target.logits(&bs2, b, false);
-            let online_next = params.double_dqn.then(|| q.logits(&bs2, b, false));
-            for (k, row) in next_q.chunks(n_actions).enumerate() {
-                if !bt[k] {
-                    let next = match &online_next {
-                        None => row.iter().copied().fold(f32::NEG_INFINITY, f32::max),
-                        Some(online) => {
-                            row[crate::nn::argmax(&online[k * n_actions..(k + 1) * n_actions])]
-                        }
-                    };
-                    by[k] += params.gamma * next;
-                }
-            }
-            let loss = td_huber_loss(q.forward_taped(&bs, b, false), &ba, &by);
+            let next_q = target.get().logits(&batch.next_states, b, false);
+            let online_next = params
+                .double_dqn
+                .then(|| q.logits(&batch.next_states, b, false));
+            let next = match &online_next {
+                None => NextAction::Max,
+                Some(online) => NextAction::ArgmaxOf(online),
+            };
+            let y = td_targets(
+                &batch.rewards,
+                &batch.terminated,
+                &next_q,
+                n_actions,
+                params.gamma,
+                next,
+            );
+            let loss = td_huber_loss(q.forward_taped(&batch.states, b, false), &batch.actions, &y);
             adam.step(&mut q, &loss.backward());
         }
         if update {
@@ -577,9 +543,7 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
             }
             changed = true;
         }
-        if (t + 1) % params.target_update == 0 {
-            target = q.clone();
-        }
+        target.after_step(t + 1, &q);
         if log && (t + 1) % (params.train_steps / 10).max(1) == 0 {
             let mean = recent.iter().sum::<f64>() / recent.len().max(1) as f64;
             eprintln!(
