@@ -11,8 +11,7 @@
 //! `float32`), rounded to `f32`; it is drawn from usn's own seeded generator (gymnasium's numpy
 //! stream is not reproduced; the dynamics are, see `tests/classic_control_fixture.rs`).
 
-use super::{Env, StepOutcome};
-use anyhow::bail;
+use super::classic::{ClassicControl, Dynamics, DynamicsStep};
 use rand::Rng as _;
 use std::f64::consts::PI;
 
@@ -32,19 +31,14 @@ const TORQUES: [f64; 3] = [-1.0, 0.0, 1.0];
 /// `max_episode_steps` of Acrobot-v1's registration.
 pub const MAX_EPISODE_STEPS: u32 = 500;
 
-/// Acrobot-v1 (state `[θ1, θ2, θ̇1, θ̇2]`, actions 0/1/2 = torque −1/0/+1 on the middle joint).
-#[derive(Debug, Clone)]
-pub struct Acrobot {
-    state: [f64; 4],
-    obs: [f32; 6],
-    steps: u32,
-}
+/// Acrobot-v1 (state `[θ1, θ2, θ̇1, θ̇2]`, observation `[cos θ1, sin θ1, cos θ2, sin θ2, θ̇1,
+/// θ̇2]`, actions 0/1/2 = torque −1/0/+1 on the middle joint); built by `Acrobot::new()`
+/// hanging straight down at rest, call [`crate::env::Env::reset`] before stepping.
+pub type Acrobot = ClassicControl<AcrobotDynamics>;
 
-impl Default for Acrobot {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+/// Acrobot-v1's dynamics (see the module documentation).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AcrobotDynamics;
 
 /// `x²` the way numpy's `x**2` computes it on a `float64` scalar: with libm's `pow`, which is
 /// not always correctly rounded (it differs from `x * x` in about 1 case in 1000). `black_box`
@@ -93,74 +87,42 @@ fn wrap(mut x: f64) -> f64 {
     x
 }
 
-impl Acrobot {
-    /// An Acrobot hanging straight down at rest; call [`Env::reset`] before stepping.
-    pub fn new() -> Self {
-        let mut env = Self {
-            state: [0.0; 4],
-            obs: [0.0; 6],
-            steps: 0,
-        };
-        env.sync_obs();
-        env
+impl Dynamics for AcrobotDynamics {
+    const ID: &'static str = "Acrobot-v1";
+    const NUM_ACTIONS: u32 = TORQUES.len() as u32;
+    const MAX_EPISODE_STEPS: u32 = MAX_EPISODE_STEPS;
+    type State = [f64; 4];
+    type Observation = [f32; 6];
+
+    fn initial_state(&self) -> [f64; 4] {
+        [0.0; 4]
     }
 
-    /// Put the environment in an exact state `[θ1, θ2, θ̇1, θ̇2]` and restart the step count
-    /// (used to replay gymnasium trajectories).
-    pub fn set_state(&mut self, state: [f64; 4]) {
-        self.state = state;
-        self.steps = 0;
-        self.sync_obs();
+    fn reset_state(&self, rng: &mut crate::rng::Rng) -> [f64; 4] {
+        let mut s = [0.0; 4];
+        for v in &mut s {
+            // gymnasium: `np_random.uniform(-0.1, 0.1, size=4).astype(np.float32)`.
+            *v = f64::from(rng.gen_range(-0.1..0.1) as f32);
+        }
+        s
     }
 
-    /// The exact internal (`f64`) state `[θ1, θ2, θ̇1, θ̇2]`.
-    pub fn state(&self) -> [f64; 4] {
-        self.state
-    }
-
-    fn sync_obs(&mut self) {
-        let [theta1, theta2, dtheta1, dtheta2] = self.state;
-        self.obs = [
+    fn observe(&self, state: &[f64; 4]) -> [f32; 6] {
+        let [theta1, theta2, dtheta1, dtheta2] = *state;
+        [
             theta1.cos() as f32,
             theta1.sin() as f32,
             theta2.cos() as f32,
             theta2.sin() as f32,
             dtheta1 as f32,
             dtheta2 as f32,
-        ];
-    }
-}
-
-impl Env for Acrobot {
-    fn id(&self) -> &str {
-        "Acrobot-v1"
+        ]
     }
 
-    fn observation_dim(&self) -> usize {
-        6
-    }
-
-    fn num_actions(&self) -> usize {
-        3
-    }
-
-    fn reset(&mut self, seed: u64) -> anyhow::Result<()> {
-        let mut rng = crate::rng::derived_rng(seed, &["Acrobot-v1", "reset"]);
-        let mut s = [0.0; 4];
-        for v in &mut s {
-            // gymnasium: `np_random.uniform(-0.1, 0.1, size=4).astype(np.float32)`.
-            *v = f64::from(rng.gen_range(-0.1..0.1) as f32);
-        }
-        self.set_state(s);
-        Ok(())
-    }
-
-    fn step(&mut self, action: u32) -> anyhow::Result<StepOutcome> {
-        let Some(&torque) = TORQUES.get(action as usize) else {
-            bail!("Acrobot-v1: action {action} is out of range (expected 0, 1 or 2)");
-        };
+    fn step(&self, state: &[f64; 4], action: u32) -> DynamicsStep<[f64; 4]> {
+        let torque = TORQUES[action as usize];
         // gymnasium's `rk4(self._dsdt, s_augmented, [0, self.dt])`: one classical RK4 step.
-        let s = self.state;
+        let s = *state;
         let dt2 = DT / 2.0;
         let k1 = dsdt(s, torque);
         let k2 = dsdt(axpy(s, dt2, k1), torque);
@@ -168,32 +130,26 @@ impl Env for Acrobot {
         let k4 = dsdt(axpy(s, DT, k3), torque);
         let ns: [f64; 4] =
             std::array::from_fn(|i| s[i] + DT / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-        self.state = [
+        let state = [
             wrap(ns[0]),
             wrap(ns[1]),
             ns[2].clamp(-MAX_VEL_1, MAX_VEL_1),
             ns[3].clamp(-MAX_VEL_2, MAX_VEL_2),
         ];
-        self.sync_obs();
-        self.steps += 1;
-        let [theta1, theta2, _, _] = self.state;
+        let [theta1, theta2, _, _] = state;
         let terminated = -theta1.cos() - (theta2 + theta1).cos() > 1.0;
-        Ok(StepOutcome {
+        DynamicsStep {
+            state,
             reward: if terminated { 0.0 } else { -1.0 },
             terminated,
-            // gymnasium's TimeLimit sets `truncated` at the limit whether or not the step terminated.
-            truncated: self.steps >= MAX_EPISODE_STEPS,
-        })
-    }
-
-    fn observation(&self) -> &[f32] {
-        &self.obs
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::Env;
 
     #[test]
     fn reset_is_uniform_in_the_small_box_in_f32_and_seeded() {
@@ -213,7 +169,11 @@ mod tests {
     fn rejects_an_out_of_range_action() {
         let mut env = Acrobot::new();
         env.reset(0).unwrap();
-        assert!(env.step(3).is_err());
+        let err = env.step(3).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "Acrobot-v1: action 3 is out of range (expected 0, 1 or 2)"
+        );
         assert!(env.step(2).is_ok());
     }
 

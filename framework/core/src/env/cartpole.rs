@@ -5,8 +5,7 @@
 //! seeded generator (gymnasium's numpy stream is not reproduced; the dynamics are, see the
 //! fixture test in `tests/cartpole_fixture.rs`).
 
-use super::{Env, StepOutcome};
-use anyhow::bail;
+use super::classic::{ClassicControl, Dynamics, DynamicsStep};
 use rand::Rng as _;
 
 const GRAVITY: f64 = 9.8;
@@ -22,77 +21,40 @@ const X_THRESHOLD: f64 = 2.4;
 /// `max_episode_steps` of CartPole-v1's registration.
 pub const MAX_EPISODE_STEPS: u32 = 500;
 
-/// CartPole-v1 (state `[x, ẋ, θ, θ̇]`, actions 0 = push left, 1 = push right).
-#[derive(Debug, Clone)]
-pub struct CartPole {
-    state: [f64; 4],
-    obs: [f32; 4],
-    steps: u32,
-}
+/// CartPole-v1 (state `[x, ẋ, θ, θ̇]`, actions 0 = push left, 1 = push right); built by
+/// `CartPole::new()` at the origin, call [`crate::env::Env::reset`] before stepping.
+pub type CartPole = ClassicControl<CartPoleDynamics>;
 
-impl Default for CartPole {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+/// CartPole-v1's dynamics (see the module documentation); the observation is the state in
+/// `f32`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CartPoleDynamics;
 
-impl CartPole {
-    /// A CartPole at the origin; call [`Env::reset`] before stepping.
-    pub fn new() -> Self {
-        Self {
-            state: [0.0; 4],
-            obs: [0.0; 4],
-            steps: 0,
-        }
+impl Dynamics for CartPoleDynamics {
+    const ID: &'static str = "CartPole-v1";
+    const NUM_ACTIONS: u32 = 2;
+    const MAX_EPISODE_STEPS: u32 = MAX_EPISODE_STEPS;
+    type State = [f64; 4];
+    type Observation = [f32; 4];
+
+    fn initial_state(&self) -> [f64; 4] {
+        [0.0; 4]
     }
 
-    /// Put the environment in an exact state (used to replay gymnasium trajectories).
-    pub fn set_state(&mut self, state: [f64; 4]) {
-        self.state = state;
-        self.steps = 0;
-        self.sync_obs();
-    }
-
-    /// The exact internal (`f64`) state.
-    pub fn state(&self) -> [f64; 4] {
-        self.state
-    }
-
-    fn sync_obs(&mut self) {
-        for (o, s) in self.obs.iter_mut().zip(self.state) {
-            *o = s as f32;
-        }
-    }
-}
-
-impl Env for CartPole {
-    fn id(&self) -> &str {
-        "CartPole-v1"
-    }
-
-    fn observation_dim(&self) -> usize {
-        4
-    }
-
-    fn num_actions(&self) -> usize {
-        2
-    }
-
-    fn reset(&mut self, seed: u64) -> anyhow::Result<()> {
-        let mut rng = crate::rng::derived_rng(seed, &["CartPole-v1", "reset"]);
+    fn reset_state(&self, rng: &mut crate::rng::Rng) -> [f64; 4] {
         let mut s = [0.0; 4];
         for v in &mut s {
             *v = rng.gen_range(-0.05..0.05);
         }
-        self.set_state(s);
-        Ok(())
+        s
     }
 
-    fn step(&mut self, action: u32) -> anyhow::Result<StepOutcome> {
-        if action > 1 {
-            bail!("CartPole-v1: action {action} is out of range (expected 0 or 1)");
-        }
-        let [x, x_dot, theta, theta_dot] = self.state;
+    fn observe(&self, state: &[f64; 4]) -> [f32; 4] {
+        state.map(|s| s as f32)
+    }
+
+    fn step(&self, state: &[f64; 4], action: u32) -> DynamicsStep<[f64; 4]> {
+        let [x, x_dot, theta, theta_dot] = *state;
         let force = if action == 1 { FORCE_MAG } else { -FORCE_MAG };
         let (sin, cos) = (theta.sin(), theta.cos());
         // Operation order as in gymnasium (np.square first), so results agree to the last bit.
@@ -101,33 +63,26 @@ impl Env for CartPole {
             / (LENGTH * (4.0 / 3.0 - MASS_POLE * (cos * cos) / TOTAL_MASS));
         let x_acc = temp - POLE_MASS_LENGTH * theta_acc * cos / TOTAL_MASS;
         // Euler integration, in gymnasium's order.
-        self.state = [
+        let state = [
             x + TAU * x_dot,
             x_dot + TAU * x_acc,
             theta + TAU * theta_dot,
             theta_dot + TAU * theta_acc,
         ];
-        self.sync_obs();
-        self.steps += 1;
-        let [x, _, theta, _] = self.state;
-        let terminated = !(-X_THRESHOLD..=X_THRESHOLD).contains(&x)
-            || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta);
-        Ok(StepOutcome {
+        let [x, _, theta, _] = state;
+        DynamicsStep {
+            state,
             reward: 1.0,
-            terminated,
-            // gymnasium's TimeLimit sets `truncated` at the limit whether or not the step terminated.
-            truncated: self.steps >= MAX_EPISODE_STEPS,
-        })
-    }
-
-    fn observation(&self) -> &[f32] {
-        &self.obs
+            terminated: !(-X_THRESHOLD..=X_THRESHOLD).contains(&x)
+                || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta),
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::Env;
 
     #[test]
     fn reset_is_uniform_in_the_small_box_and_seeded() {
@@ -145,6 +100,11 @@ mod tests {
     fn rejects_an_out_of_range_action() {
         let mut env = CartPole::new();
         env.reset(0).unwrap();
-        assert!(env.step(2).is_err());
+        let err = env.step(2).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "CartPole-v1: action 2 is out of range (expected 0 or 1)"
+        );
+        assert!(env.step(1).is_ok());
     }
 }

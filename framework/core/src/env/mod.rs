@@ -1,13 +1,16 @@
 //! Environments: the [`Env`] trait and the native (pure Rust) environments.
 //!
 //! Native environments are the embedded default: the core and the main recipes need no Python.
+//! The classic-control ones share one shell, [`ClassicControl`], around their [`Dynamics`].
 
 pub mod acrobot;
 pub mod cartpole;
+pub mod classic;
 pub mod mountain_car;
 
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
+pub use classic::{ClassicControl, Dynamics};
 pub use mountain_car::MountainCar;
 
 use std::sync::Arc;

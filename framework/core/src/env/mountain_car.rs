@@ -9,8 +9,7 @@
 //! seeded generator (gymnasium's numpy stream is not reproduced; the dynamics are, see
 //! `tests/classic_control_fixture.rs`).
 
-use super::{Env, StepOutcome};
-use anyhow::bail;
+use super::classic::{ClassicControl, Dynamics, DynamicsStep};
 use rand::Rng as _;
 
 const MIN_POSITION: f64 = -1.2;
@@ -23,75 +22,37 @@ const GRAVITY: f64 = 0.0025;
 /// `max_episode_steps` of MountainCar-v0's registration.
 pub const MAX_EPISODE_STEPS: u32 = 200;
 
-/// MountainCar-v0 (state `[x, ẋ]`, actions 0/1/2 = accelerate left / don't / right).
-#[derive(Debug, Clone)]
-pub struct MountainCar {
-    state: [f64; 2],
-    obs: [f32; 2],
-    steps: u32,
-}
+/// MountainCar-v0 (state `[x, ẋ]`, actions 0/1/2 = accelerate left / don't / right); built by
+/// `MountainCar::new()` at the bottom of the valley (x = −0.5) at rest, call
+/// [`crate::env::Env::reset`] before stepping.
+pub type MountainCar = ClassicControl<MountainCarDynamics>;
 
-impl Default for MountainCar {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+/// MountainCar-v0's dynamics (see the module documentation); the observation is the state in
+/// `f32`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MountainCarDynamics;
 
-impl MountainCar {
-    /// A MountainCar at the bottom of the valley (x = −0.5) at rest; call [`Env::reset`]
-    /// before stepping.
-    pub fn new() -> Self {
-        let mut env = Self {
-            state: [-0.5, 0.0],
-            obs: [0.0; 2],
-            steps: 0,
-        };
-        env.sync_obs();
-        env
+impl Dynamics for MountainCarDynamics {
+    const ID: &'static str = "MountainCar-v0";
+    const NUM_ACTIONS: u32 = 3;
+    const MAX_EPISODE_STEPS: u32 = MAX_EPISODE_STEPS;
+    type State = [f64; 2];
+    type Observation = [f32; 2];
+
+    fn initial_state(&self) -> [f64; 2] {
+        [-0.5, 0.0]
     }
 
-    /// Put the environment in an exact state `[x, ẋ]` and restart the step count (used to
-    /// replay gymnasium trajectories).
-    pub fn set_state(&mut self, state: [f64; 2]) {
-        self.state = state;
-        self.steps = 0;
-        self.sync_obs();
+    fn reset_state(&self, rng: &mut crate::rng::Rng) -> [f64; 2] {
+        [rng.gen_range(-0.6..-0.4), 0.0]
     }
 
-    /// The exact internal (`f64`) state `[x, ẋ]`.
-    pub fn state(&self) -> [f64; 2] {
-        self.state
+    fn observe(&self, state: &[f64; 2]) -> [f32; 2] {
+        state.map(|s| s as f32)
     }
 
-    fn sync_obs(&mut self) {
-        self.obs = [self.state[0] as f32, self.state[1] as f32];
-    }
-}
-
-impl Env for MountainCar {
-    fn id(&self) -> &str {
-        "MountainCar-v0"
-    }
-
-    fn observation_dim(&self) -> usize {
-        2
-    }
-
-    fn num_actions(&self) -> usize {
-        3
-    }
-
-    fn reset(&mut self, seed: u64) -> anyhow::Result<()> {
-        let mut rng = crate::rng::derived_rng(seed, &["MountainCar-v0", "reset"]);
-        self.set_state([rng.gen_range(-0.6..-0.4), 0.0]);
-        Ok(())
-    }
-
-    fn step(&mut self, action: u32) -> anyhow::Result<StepOutcome> {
-        if action > 2 {
-            bail!("MountainCar-v0: action {action} is out of range (expected 0, 1 or 2)");
-        }
-        let [mut position, mut velocity] = self.state;
+    fn step(&self, state: &[f64; 2], action: u32) -> DynamicsStep<[f64; 2]> {
+        let [mut position, mut velocity] = *state;
         // In gymnasium's order: the right-hand side is summed first, then added.
         velocity += f64::from(action as i32 - 1) * FORCE + (3.0 * position).cos() * (-GRAVITY);
         velocity = velocity.clamp(-MAX_SPEED, MAX_SPEED);
@@ -100,25 +61,18 @@ impl Env for MountainCar {
         if position == MIN_POSITION && velocity < 0.0 {
             velocity = 0.0;
         }
-        self.state = [position, velocity];
-        self.sync_obs();
-        self.steps += 1;
-        Ok(StepOutcome {
+        DynamicsStep {
+            state: [position, velocity],
             reward: -1.0,
             terminated: position >= GOAL_POSITION && velocity >= GOAL_VELOCITY,
-            // gymnasium's TimeLimit sets `truncated` at the limit whether or not the step terminated.
-            truncated: self.steps >= MAX_EPISODE_STEPS,
-        })
-    }
-
-    fn observation(&self) -> &[f32] {
-        &self.obs
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::Env;
 
     #[test]
     fn reset_is_uniform_in_the_valley_at_rest_and_seeded() {
@@ -136,7 +90,11 @@ mod tests {
     fn rejects_an_out_of_range_action() {
         let mut env = MountainCar::new();
         env.reset(0).unwrap();
-        assert!(env.step(3).is_err());
+        let err = env.step(3).unwrap_err().to_string();
+        assert_eq!(
+            err,
+            "MountainCar-v0: action 3 is out of range (expected 0, 1 or 2)"
+        );
         assert!(env.step(0).is_ok());
     }
 
