@@ -117,9 +117,9 @@ impl ReplayBuffer {
             set.label_kind.name()
         );
         Self::from_transitions(
-            set.state_dim,
-            set.states,
-            set.labels,
+            set.samples.state_dim,
+            set.samples.states,
+            set.samples.labels,
             rewards,
             set.next_states,
             set.terminated,
