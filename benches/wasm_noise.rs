@@ -11,7 +11,7 @@ use rand::{Rng, SeedableRng};
 use std::path::Path;
 use usn::framework::noise::{NoiseInput, NoiseModel, Symmetric};
 use usn_wasm_noise::twin::CounterSymmetric;
-use usn_wasm_noise::{Limits, WasmNoise};
+use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
 fn bench(c: &mut Criterion) {
     let (n, d, k) = (50_000, 8, 4);
@@ -56,24 +56,24 @@ fn bench(c: &mut Criterion) {
     g.bench_function("cold", |b| {
         b.iter(|| WasmNoise::load(&wat, vec![], Limits::default(), None).unwrap())
     });
-    let cache = tempfile::tempdir().unwrap();
-    WasmNoise::load(&wat, vec![], Limits::default(), Some(cache.path())).unwrap();
+    // A cached load reads the entry, checks its HMAC tag and deserialises it.
+    let dir = tempfile::tempdir().unwrap();
+    let cache = ModuleCache::with_key_file(dir.path().join("wasm"), dir.path().join("key"));
+    WasmNoise::load(&wat, vec![], Limits::default(), Some(&cache)).unwrap();
     g.bench_function("cached", |b| {
-        b.iter(|| WasmNoise::load(&wat, vec![], Limits::default(), Some(cache.path())).unwrap())
+        b.iter(|| WasmNoise::load(&wat, vec![], Limits::default(), Some(&cache)).unwrap())
     });
     // The Rust example plugin (SDK + serde_json), when `cargo test --test wasm_plugins` has
     // built it.
     let rust = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("target/wasm-plugins/wasm32-unknown-unknown/release/symmetric_noise.wasm");
     if rust.exists() {
-        let load = |cache: Option<&Path>| {
+        let load = |cache: Option<&ModuleCache>| {
             WasmNoise::load(&rust, b"{}".to_vec(), Limits::default(), cache).unwrap()
         };
         g.bench_function("rust_sdk_plugin_cold", |b| b.iter(|| load(None)));
-        load(Some(cache.path()));
-        g.bench_function("rust_sdk_plugin_cached", |b| {
-            b.iter(|| load(Some(cache.path())))
-        });
+        load(Some(&cache));
+        g.bench_function("rust_sdk_plugin_cached", |b| b.iter(|| load(Some(&cache))));
         let plugin = load(None);
         g.bench_function("rust_sdk_plugin_corrupt_50k", |b| {
             b.iter(|| plugin.corrupt(&input).unwrap())

@@ -121,7 +121,9 @@ pub fn inspect(o: &Inspect) -> anyhow::Result<String> {
         &o.path,
         serde_json::to_vec(&params)?,
         Limits::default(),
-        Some(&usn_wasm_noise::cache_dir()),
+        Some(&usn_wasm_noise::ModuleCache::new(
+            usn_wasm_noise::default_cache_dir(),
+        )),
     )?;
     let load = start.elapsed();
     let mut rng = rand::rngs::StdRng::seed_from_u64(o.seed);

@@ -47,8 +47,19 @@ fn example(name: &str) -> PathBuf {
 }
 
 fn usn(args: &[&str]) -> (bool, String, String) {
+    usn_with(args, &[])
+}
+
+/// Run the CLI with extra environment variables; its compiled-module cache key lives in the
+/// tests' scratch folder, not the user's configuration.
+fn usn_with(args: &[&str], env: &[(&str, &Path)]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_usn"))
         .args(args)
+        .env(
+            "USN_KEY_FILE",
+            Path::new(env!("CARGO_TARGET_TMPDIR")).join("wasm-plugins-cache.key"),
+        )
+        .envs(env.iter().copied())
         .output()
         .unwrap();
     (
@@ -235,4 +246,31 @@ fn a_scaffolded_plugin_builds_and_runs() {
         dir.path().to_str().unwrap(),
     ]);
     assert!(!ok && stderr.contains("already exists"), "{stderr}");
+}
+
+/// A recipe's plugins are compiled into its `experiment.cache_dir` (`wasm/`), not
+/// `$USN_CACHE_DIR` nor `.usn-cache` under the current folder.
+#[test]
+fn compiled_plugins_are_cached_under_the_recipes_cache_dir() {
+    let dir = tempfile::tempdir().unwrap();
+    let elsewhere = dir.path().join("env-cache");
+    let extra = format!(
+        "\n[[noise]]\nkind = \"wasm\"\npath = \"{}\"\nrates = [0.2]\n",
+        example("symmetric.wat").display()
+    );
+    let path = common::write_recipe(dir.path(), &common::small_recipe(dir.path(), &extra));
+    let (ok, _, stderr) = usn_with(
+        &["validate", path.to_str().unwrap()],
+        &[("USN_CACHE_DIR", &elsewhere)],
+    );
+    assert!(ok, "{stderr}");
+    let entries: Vec<_> = std::fs::read_dir(dir.path().join("cache/wasm"))
+        .expect("no cache/wasm under the recipe's cache_dir")
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        entries.len() == 1 && entries[0].ends_with(".cwasm"),
+        "{entries:?}"
+    );
+    assert!(!elsewhere.exists(), "$USN_CACHE_DIR was used");
 }

@@ -81,6 +81,9 @@ pub struct NoiseArgs<'a> {
     pub path: Option<&'a std::path::Path>,
     /// The entry's `sandbox` table (limits of sandboxed plugins).
     pub sandbox: &'a toml::Table,
+    /// The recipe's `experiment.cache_dir`; a model that caches anything (a compiled plugin)
+    /// keeps it under a sub-folder of its own (e.g. `<cache_dir>/wasm/`).
+    pub cache_dir: &'a std::path::Path,
 }
 
 impl NoiseArgs<'_> {
@@ -603,6 +606,7 @@ mod tests {
             params: p,
             path: None,
             sandbox: &empty,
+            cache_dir: std::path::Path::new("/nonexistent"),
         };
         let err = (r.noise("state-dependent").unwrap().make)(&args(&bad))
             .err()

@@ -15,19 +15,22 @@
 //! The host ([`WasmNoise`]) runs it under wasmtime with no imports at all (no WASI, so no
 //! files, clock or network), deterministic fuel metering, a memory cap and a stack cap, and
 //! turns every fault into an error naming the plugin file, the call and what to do. The ABI
-//! is specified in `wasm-noise/ABI.md`.
+//! is specified in `wasm-noise/ABI.md`. Compiled modules are cached ([`ModuleCache`]) and
+//! only ever loaded back when their HMAC tag proves this installation wrote them.
 
 mod cache;
 mod plugin;
 pub mod twin;
 
+pub use cache::{default_key_file, ModuleCache, KEY_LEN};
 pub use plugin::{Limits, WasmNoise, ABI_VERSION};
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use usn_framework::registry::Registry;
 
-/// Register the `wasm` noise kind.
+/// Register the `wasm` noise kind. Compiled modules are cached under the recipe's
+/// `experiment.cache_dir`, in `wasm/`.
 pub fn register(registry: &mut Registry) {
     registry.register_noise(
         "wasm",
@@ -36,16 +39,19 @@ pub fn register(registry: &mut Registry) {
             let path = args.path.ok_or("`kind = \"wasm\"` needs `path = \"plugin.wasm\"`")?;
             let limits = Limits::from_table(args.sandbox)?;
             let params = serde_json::to_vec(args.params).map_err(|e| e.to_string())?;
-            let model = WasmNoise::load(path, params, limits, Some(&cache_dir())).map_err(|e| format!("{e:#}"))?;
+            let cache = ModuleCache::new(args.cache_dir.join("wasm"));
+            let model = WasmNoise::load(path, params, limits, Some(&cache)).map_err(|e| format!("{e:#}"))?;
             Ok(Arc::new(model))
         },
     );
 }
 
-/// The compiled-module cache: `$USN_CACHE_DIR/wasm`, else `.usn-cache/wasm`.
-pub fn cache_dir() -> std::path::PathBuf {
+/// The compiled-module cache of callers without a recipe (`usn noise inspect`):
+/// `$USN_CACHE_DIR/wasm`, else `.usn-cache/wasm`. A recipe's plugins use its
+/// `experiment.cache_dir` instead.
+pub fn default_cache_dir() -> PathBuf {
     std::env::var_os("USN_CACHE_DIR")
-        .map(std::path::PathBuf::from)
+        .map(PathBuf::from)
         .unwrap_or_else(|| Path::new(".usn-cache").to_path_buf())
         .join("wasm")
 }

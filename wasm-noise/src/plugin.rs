@@ -1,6 +1,7 @@
 //! The host side of ABI v1 (`wasm-noise/ABI.md`): load and check a plugin, run it in a fresh
 //! sandboxed instance per noise instance, and explain every fault.
 
+use crate::cache::ModuleCache;
 use anyhow::{anyhow, bail, Context};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -16,6 +17,8 @@ pub const ABI_VERSION: i32 = 1;
 
 /// The wasm stack limit (fixed: part of the engine settings that compiled modules depend on).
 const MAX_WASM_STACK: usize = 512 * 1024;
+/// The host's engine settings, part of every compiled-module cache key (wasmtime's own
+/// `precompile_compatibility_hash`, also part of it, covers the same settings and more).
 const ENGINE_SETTINGS: &str = "fuel=1;max_wasm_stack=524288;opt=none";
 
 /// The sandbox's limits (a recipe entry's `sandbox` table).
@@ -121,14 +124,15 @@ fn signature(params: &[&str], results: &[&str]) -> String {
 }
 
 impl WasmNoise {
-    /// Load the plugin at `path` (compiling it, or reusing the compiled module cached in
-    /// `cache_dir`), check its imports, exports and ABI version. `params` is the JSON given to
-    /// `usn_init`.
+    /// Load the plugin at `path` (compiling it, or reusing a compiled module from `cache`
+    /// whose tag proves this installation wrote it), check its imports, exports and ABI
+    /// version. `params` is the JSON given to `usn_init`. A compiled module is written to
+    /// `cache` only once the plugin has passed every check.
     pub fn load(
         path: &Path,
         params: Vec<u8>,
         limits: Limits,
-        cache_dir: Option<&Path>,
+        cache: Option<&ModuleCache>,
     ) -> anyhow::Result<Self> {
         let file = path.display().to_string();
         let bytes =
@@ -140,9 +144,16 @@ impl WasmNoise {
             .iter()
             .map(|b| format!("{b:02x}"))
             .collect();
-        let cache_file = cache_dir.map(|d| crate::cache::path(d, engine(), &hash, ENGINE_SETTINGS));
-        let (module, from_cache) = crate::cache::load_or_compile(engine(), &bytes, cache_file)
-            .map_err(|e| anyhow!("{file}: not a valid WebAssembly module: {e:#}"))?;
+        let entry = cache.and_then(|c| crate::cache::entry(c, engine(), &hash, ENGINE_SETTINGS));
+        let cached = entry
+            .as_ref()
+            .and_then(|e| crate::cache::load(engine(), e).ok());
+        let from_cache = cached.is_some();
+        let module = match cached {
+            Some(m) => m,
+            None => Module::new(engine(), &bytes)
+                .map_err(|e| anyhow!("{file}: not a valid WebAssembly module: {e:#}"))?,
+        };
         if let Some(import) = module.imports().next() {
             bail!(
                 "{file}: the plugin imports `{}.{}`; usn plugins may import nothing (no WASI: no files, clock or network). Build for wasm32-unknown-unknown with usn-noise-sdk and do not use I/O",
@@ -202,6 +213,10 @@ impl WasmNoise {
         };
         // Instantiate once now, so a wrong ABI version or a trapping start is reported at load.
         plugin.instantiate()?;
+        // Only a plugin that passed every check is cached.
+        if let (Some(entry), false) = (&entry, from_cache) {
+            crate::cache::store(entry, &plugin.module);
+        }
         Ok(plugin)
     }
 

@@ -4,7 +4,7 @@
 use rand::{Rng, SeedableRng};
 use usn_framework::noise::{corrupt, NoiseInput, NoiseModel};
 use usn_wasm_noise::twin::CounterSymmetric;
-use usn_wasm_noise::{Limits, WasmNoise};
+use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
 fn wat_plugin() -> std::path::PathBuf {
     std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/noise-plugins/symmetric.wat")
@@ -52,10 +52,11 @@ fn wat_symmetric_equals_the_native_twin_in_any_chunking() {
 
 #[test]
 fn a_reload_uses_the_compiled_module_cache() {
-    let cache = tempfile::tempdir().unwrap();
-    let a = WasmNoise::load(&wat_plugin(), vec![], Limits::default(), Some(cache.path())).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let cache = ModuleCache::with_key_file(dir.path().join("wasm"), dir.path().join("key"));
+    let a = WasmNoise::load(&wat_plugin(), vec![], Limits::default(), Some(&cache)).unwrap();
     assert!(!a.from_cache());
-    let b = WasmNoise::load(&wat_plugin(), vec![], Limits::default(), Some(cache.path())).unwrap();
+    let b = WasmNoise::load(&wat_plugin(), vec![], Limits::default(), Some(&cache)).unwrap();
     assert!(b.from_cache());
     assert_eq!(a.fingerprint(), b.fingerprint());
 }

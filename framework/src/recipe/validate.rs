@@ -263,6 +263,7 @@ pub(super) fn validate(
                     .as_ref()
                     .map(|p| std::path::Path::new(p.get_ref().as_str())),
                 sandbox: &table(&n.sandbox),
+                cache_dir: &cache_dir,
             }) {
                 Err(msg) => {
                     // Point at the key the message is about.
