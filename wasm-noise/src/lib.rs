@@ -16,14 +16,17 @@
 //! files, clock or network), deterministic fuel metering, a memory cap and a stack cap, and
 //! turns every fault into an error naming the plugin file, the call and what to do. The ABI
 //! is specified in `wasm-noise/ABI.md`. Compiled modules are cached ([`ModuleCache`]) and
-//! only ever loaded back when their HMAC tag proves this installation wrote them.
+//! only ever loaded back when their HMAC tag proves this installation wrote them; text from a
+//! plugin is capped and stripped of terminal escapes ([`sanitize`]).
 
 mod cache;
 mod plugin;
+mod text;
 pub mod twin;
 
 pub use cache::{default_key_file, ModuleCache, KEY_LEN};
 pub use plugin::{Limits, WasmNoise, ABI_VERSION};
+pub use text::{sanitize, MAX_MESSAGE_BYTES};
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;

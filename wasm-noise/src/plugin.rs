@@ -2,6 +2,7 @@
 //! sandboxed instance per noise instance, and explain every fault.
 
 use crate::cache::ModuleCache;
+use crate::text::{sanitize, sanitize_prefix, MAX_RAW_BYTES};
 use anyhow::{anyhow, bail, Context};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -151,14 +152,18 @@ impl WasmNoise {
         let from_cache = cached.is_some();
         let module = match cached {
             Some(m) => m,
-            None => Module::new(engine(), &bytes)
-                .map_err(|e| anyhow!("{file}: not a valid WebAssembly module: {e:#}"))?,
+            None => Module::new(engine(), &bytes).map_err(|e| {
+                anyhow!(
+                    "{file}: not a valid WebAssembly module: {}",
+                    sanitize(format!("{e:#}").as_bytes())
+                )
+            })?,
         };
         if let Some(import) = module.imports().next() {
             bail!(
                 "{file}: the plugin imports `{}.{}`; usn plugins may import nothing (no WASI: no files, clock or network). Build for wasm32-unknown-unknown with usn-noise-sdk and do not use I/O",
-                import.module(),
-                import.name()
+                sanitize(import.module().as_bytes()),
+                sanitize(import.name().as_bytes())
             );
         }
         match module.get_export("memory") {
@@ -279,7 +284,9 @@ impl WasmNoise {
         Ok((store, exports))
     }
 
-    /// The plugin's last error message, if it exports `usn_last_error` and set one.
+    /// The plugin's last error message, if it exports `usn_last_error` and set one: at most
+    /// [`MAX_MESSAGE_BYTES`](crate::MAX_MESSAGE_BYTES) bytes of it, made safe to print
+    /// ([`crate::sanitize`]).
     fn last_error(&self, exports: &Exports, store: &mut Store<StoreLimits>) -> Option<String> {
         let f = exports.last_error.as_ref()?;
         store.set_fuel(self.limits.fuel_base).ok()?;
@@ -292,8 +299,17 @@ impl WasmNoise {
             return None;
         }
         let data = exports.memory.data(&*store);
-        let bytes = data.get(ptr..ptr.checked_add(len)?)?;
-        Some(String::from_utf8_lossy(bytes).into_owned())
+        // Only the part that can be shown is read (the full range must still be in bounds).
+        match ptr.checked_add(len).filter(|&end| end <= data.len()) {
+            Some(_) => Some(sanitize_prefix(
+                &data[ptr..ptr + len.min(MAX_RAW_BYTES)],
+                len,
+            )),
+            None => Some(format!(
+                "(`usn_last_error` gave a message of {len} bytes at {ptr}, outside the plugin's {} bytes of memory)",
+                data.len()
+            )),
+        }
     }
 
     /// Turn a failed call into an error naming the file, the call and what to do.
@@ -318,7 +334,8 @@ impl WasmNoise {
             Some(Trap::UnreachableCodeReached) => "hit `unreachable` (a panic or abort in the plugin; export `usn_last_error` via usn-noise-sdk to see its message)".to_string(),
             Some(t) => format!("trapped: {t}{detail}"),
             None => {
-                let text = format!("{err:#}");
+                // wasmtime's text can quote the module (names from its name section).
+                let text = sanitize(format!("{err:#}").as_bytes());
                 if text.contains("grow") || text.contains("memory") && text.contains("limit") {
                     format!("tried to grow its memory past the sandbox cap of {} MiB; raise `sandbox.memory_mib` if it needs more", self.limits.memory_bytes >> 20)
                 } else {
@@ -362,7 +379,7 @@ impl WasmNoise {
         let ptr = self.alloc(exports, store, bytes.len())?;
         exports
             .memory
-            .write(&mut *store, ptr as usize, bytes)
+            .write(&mut *store, ptr as u32 as usize, bytes)
             .map_err(|_| {
                 anyhow!(
                     "{}: `usn_alloc` returned {ptr}, outside the plugin's memory",
@@ -394,6 +411,21 @@ impl WasmNoise {
     /// Run the plugin over `input` in calls of `chunk` samples.
     pub fn run(&self, input: &NoiseInput<'_>, chunk: usize) -> anyhow::Result<Vec<u32>> {
         let (n, d) = (input.len(), input.state_dim);
+        if n.checked_mul(d) != Some(input.states.len()) {
+            bail!(
+                "{}: {} states of dimension {d} for {n} actions (the host's input is inconsistent)",
+                self.file(),
+                input.states.len()
+            );
+        }
+        let (num_actions, state_dim) = match (i32::try_from(input.num_actions), i32::try_from(d)) {
+            (Ok(k), Ok(d)) => (k, d),
+            _ => bail!(
+                "{}: |A| = {} or |S| = {d} does not fit ABI v1's 32-bit arguments",
+                self.file(),
+                input.num_actions
+            ),
+        };
         let (mut store, x) = self.instantiate()?;
         let store = &mut store;
         let cfg_ptr = self.put(&x, store, &self.params)?;
@@ -403,8 +435,8 @@ impl WasmNoise {
             .call(
                 &mut *store,
                 (
-                    input.num_actions as i32,
-                    d as i32,
+                    num_actions,
+                    state_dim,
                     input.epsilon as f32,
                     input.seed as i64,
                     cfg_ptr,
@@ -416,9 +448,10 @@ impl WasmNoise {
             return Err(self.error_code("usn_init", code, &x, store));
         }
         let chunk = chunk.clamp(1, n.max(1));
-        let states_ptr = self.alloc(&x, store, chunk * d * 4)?;
-        let actions_ptr = self.alloc(&x, store, chunk * 4)?;
-        let out_ptr = self.alloc(&x, store, chunk * 4)?;
+        let states_len = chunk.saturating_mul(d).saturating_mul(4);
+        let states_ptr = self.alloc(&x, store, states_len)?;
+        let actions_ptr = self.alloc(&x, store, chunk.saturating_mul(4))?;
+        let out_ptr = self.alloc(&x, store, chunk.saturating_mul(4))?;
         let mut noisy = Vec::with_capacity(n);
         for start in (0..n).step_by(chunk) {
             let end = (start + chunk).min(n);
@@ -436,7 +469,11 @@ impl WasmNoise {
                 input.actions[start..end].iter().copied(),
             )
             .map_err(|()| self.bad_block())?;
-            store.set_fuel(self.limits.fuel_base + self.limits.fuel_per_sample * m as u64)?;
+            store.set_fuel(
+                self.limits
+                    .fuel_base
+                    .saturating_add(self.limits.fuel_per_sample.saturating_mul(m as u64)),
+            )?;
             let code = x
                 .batch
                 .call(
@@ -444,7 +481,7 @@ impl WasmNoise {
                     (
                         states_ptr,
                         m as i32,
-                        d as i32,
+                        state_dim,
                         actions_ptr,
                         out_ptr,
                         start as i64,
@@ -454,11 +491,7 @@ impl WasmNoise {
             if code != 0 {
                 return Err(self.error_code("usn_noise_batch", code, &x, store));
             }
-            let out = x
-                .memory
-                .data(&*store)
-                .get(out_ptr as usize..out_ptr as usize + m * 4)
-                .ok_or_else(|| self.bad_block())?;
+            let out = block(x.memory.data(&*store), out_ptr, m).ok_or_else(|| self.bad_block())?;
             for (j, c) in out.chunks_exact(4).enumerate() {
                 let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
                 if a as usize >= input.num_actions {
@@ -486,6 +519,13 @@ impl WasmNoise {
     }
 }
 
+/// The `words` 32-bit words at guest address `ptr` (an `i32` holding a 32-bit address), or
+/// `None` if they are not all inside `memory`.
+fn block(memory: &[u8], ptr: i32, words: usize) -> Option<&[u8]> {
+    let start = ptr as u32 as usize;
+    memory.get(start..start.checked_add(words.checked_mul(4)?)?)
+}
+
 /// Write 32-bit words little-endian into `memory` at `ptr` (Err if out of bounds).
 fn write_le(
     memory: &mut [u8],
@@ -493,7 +533,12 @@ fn write_le(
     words: impl ExactSizeIterator<Item = u32>,
 ) -> Result<(), ()> {
     let start = ptr as u32 as usize;
-    let dst = memory.get_mut(start..start + words.len() * 4).ok_or(())?;
+    let end = words
+        .len()
+        .checked_mul(4)
+        .and_then(|l| start.checked_add(l))
+        .ok_or(())?;
+    let dst = memory.get_mut(start..end).ok_or(())?;
     for (d, w) in dst.chunks_exact_mut(4).zip(words) {
         d.copy_from_slice(&w.to_le_bytes());
     }

@@ -55,23 +55,30 @@ fn write(name: &str, text: &str) -> Fixture {
     Fixture { _dir: dir, path }
 }
 
+const LIMITS: Limits = Limits {
+    memory_bytes: 16 << 20,
+    fuel_base: 10_000_000,
+    fuel_per_sample: 10_000,
+    chunk: 4096,
+};
+
 fn load(text: &str) -> Result<(WasmNoise, Fixture), String> {
+    load_with(text, LIMITS)
+}
+
+fn load_with(text: &str, limits: Limits) -> Result<(WasmNoise, Fixture), String> {
     let f = write("plugin.wat", text);
-    WasmNoise::load(
-        &f.path,
-        b"{}".to_vec(),
-        Limits {
-            fuel_per_sample: 10_000,
-            ..Limits::default()
-        },
-        None,
-    )
-    .map(|p| (p, f))
-    .map_err(|e| format!("{e:#}"))
+    WasmNoise::load(&f.path, b"{}".to_vec(), limits, None)
+        .map(|p| (p, f))
+        .map_err(|e| format!("{e:#}"))
 }
 
 fn run(text: &str) -> String {
-    let (p, _f) = load(text).unwrap_or_else(|e| panic!("load failed: {e}"));
+    run_with(text, LIMITS)
+}
+
+fn run_with(text: &str, limits: Limits) -> String {
+    let (p, _f) = load_with(text, limits).unwrap_or_else(|e| panic!("load failed: {e}"));
     let states = vec![0.5f32; 64 * 3];
     let actions: Vec<u32> = (0..64).map(|i| i % 4).collect();
     let input = NoiseInput {
@@ -335,4 +342,152 @@ fn the_host_survives_a_fault_and_runs_the_next_plugin() {
         r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) unreachable)"#,
     )]));
     a_valid_plugin_runs();
+}
+
+/// `usn_last_error` pointing at `len` bytes at 16 (a data segment `text` there, if given).
+fn message_plugin(memory_pages: u32, text: &str, len: u64, init: &str) -> String {
+    plugin(&[
+        (
+            "memory",
+            &format!(r#"(memory (export "memory") {memory_pages})"#),
+        ),
+        ("init", init),
+        (
+            "extra",
+            &format!(
+                r#"(data (i32.const 16) "{text}")
+                (func (export "usn_last_error") (result i64) (i64.or (i64.shl (i64.const 16) (i64.const 32)) (i64.const {len})))"#
+            ),
+        ),
+    ])
+}
+
+const INIT_FAILS: &str =
+    r#"(func (export "usn_init") (param i32 i32 f32 i64 i32 i32) (result i32) (i32.const -5))"#;
+
+#[test]
+fn a_huge_message_is_cut() {
+    // 16 MiB of message (it made each failed trial's journal line ~100 MB).
+    let len = (16u64 << 20) - 16;
+    // Filling 16 MiB costs fuel per byte.
+    let limits = Limits {
+        fuel_base: 1 << 30,
+        ..LIMITS
+    };
+    let e = run_with(
+        &message_plugin(
+            256,
+            "",
+            len,
+            &format!(
+                r#"(func (export "usn_init") (param i32 i32 f32 i64 i32 i32) (result i32)
+                (memory.fill (i32.const 16) (i32.const 0x41) (i32.const {len})) (i32.const -5))"#
+            ),
+        ),
+        limits,
+    );
+    let kept = usn_wasm_noise::MAX_MESSAGE_BYTES;
+    expect(
+        &e,
+        &[
+            "`usn_init` returned error code -5: AAAA",
+            &format!("{}… ({} bytes cut)", "A".repeat(kept), len as usize - kept),
+        ],
+    );
+    assert!(e.len() < kept + 300, "{} bytes", e.len());
+}
+
+#[test]
+fn escape_sequences_and_control_characters_are_stripped_from_messages() {
+    let text = r"\1b[2J\1b[31merror\1b[0m:\0d fake prompt $ \07\1b]0;title\07\0abad \ff\fe width\00\7f\c2\9b31m";
+    let e = run(&message_plugin(1, text, 66, INIT_FAILS));
+    expect(
+        &e,
+        &["error code -5: error: fake prompt $  bad \u{fffd}\u{fffd} width"],
+    );
+    for c in ['\u{1b}', '\r', '\u{7}', '\n', '\0', '\u{7f}', '\u{9b}'] {
+        assert!(!e.contains(c), "{c:?} in {e:?}");
+    }
+    assert!(!e.contains("[31m") && !e.contains("title"), "{e:?}");
+}
+
+#[test]
+fn a_message_outside_memory_is_reported_not_read() {
+    for (ptr, len) in [(65530u64, 100u64), (0xffff_fff0, 0xffff_ffff)] {
+        let e = run(&plugin(&[
+            ("init", INIT_FAILS),
+            (
+                "extra",
+                &format!(
+                    r#"(func (export "usn_last_error") (result i64) (i64.or (i64.shl (i64.const {ptr}) (i64.const 32)) (i64.const {len})))"#
+                ),
+            ),
+        ]));
+        expect(
+            &e,
+            &[
+                "error code -5",
+                &format!("a message of {len} bytes at {ptr}, outside the plugin's 65536 bytes"),
+            ],
+        );
+    }
+}
+
+#[test]
+fn names_from_the_module_are_sanitised() {
+    let e = load(&plugin(&[(
+        "imports",
+        r#"(import "\1b[2Jwasi" "fd_write\0d\07" (func))"#,
+    )]))
+    .err()
+    .unwrap();
+    expect(&e, &["imports `wasi.fd_write`"]);
+    assert!(!e.contains('\u{1b}') && !e.contains('\r'), "{e:?}");
+}
+
+#[test]
+fn blocks_outside_memory_from_usn_alloc_are_reported() {
+    // Each of the four blocks (config, states, actions, output) in turn is a bad pointer.
+    for bad in 0..4 {
+        for ptr in ["-8", "-1", "65535", "0x7ffffff8"] {
+            let e = run(&plugin(&[
+                (
+                    "batch",
+                    r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) (i32.const 0))"#,
+                ),
+                (
+                    "alloc",
+                    &format!(
+                        r#"(global $calls (mut i32) (i32.const 0))
+                    (func (export "usn_alloc") (param $len i32) (result i32)
+                      (global.set $calls (i32.add (global.get $calls) (i32.const 1)))
+                      (if (result i32) (i32.eq (global.get $calls) (i32.const {})) (then (i32.const {ptr}))
+                        (else (i32.mul (global.get $calls) (i32.const 4096)))))"#,
+                        bad + 1
+                    ),
+                ),
+            ]));
+            expect(&e, &["outside the plugin's memory"]);
+        }
+    }
+}
+
+#[test]
+fn host_input_that_does_not_fit_is_an_error_not_a_panic() {
+    let (p, _f) = load(&plugin(&[])).unwrap();
+    let actions = [0u32, 1, 2, 3];
+    let states = [0.0f32; 7];
+    let input = |states, num_actions| NoiseInput {
+        states,
+        state_dim: 2,
+        actions: &actions,
+        num_actions,
+        epsilon: 0.1,
+        seed: 0,
+    };
+    let e = format!("{:#}", p.corrupt(&input(&states, 4)).unwrap_err());
+    expect(&e, &["7 states of dimension 2 for 4 actions"]);
+    let e = format!("{:#}", p.corrupt(&input(&[0.0; 8], 1 << 31)).unwrap_err());
+    expect(&e, &["does not fit ABI v1's 32-bit arguments"]);
+    assert_eq!(p.corrupt(&input(&[0.0; 8], 4)).unwrap(), actions);
 }
