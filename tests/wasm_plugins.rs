@@ -248,6 +248,50 @@ fn a_scaffolded_plugin_builds_and_runs() {
     assert!(!ok && stderr.contains("already exists"), "{stderr}");
 }
 
+/// The shipped plugins keep no state across calls, so how the host chunks the data never
+/// changes their output (ABI.md, "Determinism").
+#[test]
+fn the_shipped_plugins_give_the_same_output_for_any_chunking() {
+    let n = 10_000;
+    let states: Vec<f32> = (0..n * 4)
+        .map(|i| ((i * 7919 + 13) % 2001) as f32 / 1000.0 - 1.0)
+        .collect();
+    let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 3).collect();
+    let input = NoiseInput {
+        states: &states,
+        state_dim: 4,
+        actions: &actions,
+        num_actions: 3,
+        epsilon: 0.3,
+        seed: 99,
+    };
+    let plugins = [
+        (build(&example("symmetric"), "symmetric_noise"), "{}"),
+        (
+            build(&example("boundary"), "boundary_noise"),
+            r#"{"width": 0.05}"#,
+        ),
+        (example("symmetric.wat"), "{}"),
+    ];
+    for (path, params) in plugins {
+        let p = WasmNoise::load(&path, params.into(), Limits::default(), None).unwrap();
+        let whole = p.run(&input, n).unwrap();
+        assert!(
+            whole.iter().zip(&actions).any(|(a, b)| a != b),
+            "{}: no label flipped",
+            path.display()
+        );
+        for chunk in [1, 2, 7, 999, 4096, n - 1] {
+            assert_eq!(
+                p.run(&input, chunk).unwrap(),
+                whole,
+                "{} in chunks of {chunk}",
+                path.display()
+            );
+        }
+    }
+}
+
 /// A recipe's plugins are compiled into its `experiment.cache_dir` (`wasm/`), not
 /// `$USN_CACHE_DIR` nor `.usn-cache` under the current folder.
 #[test]

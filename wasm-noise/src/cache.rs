@@ -367,4 +367,19 @@ mod tests {
         let cache = ModuleCache::with_key_file(dir.path().join("wasm"), dir.path());
         assert!(cache.key().is_none());
     }
+
+    #[test]
+    fn engine_settings_are_part_of_the_entry_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = ModuleCache::with_key_file(dir.path(), dir.path().join("k"));
+        let a = Engine::new(wasmtime::Config::new().cranelift_nan_canonicalization(true)).unwrap();
+        let b = Engine::new(wasmtime::Config::new().cranelift_nan_canonicalization(false)).unwrap();
+        let c = Engine::new(wasmtime::Config::new().relaxed_simd_deterministic(false)).unwrap();
+        let d = Engine::new(wasmtime::Config::new().relaxed_simd_deterministic(true)).unwrap();
+        let file = |e: &Engine, s: &str| entry(&cache, e, "h", s).unwrap().file;
+        assert_ne!(file(&a, "x"), file(&b, "x"));
+        assert_ne!(file(&c, "x"), file(&d, "x"));
+        assert_ne!(file(&a, "x"), file(&a, "y"));
+        assert_eq!(file(&a, "x"), file(&a, "x"));
+    }
 }

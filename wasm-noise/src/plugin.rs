@@ -20,7 +20,8 @@ pub const ABI_VERSION: i32 = 1;
 const MAX_WASM_STACK: usize = 512 * 1024;
 /// The host's engine settings, part of every compiled-module cache key (wasmtime's own
 /// `precompile_compatibility_hash`, also part of it, covers the same settings and more).
-const ENGINE_SETTINGS: &str = "fuel=1;max_wasm_stack=524288;opt=none";
+const ENGINE_SETTINGS: &str =
+    "fuel=1;max_wasm_stack=524288;opt=none;nan_canonicalization=1;relaxed_simd_deterministic=1";
 
 /// The sandbox's limits (a recipe entry's `sandbox` table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,13 +74,23 @@ impl Limits {
 /// without its optimiser: measured on the Rust SDK example (`benches/wasm_noise.rs`), that
 /// cuts a cold load from ≈ 185 ms to ≈ 75 ms while 50K samples take ≈ 1.6 ms instead of
 /// ≈ 1.4 ms (native: ≈ 0.6 ms) — noise models are cheap, compilation is the larger cost.
+///
+/// Everything a plugin computes is the same on every machine: NaNs are canonicalised (a NaN's
+/// sign and payload otherwise differ between x86 and ARM, and a plugin can read them through
+/// `reinterpret`), and relaxed-SIMD instructions take their deterministic semantics (those of
+/// the corresponding non-relaxed instructions) instead of the host CPU's. Measured (min of 40
+/// runs, 50K samples, same machine): the WAT symmetric plugin 2.58 → 2.69 ms (1.04×), the
+/// Rust SDK symmetric example 3.12 → 3.39 ms (1.09×), the float-heavy `boundary` example
+/// 5.7 → 13.5 ms (2.4×, every float result gets a NaN check).
 fn engine() -> &'static Engine {
     static ENGINE: OnceLock<Engine> = OnceLock::new();
     ENGINE.get_or_init(|| {
         let mut c = Config::new();
         c.consume_fuel(true)
             .max_wasm_stack(MAX_WASM_STACK)
-            .cranelift_opt_level(wasmtime::OptLevel::None);
+            .cranelift_opt_level(wasmtime::OptLevel::None)
+            .cranelift_nan_canonicalization(true)
+            .relaxed_simd_deterministic(true);
         Engine::new(&c).expect("the wasmtime engine configuration is valid")
     })
 }
