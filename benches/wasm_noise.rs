@@ -2,7 +2,8 @@
 //! wasm32 toolchain is needed), 50K samples, |S| = 8, |A| = 4: the plugin in one batch, in
 //! chunks of 1024 and one call per sample; and loading a plugin cold (compiling) and from the
 //! compiled-module cache. Targets: batched plugin ≤ 3× native; cold load ≤ 50 ms; cached
-//! load ≤ 1 ms.
+//! load ≤ 1 ms. With the Rust example plugins built (`cargo test --test wasm_plugins`), also
+//! their loads and runs.
 //!
 //!     cargo bench --bench wasm_noise
 
@@ -77,6 +78,22 @@ fn bench(c: &mut Criterion) {
         let plugin = load(None);
         g.bench_function("rust_sdk_plugin_corrupt_50k", |b| {
             b.iter(|| plugin.corrupt(&input).unwrap())
+        });
+    }
+    // The boundary example (float-heavy: a dot product and an `exp` per sample), on the first
+    // four state components, when built: what NaN canonicalisation costs.
+    let boundary = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("target/wasm-plugins/wasm32-unknown-unknown/release/boundary_noise.wasm");
+    if boundary.exists() {
+        let states4: Vec<f32> = states.chunks(d).flat_map(|s| s[..4].to_vec()).collect();
+        let input4 = NoiseInput {
+            states: &states4,
+            state_dim: 4,
+            ..input
+        };
+        let plugin = WasmNoise::load(&boundary, b"{}".to_vec(), Limits::default(), None).unwrap();
+        g.bench_function("rust_sdk_boundary_corrupt_50k", |b| {
+            b.iter(|| plugin.corrupt(&input4).unwrap())
         });
     }
     g.finish();
