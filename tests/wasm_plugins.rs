@@ -48,8 +48,19 @@ fn example(name: &str) -> PathBuf {
 }
 
 fn usn(args: &[&str]) -> (bool, String, String) {
+    usn_with(args, &[])
+}
+
+/// Run the CLI with extra environment variables; its compiled-module cache key lives in the
+/// tests' scratch folder, not the user's configuration.
+fn usn_with(args: &[&str], env: &[(&str, &Path)]) -> (bool, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_usn"))
         .args(args)
+        .env(
+            "USN_KEY_FILE",
+            Path::new(env!("CARGO_TARGET_TMPDIR")).join("wasm-plugins-cache.key"),
+        )
+        .envs(env.iter().copied())
         .output()
         .unwrap();
     (
@@ -238,4 +249,77 @@ fn a_scaffolded_plugin_builds_and_runs() {
         dir.path().to_str().unwrap(),
     ]);
     assert!(!ok && stderr.contains("already exists"), "{stderr}");
+}
+
+/// The shipped plugins keep no state across calls, so how the host chunks the data never
+/// changes their output (ABI.md, "Determinism").
+#[test]
+fn the_shipped_plugins_give_the_same_output_for_any_chunking() {
+    let n = 10_000;
+    let states: Vec<f32> = (0..n * 4)
+        .map(|i| ((i * 7919 + 13) % 2001) as f32 / 1000.0 - 1.0)
+        .collect();
+    let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 3).collect();
+    let input = NoiseInput {
+        samples: Labelled {
+            states: &states,
+            state_dim: 4,
+            labels: &actions,
+            num_classes: 3,
+        },
+        epsilon: 0.3,
+        seed: 99,
+    };
+    let plugins = [
+        (build(&example("symmetric"), "symmetric_noise"), "{}"),
+        (
+            build(&example("boundary"), "boundary_noise"),
+            r#"{"width": 0.05}"#,
+        ),
+        (example("symmetric.wat"), "{}"),
+    ];
+    for (path, params) in plugins {
+        let p = WasmNoise::load(&path, params.into(), Limits::default(), None).unwrap();
+        let whole = p.run(&input, n).unwrap();
+        assert!(
+            whole.iter().zip(&actions).any(|(a, b)| a != b),
+            "{}: no label flipped",
+            path.display()
+        );
+        for chunk in [1, 2, 7, 999, 4096, n - 1] {
+            assert_eq!(
+                p.run(&input, chunk).unwrap(),
+                whole,
+                "{} in chunks of {chunk}",
+                path.display()
+            );
+        }
+    }
+}
+
+/// A recipe's plugins are compiled into its `experiment.cache_dir` (`wasm/`), not
+/// `$USN_CACHE_DIR` nor `.usn-cache` under the current folder.
+#[test]
+fn compiled_plugins_are_cached_under_the_recipes_cache_dir() {
+    let dir = tempfile::tempdir().unwrap();
+    let elsewhere = dir.path().join("env-cache");
+    let extra = format!(
+        "\n[[noise]]\nkind = \"wasm\"\npath = \"{}\"\nrates = [0.2]\n",
+        example("symmetric.wat").display()
+    );
+    let path = common::write_recipe(dir.path(), &common::small_recipe(dir.path(), &extra));
+    let (ok, _, stderr) = usn_with(
+        &["validate", path.to_str().unwrap()],
+        &[("USN_CACHE_DIR", &elsewhere)],
+    );
+    assert!(ok, "{stderr}");
+    let entries: Vec<_> = std::fs::read_dir(dir.path().join("cache/wasm"))
+        .expect("no cache/wasm under the recipe's cache_dir")
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        entries.len() == 1 && entries[0].ends_with(".cwasm"),
+        "{entries:?}"
+    );
+    assert!(!elsewhere.exists(), "$USN_CACHE_DIR was used");
 }

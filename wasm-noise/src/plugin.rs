@@ -1,6 +1,8 @@
 //! The host side of ABI v1 (`wasm-noise/ABI.md`): load and check a plugin, run it in a fresh
 //! sandboxed instance per noise instance, and explain every fault.
 
+use crate::cache::ModuleCache;
+use crate::text::{sanitize, sanitize_prefix, MAX_RAW_BYTES};
 use anyhow::{anyhow, bail, Context};
 use sha2::{Digest, Sha256};
 use std::path::{Path, PathBuf};
@@ -16,7 +18,10 @@ pub const ABI_VERSION: i32 = 1;
 
 /// The wasm stack limit (fixed: part of the engine settings that compiled modules depend on).
 const MAX_WASM_STACK: usize = 512 * 1024;
-const ENGINE_SETTINGS: &str = "fuel=1;max_wasm_stack=524288;opt=none";
+/// The host's engine settings, part of every compiled-module cache key (wasmtime's own
+/// `precompile_compatibility_hash`, also part of it, covers the same settings and more).
+const ENGINE_SETTINGS: &str =
+    "fuel=1;max_wasm_stack=524288;opt=none;nan_canonicalization=1;relaxed_simd_deterministic=1";
 
 /// The sandbox's limits (a recipe entry's `sandbox` table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,13 +74,23 @@ impl Limits {
 /// without its optimiser: measured on the Rust SDK example (`benches/wasm_noise.rs`), that
 /// cuts a cold load from ≈ 185 ms to ≈ 75 ms while 50K samples take ≈ 1.6 ms instead of
 /// ≈ 1.4 ms (native: ≈ 0.6 ms) — noise models are cheap, compilation is the larger cost.
+///
+/// Everything a plugin computes is the same on every machine: NaNs are canonicalised (a NaN's
+/// sign and payload otherwise differ between x86 and ARM, and a plugin can read them through
+/// `reinterpret`), and relaxed-SIMD instructions take their deterministic semantics (those of
+/// the corresponding non-relaxed instructions) instead of the host CPU's. Measured (min of 40
+/// runs, 50K samples, same machine): the WAT symmetric plugin 2.58 → 2.69 ms (1.04×), the
+/// Rust SDK symmetric example 3.12 → 3.39 ms (1.09×), the float-heavy `boundary` example
+/// 5.7 → 13.5 ms (2.4×, every float result gets a NaN check).
 fn engine() -> &'static Engine {
     static ENGINE: OnceLock<Engine> = OnceLock::new();
     ENGINE.get_or_init(|| {
         let mut c = Config::new();
         c.consume_fuel(true)
             .max_wasm_stack(MAX_WASM_STACK)
-            .cranelift_opt_level(wasmtime::OptLevel::None);
+            .cranelift_opt_level(wasmtime::OptLevel::None)
+            .cranelift_nan_canonicalization(true)
+            .relaxed_simd_deterministic(true);
         Engine::new(&c).expect("the wasmtime engine configuration is valid")
     })
 }
@@ -121,14 +136,15 @@ fn signature(params: &[&str], results: &[&str]) -> String {
 }
 
 impl WasmNoise {
-    /// Load the plugin at `path` (compiling it, or reusing the compiled module cached in
-    /// `cache_dir`), check its imports, exports and ABI version. `params` is the JSON given to
-    /// `usn_init`.
+    /// Load the plugin at `path` (compiling it, or reusing a compiled module from `cache`
+    /// whose tag proves this installation wrote it), check its imports, exports and ABI
+    /// version. `params` is the JSON given to `usn_init`. A compiled module is written to
+    /// `cache` only once the plugin has passed every check.
     pub fn load(
         path: &Path,
         params: Vec<u8>,
         limits: Limits,
-        cache_dir: Option<&Path>,
+        cache: Option<&ModuleCache>,
     ) -> anyhow::Result<Self> {
         let file = path.display().to_string();
         let bytes =
@@ -140,14 +156,25 @@ impl WasmNoise {
             .iter()
             .map(|b| format!("{b:02x}"))
             .collect();
-        let cache_file = cache_dir.map(|d| crate::cache::path(d, engine(), &hash, ENGINE_SETTINGS));
-        let (module, from_cache) = crate::cache::load_or_compile(engine(), &bytes, cache_file)
-            .map_err(|e| anyhow!("{file}: not a valid WebAssembly module: {e:#}"))?;
+        let entry = cache.and_then(|c| crate::cache::entry(c, engine(), &hash, ENGINE_SETTINGS));
+        let cached = entry
+            .as_ref()
+            .and_then(|e| crate::cache::load(engine(), e).ok());
+        let from_cache = cached.is_some();
+        let module = match cached {
+            Some(m) => m,
+            None => Module::new(engine(), &bytes).map_err(|e| {
+                anyhow!(
+                    "{file}: not a valid WebAssembly module: {}",
+                    sanitize(format!("{e:#}").as_bytes())
+                )
+            })?,
+        };
         if let Some(import) = module.imports().next() {
             bail!(
                 "{file}: the plugin imports `{}.{}`; usn plugins may import nothing (no WASI: no files, clock or network). Build for wasm32-unknown-unknown with usn-noise-sdk and do not use I/O",
-                import.module(),
-                import.name()
+                sanitize(import.module().as_bytes()),
+                sanitize(import.name().as_bytes())
             );
         }
         match module.get_export("memory") {
@@ -202,6 +229,10 @@ impl WasmNoise {
         };
         // Instantiate once now, so a wrong ABI version or a trapping start is reported at load.
         plugin.instantiate()?;
+        // Only a plugin that passed every check is cached.
+        if let (Some(entry), false) = (&entry, from_cache) {
+            crate::cache::store(entry, &plugin.module);
+        }
         Ok(plugin)
     }
 
@@ -264,7 +295,9 @@ impl WasmNoise {
         Ok((store, exports))
     }
 
-    /// The plugin's last error message, if it exports `usn_last_error` and set one.
+    /// The plugin's last error message, if it exports `usn_last_error` and set one: at most
+    /// [`MAX_MESSAGE_BYTES`](crate::MAX_MESSAGE_BYTES) bytes of it, made safe to print
+    /// ([`crate::sanitize`]).
     fn last_error(&self, exports: &Exports, store: &mut Store<StoreLimits>) -> Option<String> {
         let f = exports.last_error.as_ref()?;
         store.set_fuel(self.limits.fuel_base).ok()?;
@@ -277,8 +310,17 @@ impl WasmNoise {
             return None;
         }
         let data = exports.memory.data(&*store);
-        let bytes = data.get(ptr..ptr.checked_add(len)?)?;
-        Some(String::from_utf8_lossy(bytes).into_owned())
+        // Only the part that can be shown is read (the full range must still be in bounds).
+        match ptr.checked_add(len).filter(|&end| end <= data.len()) {
+            Some(_) => Some(sanitize_prefix(
+                &data[ptr..ptr + len.min(MAX_RAW_BYTES)],
+                len,
+            )),
+            None => Some(format!(
+                "(`usn_last_error` gave a message of {len} bytes at {ptr}, outside the plugin's {} bytes of memory)",
+                data.len()
+            )),
+        }
     }
 
     /// Turn a failed call into an error naming the file, the call and what to do.
@@ -303,7 +345,8 @@ impl WasmNoise {
             Some(Trap::UnreachableCodeReached) => "hit `unreachable` (a panic or abort in the plugin; export `usn_last_error` via usn-noise-sdk to see its message)".to_string(),
             Some(t) => format!("trapped: {t}{detail}"),
             None => {
-                let text = format!("{err:#}");
+                // wasmtime's text can quote the module (names from its name section).
+                let text = sanitize(format!("{err:#}").as_bytes());
                 if text.contains("grow") || text.contains("memory") && text.contains("limit") {
                     format!("tried to grow its memory past the sandbox cap of {} MiB; raise `sandbox.memory_mib` if it needs more", self.limits.memory_bytes >> 20)
                 } else {
@@ -347,7 +390,7 @@ impl WasmNoise {
         let ptr = self.alloc(exports, store, bytes.len())?;
         exports
             .memory
-            .write(&mut *store, ptr as usize, bytes)
+            .write(&mut *store, ptr as u32 as usize, bytes)
             .map_err(|_| {
                 anyhow!(
                     "{}: `usn_alloc` returned {ptr}, outside the plugin's memory",
@@ -379,6 +422,22 @@ impl WasmNoise {
     /// Run the plugin over `input` in calls of `chunk` samples.
     pub fn run(&self, input: &NoiseInput<'_>, chunk: usize) -> anyhow::Result<Vec<u32>> {
         let (n, d) = (input.samples.len(), input.samples.state_dim);
+        if n.checked_mul(d) != Some(input.samples.states.len()) {
+            bail!(
+                "{}: {} states of dimension {d} for {n} actions (the host's input is inconsistent)",
+                self.file(),
+                input.samples.states.len()
+            );
+        }
+        let (num_actions, state_dim) =
+            match (i32::try_from(input.samples.num_classes), i32::try_from(d)) {
+                (Ok(k), Ok(d)) => (k, d),
+                _ => bail!(
+                    "{}: |A| = {} or |S| = {d} does not fit ABI v1's 32-bit arguments",
+                    self.file(),
+                    input.samples.num_classes
+                ),
+            };
         let (mut store, x) = self.instantiate()?;
         let store = &mut store;
         let cfg_ptr = self.put(&x, store, &self.params)?;
@@ -388,8 +447,8 @@ impl WasmNoise {
             .call(
                 &mut *store,
                 (
-                    input.samples.num_classes as i32,
-                    d as i32,
+                    num_actions,
+                    state_dim,
                     input.epsilon as f32,
                     input.seed as i64,
                     cfg_ptr,
@@ -401,9 +460,10 @@ impl WasmNoise {
             return Err(self.error_code("usn_init", code, &x, store));
         }
         let chunk = chunk.clamp(1, n.max(1));
-        let states_ptr = self.alloc(&x, store, chunk * d * 4)?;
-        let actions_ptr = self.alloc(&x, store, chunk * 4)?;
-        let out_ptr = self.alloc(&x, store, chunk * 4)?;
+        let states_len = chunk.saturating_mul(d).saturating_mul(4);
+        let states_ptr = self.alloc(&x, store, states_len)?;
+        let actions_ptr = self.alloc(&x, store, chunk.saturating_mul(4))?;
+        let out_ptr = self.alloc(&x, store, chunk.saturating_mul(4))?;
         let mut noisy = Vec::with_capacity(n);
         for start in (0..n).step_by(chunk) {
             let end = (start + chunk).min(n);
@@ -423,7 +483,11 @@ impl WasmNoise {
                 input.samples.labels[start..end].iter().copied(),
             )
             .map_err(|()| self.bad_block())?;
-            store.set_fuel(self.limits.fuel_base + self.limits.fuel_per_sample * m as u64)?;
+            store.set_fuel(
+                self.limits
+                    .fuel_base
+                    .saturating_add(self.limits.fuel_per_sample.saturating_mul(m as u64)),
+            )?;
             let code = x
                 .batch
                 .call(
@@ -431,7 +495,7 @@ impl WasmNoise {
                     (
                         states_ptr,
                         m as i32,
-                        d as i32,
+                        state_dim,
                         actions_ptr,
                         out_ptr,
                         start as i64,
@@ -441,11 +505,7 @@ impl WasmNoise {
             if code != 0 {
                 return Err(self.error_code("usn_noise_batch", code, &x, store));
             }
-            let out = x
-                .memory
-                .data(&*store)
-                .get(out_ptr as usize..out_ptr as usize + m * 4)
-                .ok_or_else(|| self.bad_block())?;
+            let out = block(x.memory.data(&*store), out_ptr, m).ok_or_else(|| self.bad_block())?;
             for (j, c) in out.chunks_exact(4).enumerate() {
                 let a = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
                 if a as usize >= input.samples.num_classes {
@@ -473,6 +533,13 @@ impl WasmNoise {
     }
 }
 
+/// The `words` 32-bit words at guest address `ptr` (an `i32` holding a 32-bit address), or
+/// `None` if they are not all inside `memory`.
+fn block(memory: &[u8], ptr: i32, words: usize) -> Option<&[u8]> {
+    let start = ptr as u32 as usize;
+    memory.get(start..start.checked_add(words.checked_mul(4)?)?)
+}
+
 /// Write 32-bit words little-endian into `memory` at `ptr` (Err if out of bounds).
 fn write_le(
     memory: &mut [u8],
@@ -480,7 +547,12 @@ fn write_le(
     words: impl ExactSizeIterator<Item = u32>,
 ) -> Result<(), ()> {
     let start = ptr as u32 as usize;
-    let dst = memory.get_mut(start..start + words.len() * 4).ok_or(())?;
+    let end = words
+        .len()
+        .checked_mul(4)
+        .and_then(|l| start.checked_add(l))
+        .ok_or(())?;
+    let dst = memory.get_mut(start..end).ok_or(())?;
     for (d, w) in dst.chunks_exact_mut(4).zip(words) {
         d.copy_from_slice(&w.to_le_bytes());
     }
