@@ -163,6 +163,54 @@ fn anova_and_tukey_match_scipy() {
     );
 }
 
+/// The scipy cases with the data scaled by `a` (issue 10): F, q and both p-values are scipy's
+/// for the unscaled data, and the mean differences scipy's times `a`, to the same tolerances.
+/// Without centring and rescaling, ×1e200 overflowed the sums of squares (NaN) and ×1e-170
+/// underflowed them (F = +∞).
+#[test]
+fn anova_and_tukey_match_scipy_at_any_scale() {
+    let fx = fixture();
+    let scales = [
+        1e200,
+        1e-170,
+        -1e150,
+        1e-150,
+        2f64.powi(1010),
+        2f64.powi(-1000),
+    ];
+    for (c, case) in fx["anova_tukey"].as_array().unwrap().iter().enumerate() {
+        for a in scales {
+            let what = format!("case {c} ×{a:e}");
+            let groups: Vec<Vec<f64>> = case["groups"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|g| floats(g).into_iter().map(|x| a * x).collect())
+                .collect();
+            let slices: Vec<&[f64]> = groups.iter().map(Vec::as_slice).collect();
+            let r = anova::one_way(&slices);
+            assert_eq!(r.note, None, "{what}");
+            let (f, p) = (r.f.unwrap(), r.p.unwrap());
+            let want_p = case["p"].as_f64().unwrap();
+            assert_stat(&format!("{what} F"), f, case["f"].as_f64().unwrap());
+            assert!(
+                rel_err(p, want_p) <= 1e-8,
+                "{what} ANOVA p {p:e} vs {want_p:e}"
+            );
+            let want = case["pairs"].as_array().unwrap();
+            for (got, w) in tukey::hsd(&slices, 0.05).iter().zip(want) {
+                let what = format!("{what} pair ({}, {})", got.i, got.j);
+                assert_eq!(got.note, None, "{what}");
+                let (d, q, p) = (got.mean_diff.unwrap(), got.q.unwrap(), got.p.unwrap());
+                let wd = a * w["mean_diff"].as_f64().unwrap();
+                assert_stat(&format!("{what} mean_diff"), d, wd);
+                assert_stat(&format!("{what} q"), q, w["q"].as_f64().unwrap());
+                assert_p(&format!("{what} p"), p, w["p"].as_f64().unwrap());
+            }
+        }
+    }
+}
+
 #[test]
 fn spearman_matches_scipy() {
     let fx = fixture();

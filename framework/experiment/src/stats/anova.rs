@@ -1,88 +1,31 @@
 //! One-way ANOVA across groups (SPEC §7: across methods at each noise type and ε), matching
 //! `scipy.stats.f_oneway`.
 
-use super::distributions::f_sf;
+use super::centred::{empty_note, summarise, Group};
+use super::distributions::{beta_inc_pair, f_sf};
 
 /// The result of a one-way ANOVA (SPEC §7).
 ///
 /// Degenerate input is reported, never a panic or NaN: an undefined statistic is `None` with a
 /// `note` saying why; `note` is also set when the result is defined but special (an infinite
-/// `F` from zero within-group variance, or empty groups left out). `note` is `None` for an
-/// ordinary result.
+/// `F` from zero within-group variance or beyond the f64 range, or empty groups left out).
+/// `note` is `None` for an ordinary result.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Anova {
     /// `F = (SSB / df_between) / (SSW / df_within)`; `Some(+∞)` when every group is constant
-    /// but the means differ; `None` when undefined (see `note`).
+    /// but the means differ, or when `F` exceeds the f64 range (noted); `None` when undefined
+    /// (see `note`).
     pub f: Option<f64>,
     /// `k − 1`, `k` the number of non-empty groups (0 when there are none).
     pub df_between: usize,
     /// `N − k`, `N` the number of values.
     pub df_within: usize,
     /// `P(F_{df_between, df_within} > f)` (survival function, computed directly so tiny values
-    /// keep relative accuracy); `Some(0.0)` when `f` is infinite; `None` when `f` is.
+    /// keep relative accuracy); `Some(0.0)` when every group is constant, from the sums of
+    /// squares directly when `f` exceeds the f64 range; `None` when `f` is.
     pub p: Option<f64>,
     /// Why `f`/`p` are undefined or special; `None` for an ordinary result.
     pub note: Option<String>,
-}
-
-/// Summary of one group: size, mean, sum of squared deviations from the mean.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct Group {
-    pub n: usize,
-    pub mean: f64,
-    pub ss: f64,
-}
-
-/// Summaries of every group (SPEC §7), or the index of the first group holding a non-finite
-/// value. A constant group gets its value as mean and exactly zero `ss`.
-pub(crate) fn summarise(groups: &[&[f64]]) -> Result<Vec<Group>, usize> {
-    groups
-        .iter()
-        .enumerate()
-        .map(|(gi, g)| {
-            if g.iter().any(|x| !x.is_finite()) {
-                return Err(gi);
-            }
-            let n = g.len();
-            if n == 0 {
-                return Ok(Group {
-                    n,
-                    mean: 0.0,
-                    ss: 0.0,
-                });
-            }
-            if g.iter().all(|&x| x == g[0]) {
-                return Ok(Group {
-                    n,
-                    mean: g[0],
-                    ss: 0.0,
-                });
-            }
-            let nf = n as f64;
-            let rough = g.iter().sum::<f64>() / nf;
-            // One correction pass makes the mean accurate to rounding.
-            let mean = rough + g.iter().map(|&x| x - rough).sum::<f64>() / nf;
-            let ss = g.iter().map(|&x| (x - mean) * (x - mean)).sum();
-            Ok(Group { n, mean, ss })
-        })
-        .collect()
-}
-
-/// Note listing empty groups left out, if any.
-pub(crate) fn empty_note(groups: &[Group]) -> Option<String> {
-    let empty: Vec<String> = groups
-        .iter()
-        .enumerate()
-        .filter(|(_, g)| g.n == 0)
-        .map(|(i, _)| i.to_string())
-        .collect();
-    (!empty.is_empty()).then(|| {
-        format!(
-            "empty group(s) {} left out (k = {})",
-            empty.join(", "),
-            groups.len() - empty.len()
-        )
-    })
 }
 
 /// One-way ANOVA across `groups` (SPEC §7): the F statistic, its degrees of freedom and the
@@ -93,10 +36,18 @@ pub(crate) fn empty_note(groups: &[Group]) -> Option<String> {
 /// - empty groups are left out (noted), the rest is tested;
 /// - fewer than two non-empty groups: `None` — no test possible;
 /// - `N − k = 0` (every group a single value): `None` — no within-group variance estimate;
-/// - zero within-group variance: `F = +∞`, `p = 0` when the means differ; `None` (0/0) when
-///   all values are identical.
+/// - zero within-group variance (every group constant): `F = +∞`, `p = 0` when the means
+///   differ; `None` (0/0) when all values are identical;
+/// - a within-group variance so small next to the between-group one that `F` exceeds the f64
+///   range (about 1.8e308): `F = +∞` (noted) and `p` computed from the sums of squares
+///   themselves, `I_{SSW/SST}(df_within/2, df_between/2)`.
 ///
 /// A group with a single value is fine as long as another group has two or more.
+///
+/// The result does not depend on the offset or the scale of the data: `F` and `p` for `x` and
+/// for `a·x + b` agree to rounding wherever `a·x + b` represents `x` (the sums of squares are
+/// of centred, rescaled values), so values near 1e±200 neither overflow nor underflow and a
+/// common offset like 1e12 costs no digits.
 pub fn one_way(groups: &[&[f64]]) -> Anova {
     let undefined = |df_between, df_within, why: String| Anova {
         f: None,
@@ -106,7 +57,7 @@ pub fn one_way(groups: &[&[f64]]) -> Anova {
         note: Some(why),
     };
     let gs = match summarise(groups) {
-        Ok(gs) => gs,
+        Ok(s) => s.groups,
         Err(gi) => return undefined(0, 0, format!("group {gi} holds a non-finite value")),
     };
     let empty = empty_note(&gs);
@@ -134,6 +85,7 @@ pub fn one_way(groups: &[&[f64]]) -> Anova {
             join("no within-group degrees of freedom: every group holds a single value"),
         );
     }
+    // Sums of squares of the centred, scaled values (see `centred`): F is a ratio of them.
     let grand = live.iter().map(|g| g.n as f64 * g.mean).sum::<f64>() / n as f64;
     let ssb: f64 = live
         .iter()
@@ -141,7 +93,7 @@ pub fn one_way(groups: &[&[f64]]) -> Anova {
         .sum();
     let ssw: f64 = live.iter().map(|g| g.ss).sum();
     let all_means_equal = live.iter().all(|g| g.mean == live[0].mean);
-    if ssw == 0.0 {
+    if live.iter().all(|g| g.constant) {
         if all_means_equal {
             return undefined(
                 dfb,
@@ -160,7 +112,27 @@ pub fn one_way(groups: &[&[f64]]) -> Anova {
         };
     }
     let ssb = if all_means_equal { 0.0 } else { ssb };
-    let f = (ssb / dfb as f64) / (ssw / dfw as f64);
+    // SSW + SSB ≥ 2^509 (see `centred`), so at most one of them can underflow.
+    let f = if ssb == 0.0 {
+        0.0
+    } else {
+        (ssb / dfb as f64) / (ssw / dfw as f64)
+    };
+    if f.is_infinite() {
+        // P(F > f) = I_y(dfw/2, dfb/2) with y = dfw/(dfw + dfb·f) = SSW/(SSW + SSB).
+        let total = ssb + ssw;
+        let (_, p) = beta_inc_pair(0.5 * dfb as f64, 0.5 * dfw as f64, ssb / total, ssw / total);
+        return Anova {
+            f: Some(f64::INFINITY),
+            df_between: dfb,
+            df_within: dfw,
+            p: Some(p),
+            note: Some(join(
+                "the within-group variance is negligible next to the between-group \
+                 variance: F exceeds the f64 range",
+            )),
+        };
+    }
     Anova {
         f: Some(f),
         df_between: dfb,

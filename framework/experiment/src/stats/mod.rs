@@ -11,9 +11,20 @@
 //!
 //! Degenerate input never panics and never yields NaN: a quantity that is undefined is `None`,
 //! and a `note` says why (or, for a result that is defined but special — an infinite statistic
-//! from zero within-group variance, excluded empty groups — what happened).
+//! from zero within-group variance or beyond the f64 range, excluded empty groups — what
+//! happened).
+//!
+//! ANOVA and Tukey's HSD do not depend on the offset or scale of the data: their sums of
+//! squares are formed from values centred on one of them and rescaled by powers of two, so
+//! `F`, `q` and the p-values for `x` and `a·x + b` agree to rounding wherever `a·x + b`
+//! represents `x` (values near 1e±200 neither overflow nor underflow; an offset like 1e12 costs
+//! no digits).
 
 pub mod anova;
+mod centred;
 pub mod distributions;
 pub mod spearman;
 pub mod tukey;
+
+#[cfg(test)]
+mod invariance_tests;

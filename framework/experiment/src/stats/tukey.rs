@@ -1,7 +1,7 @@
 //! Tukey's honestly significant difference test (SPEC §7: every pair of methods), with the
 //! Tukey–Kramer standard error for unequal group sizes, matching `scipy.stats.tukey_hsd`.
 
-use super::anova::{empty_note, summarise};
+use super::centred::{empty_note, summarise};
 use super::distributions::studentized_range_sf;
 
 /// One pair `i < j` of Tukey's HSD (SPEC §7).
@@ -16,15 +16,19 @@ pub struct TukeyPair {
     pub i: usize,
     /// Index of the second group, `j > i`.
     pub j: usize,
-    /// `mean_i − mean_j`; `None` when either group is empty (or holds a non-finite value).
+    /// `mean_i − mean_j`; `None` when either group is empty (or holds a non-finite value);
+    /// `Some(±∞)` (noted) when the difference exceeds the f64 range, which data near
+    /// `±f64::MAX` can reach (`q` and `p` are still computed).
     pub mean_diff: Option<f64>,
     /// Studentized range statistic `|mean_diff| / √(MSE/2 · (1/n_i + 1/n_j))`, MSE the pooled
-    /// within-group variance over all non-empty groups; `Some(+∞)` when `MSE = 0` and the
-    /// means differ; `None` when undefined.
+    /// within-group variance over all non-empty groups; `Some(+∞)` when `MSE = 0` (every
+    /// group constant) and the means differ, or when `q` exceeds the f64 range (noted); `None`
+    /// when undefined.
     pub q: Option<f64>,
     /// `P(Q > q)` for the studentized range with `k` (non-empty) groups and `N − k` degrees of
     /// freedom, computed directly so tiny values keep relative accuracy; `Some(0.0)` when `q`
-    /// is infinite; `None` when `q` is.
+    /// is infinite (for a `q` beyond the f64 range the true value is below about 1e-300);
+    /// `None` when `q` is.
     pub p: Option<f64>,
     /// `p < alpha`; `false` when `p` is `None`.
     pub reject: bool,
@@ -42,8 +46,15 @@ pub struct TukeyPair {
 /// - an empty group: its pairs undefined; it is left out of the family (`k`, `N`), noted on
 ///   the other pairs;
 /// - `N − k = 0` (every group a single value): `q` and `p` undefined;
-/// - zero pooled variance: `q = +∞`, `p = 0` for pairs whose means differ, undefined (0/0) for
-///   pairs with equal means.
+/// - zero pooled variance (every group constant): `q = +∞`, `p = 0` for pairs whose means
+///   differ, undefined (0/0) for pairs with equal means;
+/// - a pooled variance so small next to a squared mean difference that `q` exceeds the f64
+///   range: `q = +∞`, `p = 0`, noted.
+///
+/// The result does not depend on the offset or the scale of the data: `q` and `p` for `x` and
+/// for `a·x + b` agree to rounding wherever `a·x + b` represents `x`, and `mean_diff` scales
+/// by `a` (the sums of squares are of centred, rescaled values), so values near 1e±200 neither
+/// overflow nor underflow and a common offset like 1e12 costs no digits.
 pub fn hsd(groups: &[&[f64]], alpha: f64) -> Vec<TukeyPair> {
     let pairs = (0..groups.len()).flat_map(|i| (i + 1..groups.len()).map(move |j| (i, j)));
     let blank = |i, j, why: String| TukeyPair {
@@ -55,23 +66,22 @@ pub fn hsd(groups: &[&[f64]], alpha: f64) -> Vec<TukeyPair> {
         reject: false,
         note: Some(why),
     };
-    let gs = match summarise(groups) {
-        Ok(gs) => gs,
+    let summaries = match summarise(groups) {
+        Ok(s) => s,
         Err(gi) => {
             return pairs
                 .map(|(i, j)| blank(i, j, format!("group {gi} holds a non-finite value")))
                 .collect()
         }
     };
-    let empty = empty_note(&gs);
+    let gs = &summaries.groups;
+    let empty = empty_note(gs);
     let k = gs.iter().filter(|g| g.n > 0).count();
     let n: usize = gs.iter().map(|g| g.n).sum();
     let df = n - k;
+    let all_constant = gs.iter().all(|g| g.constant);
+    // In the centred, scaled units of `summarise`: q is scale-free.
     let mse = gs.iter().map(|g| g.ss).sum::<f64>() / df as f64;
-    let with_empty = |why: &str| match &empty {
-        Some(e) => format!("{why}; {e}"),
-        None => why.to_string(),
-    };
     pairs
         .map(|(i, j)| {
             let (gi, gj) = (gs[i], gs[j]);
@@ -79,40 +89,62 @@ pub fn hsd(groups: &[&[f64]], alpha: f64) -> Vec<TukeyPair> {
                 let which = if gi.n == 0 { i } else { j };
                 return blank(i, j, format!("group {which} is empty"));
             }
-            let diff = gi.mean - gj.mean;
+            let dw = gi.mean - gj.mean;
+            let diff = summaries.to_data_units(dw);
+            let mut notes = Vec::new();
+            if diff.is_infinite() {
+                notes.push("the mean difference exceeds the f64 range".to_string());
+            }
             let mut pair = TukeyPair {
                 mean_diff: Some(diff),
                 ..blank(i, j, String::new())
             };
+            let mut finish = |mut pair: TukeyPair, why: Option<&str>| {
+                notes.extend(why.map(str::to_string));
+                notes.extend(empty.clone());
+                pair.note = (!notes.is_empty()).then(|| notes.join("; "));
+                pair
+            };
             if df == 0 {
-                pair.note = Some(with_empty(
-                    "no within-group degrees of freedom: every group holds a single value",
-                ));
-                return pair;
+                return finish(
+                    pair,
+                    Some("no within-group degrees of freedom: every group holds a single value"),
+                );
             }
-            if mse == 0.0 {
-                if diff == 0.0 {
-                    pair.note = Some(with_empty(
-                        "zero within-group variance and equal means: q = 0/0 is undefined",
-                    ));
-                } else {
-                    pair.q = Some(f64::INFINITY);
-                    pair.p = Some(0.0);
-                    pair.reject = 0.0 < alpha;
-                    pair.note = Some(with_empty(
-                        "zero within-group variance with differing means: q is infinite",
-                    ));
+            if all_constant {
+                if dw == 0.0 {
+                    return finish(
+                        pair,
+                        Some("zero within-group variance and equal means: q = 0/0 is undefined"),
+                    );
                 }
-                return pair;
+                pair.q = Some(f64::INFINITY);
+                pair.p = Some(0.0);
+                pair.reject = 0.0 < alpha;
+                return finish(
+                    pair,
+                    Some("zero within-group variance with differing means: q is infinite"),
+                );
             }
             let se = (0.5 * mse * (1.0 / gi.n as f64 + 1.0 / gj.n as f64)).sqrt();
-            let q = diff.abs() / se;
+            let q = if dw == 0.0 { 0.0 } else { dw.abs() / se };
+            if q.is_infinite() {
+                pair.q = Some(f64::INFINITY);
+                pair.p = Some(0.0);
+                pair.reject = 0.0 < alpha;
+                return finish(
+                    pair,
+                    Some(
+                        "the pooled variance is negligible next to the mean difference: \
+                         q exceeds the f64 range",
+                    ),
+                );
+            }
             let p = studentized_range_sf(q, k, df as f64);
             pair.q = Some(q);
             pair.p = Some(p);
             pair.reject = p < alpha;
-            pair.note = empty.clone();
-            pair
+            finish(pair, None)
         })
         .collect()
 }
