@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use std::path::Path;
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel, Symmetric};
-use usn_wasm_noise::twin::CounterSymmetric;
+use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
 fn bench(c: &mut Criterion) {
@@ -38,7 +38,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("native_symmetric", |b| {
         b.iter(|| Symmetric.corrupt(&input).unwrap())
     });
-    g.bench_function("native_twin_counter_symmetric", |b| {
+    g.bench_function("native_reference_counter_symmetric", |b| {
         b.iter(|| CounterSymmetric.corrupt(&input).unwrap())
     });
     g.bench_function("plugin_one_batch", |b| {

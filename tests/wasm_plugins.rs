@@ -1,6 +1,6 @@
 //! WebAssembly noise plugins end to end through the CLI: the Rust example plugins are built
 //! for wasm32-unknown-unknown (`rustup target add wasm32-unknown-unknown`), inspected, compared
-//! with their native twin, used in recipes — a faulty one fails only its own trials — and
+//! with their native reference, used in recipes — a faulty one fails only its own trials — and
 //! `usn noise new` scaffolds a crate that builds.
 
 mod common;
@@ -10,7 +10,7 @@ use std::process::Command;
 use std::sync::Mutex;
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
-use usn_wasm_noise::twin::CounterSymmetric;
+use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
 
 /// One cargo build at a time (they share a target folder).
@@ -71,7 +71,7 @@ fn usn_with(args: &[&str], env: &[(&str, &Path)]) -> (bool, String, String) {
 }
 
 #[test]
-fn rust_symmetric_plugin_equals_its_native_twin_and_the_wat_version() {
+fn rust_symmetric_plugin_equals_its_native_reference_and_the_wat_version() {
     let wasm = build(&example("symmetric"), "symmetric_noise");
     let rust = WasmNoise::load(&wasm, b"{}".to_vec(), Limits::default(), None).unwrap();
     let wat = WasmNoise::load(
@@ -96,15 +96,15 @@ fn rust_symmetric_plugin_equals_its_native_twin_and_the_wat_version() {
         epsilon: 0.35,
         seed: 2024,
     };
-    let twin = CounterSymmetric.corrupt(&input).unwrap();
-    assert_eq!(rust.corrupt(&input).unwrap(), twin);
+    let reference = CounterSymmetric.corrupt(&input).unwrap();
+    assert_eq!(rust.corrupt(&input).unwrap(), reference);
     assert_eq!(
         rust.run(&input, 999).unwrap(),
-        twin,
+        reference,
         "chunking changed the result"
     );
-    assert_eq!(wat.corrupt(&input).unwrap(), twin);
-    assert!(twin.iter().zip(&actions).any(|(a, b)| a != b));
+    assert_eq!(wat.corrupt(&input).unwrap(), reference);
+    assert!(reference.iter().zip(&actions).any(|(a, b)| a != b));
 
     let (ok, stdout, stderr) = usn(&[
         "noise",

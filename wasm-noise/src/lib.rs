@@ -20,9 +20,9 @@
 //! plugin is capped and stripped of terminal escapes ([`sanitize`]).
 
 mod cache;
+pub mod native_reference;
 mod plugin;
 mod text;
-pub mod twin;
 
 pub use cache::{default_key_file, ModuleCache, KEY_LEN};
 pub use plugin::{Limits, WasmNoise, ABI_VERSION};

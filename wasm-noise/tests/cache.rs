@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
-use usn_wasm_noise::twin::CounterSymmetric;
+use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
 fn symmetric_wat() -> PathBuf {
@@ -76,12 +76,16 @@ fn entries(dir: &Path) -> Vec<PathBuf> {
     }
 }
 
-/// The symmetric plugin gives its native twin's output, and says whether it came from the
+/// The symmetric plugin gives its native reference's output, and says whether it came from the
 /// cache.
 fn check_symmetric(cache: &ModuleCache, data: &Data) -> bool {
     let p = load(&symmetric_wat(), cache);
-    let twin = CounterSymmetric.corrupt(&data.input()).unwrap();
-    assert_eq!(p.corrupt(&data.input()).unwrap(), twin, "wrong code ran");
+    let reference = CounterSymmetric.corrupt(&data.input()).unwrap();
+    assert_eq!(
+        p.corrupt(&data.input()).unwrap(),
+        reference,
+        "wrong code ran"
+    );
     p.from_cache()
 }
 

@@ -1,4 +1,4 @@
-//! The sandbox changes nothing: the WAT symmetric plugin equals its native twin exactly, and
+//! The sandbox changes nothing: the WAT symmetric plugin equals its native reference exactly, and
 //! chunking never changes a plugin's output (the Rust example plugins are checked the same way
 //! in `tests/wasm_plugins.rs`). Floating point and relaxed SIMD give the same bits on every
 //! CPU. The compiled-module cache is used on reload.
@@ -6,7 +6,7 @@
 use rand::{Rng, SeedableRng};
 use usn_core::batch::Labelled;
 use usn_core::noise::{corrupt, NoiseInput, NoiseModel};
-use usn_wasm_noise::twin::CounterSymmetric;
+use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
 fn wat_plugin() -> std::path::PathBuf {
@@ -22,7 +22,7 @@ fn data(n: usize, d: usize, k: u32) -> (Vec<f32>, Vec<u32>) {
 }
 
 #[test]
-fn wat_symmetric_equals_the_native_twin_in_any_chunking() {
+fn wat_symmetric_equals_the_native_reference_in_any_chunking() {
     let (states, actions) = data(20_000, 8, 4);
     let plugin = WasmNoise::load(&wat_plugin(), vec![], Limits::default(), None).unwrap();
     for eps in [0.0, 0.2, 0.45] {

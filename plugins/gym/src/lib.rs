@@ -18,6 +18,7 @@ pub use expert::LunarLanderHeuristic;
 /// The pyo3 this crate is built with (for tests and tools that reach into the Python objects).
 pub use pyo3;
 
+use usn_core::params::no_params;
 use usn_core::registry::Registry;
 
 /// Register the `gym:` environments and gymnasium's experts. (The framework's `dqn` expert
@@ -34,12 +35,7 @@ pub fn register(r: &mut Registry) {
         "heuristic",
         "LunarLander: gymnasium's own lunar_lander.heuristic (PID on angle and hover height)",
         &["gym:LunarLander-v3"],
-        |a| match a.params.keys().next() {
-            None => Ok(()),
-            Some(k) => Err(format!(
-                "the LunarLander heuristic takes no parameters, got `{k}`"
-            )),
-        },
+        |a| no_params("the LunarLander heuristic", a.params),
         |_| {
             Ok(Box::new(
                 LunarLanderHeuristic::new().map_err(anyhow::Error::msg)?,

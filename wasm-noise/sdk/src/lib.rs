@@ -25,7 +25,7 @@
 //! whole demonstration set) comes from a [`SampleRng`] keyed by `(seed, g)` alone, so one
 //! batch, chunks or one call per sample give bit-identical results. [`noise_batch`] is the
 //! exact loop the exported `usn_noise_batch` runs; called natively it is the plugin's "native
-//! twin".
+//! reference".
 
 use serde::de::DeserializeOwned;
 

@@ -1,6 +1,6 @@
 //! Symmetric label noise (SPEC §2) as a usn plugin: keep `a` with probability `1 − ε`,
-//! otherwise an action drawn uniformly among the other `|A| − 1`. Its native twin is
-//! `usn_wasm_noise::twin::CounterSymmetric`; both give exactly the same noisy actions.
+//! otherwise an action drawn uniformly among the other `|A| − 1`. Its native reference is
+//! `usn_wasm_noise::native_reference::CounterSymmetric`; both give exactly the same noisy actions.
 //! Param `panic = true` makes it panic, to show how a plugin fault reaches the user.
 
 use usn_noise_sdk::{export_noise_model, Config, NoiseModel, SampleRng};

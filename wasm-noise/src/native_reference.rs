@@ -1,4 +1,4 @@
-//! The native twin of `examples/noise-plugins/symmetric` (and of `symmetric.wat`): symmetric
+//! The native reference of `examples/noise-plugins/symmetric` (and of `symmetric.wat`): symmetric
 //! noise fed by the same counter-based stream (`usn_noise_sdk::SampleRng` keyed by
 //! `(seed, sample index)`), so the plugin run in the sandbox must give exactly its output.
 //! Tests compare the two; users can too, to trust that the sandbox changes nothing.
@@ -16,7 +16,7 @@ impl NoiseModel for CounterSymmetric {
     }
 
     fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
-        // The plugin receives ε as f32 (ABI v1), so the twin rounds it the same way.
+        // The plugin receives ε as f32 (ABI v1), so the reference rounds it the same way.
         let epsilon = f64::from(input.epsilon as f32);
         Ok(input
             .samples
