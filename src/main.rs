@@ -57,6 +57,10 @@ enum Command {
     Report {
         /// The output folder of a run.
         dir: PathBuf,
+        /// Report the trials of this recipe (default: the folder's own `recipe.toml`, as the
+        /// run saved it); records of other trials are listed and left out.
+        #[arg(long)]
+        recipe: Option<PathBuf>,
     },
     /// Noise-model plugins (WebAssembly): scaffold one, or inspect a built one.
     Noise {
@@ -185,9 +189,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 dir.display()
             );
         }
-        Command::Report { dir } => {
-            let md =
-                runner::report(&dir).with_context(|| format!("reporting {}", dir.display()))?;
+        Command::Report { dir, recipe } => {
+            // Exactly the trials of the recipe given, else of the one the run saved.
+            let path = recipe.unwrap_or_else(|| dir.join("recipe.toml"));
+            let recipe = match Recipe::load(&path, &registry) {
+                Ok(r) => Some(r),
+                Err(e) => {
+                    eprintln!(
+                        "warning: {} cannot be read as a recipe, so every record in {} is \
+                         reported: {e:#}",
+                        path.display(),
+                        dir.join("trials.jsonl").display()
+                    );
+                    None
+                }
+            };
+            let md = runner::report(&dir, recipe.as_ref())
+                .with_context(|| format!("reporting {}", dir.display()))?;
             out(&md);
             eprintln!(
                 "wrote {0}/summary.md, {0}/summary.csv and {0}/figures/",

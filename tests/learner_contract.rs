@@ -305,7 +305,7 @@ fn a_learner_with_its_own_metric_and_environment_runs_through_a_recipe() {
     // Rebuilt from trials.jsonl alone, identically.
     std::fs::remove_file(recipe.output.join("summary.md")).unwrap();
     assert_eq!(
-        usn_experiment::runner::report(&recipe.output).unwrap(),
+        usn_experiment::runner::report(&recipe.output, Some(&recipe)).unwrap(),
         summary
     );
     let svg = std::fs::read_to_string(recipe.output.join("figures/bars_symmetric.svg")).unwrap();

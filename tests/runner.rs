@@ -72,7 +72,7 @@ fn parallel_and_serial_runs_give_identical_numbers() {
     std::fs::remove_file(serial.output.join("summary.md")).unwrap();
     std::fs::remove_dir_all(serial.output.join("figures")).unwrap();
     assert_eq!(
-        usn_experiment::runner::report(&serial.output).unwrap(),
+        usn_experiment::runner::report(&serial.output, Some(&serial)).unwrap(),
         summary
     );
     assert_eq!(
@@ -255,4 +255,74 @@ fn the_thread_count_bounds_the_trials_running_at_once() {
             "{threads} thread(s): trials took {busy:.2} s in all within {wall:.2} s"
         );
     }
+}
+
+/// Two runs on one output folder: the second fails at once naming the holder, and writes
+/// nothing (issue 10: both used to run every trial, 40 duplicate lines).
+#[test]
+fn a_second_run_on_a_locked_folder_fails_at_once() {
+    let registry = usn::registry();
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = load(dir.path(), "", &registry);
+    std::fs::create_dir_all(&recipe.output).unwrap();
+    let held = usn_experiment::files::DirLock::acquire(&recipe.output).unwrap();
+    let err = format!("{:#}", run(&recipe, &RunOptions::default()).unwrap_err());
+    assert!(err.contains("in use by another `usn run`"), "{err}");
+    assert!(
+        err.contains(&format!("pid {}", std::process::id())),
+        "{err}"
+    );
+    assert!(!recipe.output.join("trials.jsonl").exists());
+    drop(held);
+    assert_eq!(run(&recipe, &RunOptions::default()).unwrap().executed, 16);
+}
+
+/// A journal with repeated lines (two runs that raced before the lock existed), a pasted line
+/// from another experiment and records of an older configuration: resume and the report use
+/// exactly the recipe's trials, each once.
+#[test]
+fn the_report_holds_exactly_the_recipes_trials_each_once() {
+    let registry = usn::registry();
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = load(dir.path(), "", &registry);
+    run(&recipe, &RunOptions::default()).unwrap();
+    let journal = recipe.output.join("trials.jsonl");
+    let summary = std::fs::read_to_string(recipe.output.join("summary.md")).unwrap();
+    let text = std::fs::read_to_string(&journal).unwrap();
+    // Every line twice (with another wall-clock time), and a foreign record.
+    let mut doubled = String::new();
+    for line in text.lines() {
+        doubled.push_str(line);
+        doubled.push('\n');
+        let mut r: TrialRecord = serde_json::from_str(line).unwrap();
+        r.seconds += 1.0;
+        doubled.push_str(&serde_json::to_string(&r).unwrap());
+        doubled.push('\n');
+    }
+    let mut foreign: TrialRecord = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    foreign.key = "0123456789abcdef01234567".into();
+    foreign.score = Some(1e6);
+    foreign.return_mean = 1e6;
+    doubled.push_str(&serde_json::to_string(&foreign).unwrap());
+    doubled.push('\n');
+    std::fs::write(&journal, doubled).unwrap();
+    assert_eq!(
+        usn_experiment::runner::report(&recipe.output, Some(&recipe)).unwrap(),
+        summary,
+        "duplicates or the foreign record changed the report"
+    );
+    let again = run(&recipe, &RunOptions::default()).unwrap();
+    assert_eq!((again.executed, again.skipped), (0, 16));
+    assert_eq!(again.summary, summary);
+    // The recipe with another `epochs`: its trials are new; the old ones stay out of its report.
+    let edited = load(dir.path(), "", &registry);
+    let edited_text = std::fs::read_to_string(&edited.file)
+        .unwrap()
+        .replace("epochs = 2", "epochs = 1");
+    std::fs::write(&edited.file, edited_text).unwrap();
+    let edited = Recipe::load(&edited.file, &registry).unwrap();
+    let third = run(&edited, &RunOptions::default()).unwrap();
+    assert_eq!((third.executed, third.skipped), (16, 0));
+    let md = usn_experiment::runner::report(&edited.output, Some(&edited)).unwrap();
+    assert!(md.contains("(n=2)") && !md.contains("(n=4)"), "{md}");
 }

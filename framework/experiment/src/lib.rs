@@ -11,8 +11,10 @@
 //! - [`report`]: tables, significance tests and SVG figures from trial records.
 //! - [`study`]: the correlation study of the estimators (SPEC §8).
 //! - [`stats`]: one-way ANOVA, Tukey's HSD, Spearman correlation and their distributions (SPEC §7).
+//! - [`files`]: atomic writes and the output folder's lock.
 //! - [`plot`]: drawing helpers shared by the report's and the study's figures.
 
+pub mod files;
 pub mod plot;
 pub mod recipe;
 pub mod record;

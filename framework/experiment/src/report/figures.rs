@@ -92,10 +92,18 @@ fn legend<'a, 'b: 'a>(chart: &mut RateChart<'a, 'b>) -> anyhow::Result<()> {
 }
 
 /// Box plots of the per-seed returns: one group per noise rate, one box per method.
+/// Written to `path` atomically.
 pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
+    let mut svg = String::new();
+    draw_box_plot(&mut svg, r, ni)?;
+    crate::files::write_atomic(path, svg)
+}
+
+/// Box plots of the per-seed returns: one group per noise rate, one box per method.
+fn draw_box_plot(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
     let n = &r.noise[ni];
     let (lo, hi) = value_range(n.returns.iter().flatten().flatten().copied());
-    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    let root = SVGBackend::with_string(svg, SIZE).into_drawing_area();
     let caption = format!(
         "{} — {} noise: {} per method (box plots over seeds)",
         r.title,
@@ -160,7 +168,15 @@ pub fn box_plot(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
 }
 
 /// Grouped bars of the mean return with ± std error bars.
+/// Written to `path` atomically.
 pub fn bar_chart(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
+    let mut svg = String::new();
+    draw_bar_chart(&mut svg, r, ni)?;
+    crate::files::write_atomic(path, svg)
+}
+
+/// Grouped bars of the mean return with ± std error bars.
+fn draw_bar_chart(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
     let n = &r.noise[ni];
     let stats: Vec<Vec<Option<(f64, f64)>>> = n
         .returns
@@ -178,7 +194,7 @@ pub fn bar_chart(path: &Path, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
             .flatten()
             .flat_map(|&(m, s)| [m - s, m + s, 0.0]),
     );
-    let root = SVGBackend::new(path, SIZE).into_drawing_area();
+    let root = SVGBackend::with_string(svg, SIZE).into_drawing_area();
     let caption = format!(
         "{} — {} noise: mean {} ± std over seeds",
         r.title,

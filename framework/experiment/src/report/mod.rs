@@ -6,7 +6,9 @@ pub mod figures;
 pub mod significance;
 pub mod table;
 
+use crate::files::write_atomic;
 use crate::record::{Status, TrialRecord};
+use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::Path;
 use usn_core::eval::mean_std;
@@ -175,7 +177,8 @@ impl ResultSet {
 /// returns the Markdown.
 pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<String> {
     let figures_dir = dir.join("figures");
-    std::fs::create_dir_all(&figures_dir)?;
+    std::fs::create_dir_all(&figures_dir)
+        .with_context(|| format!("creating {}", figures_dir.display()))?;
     let figures = figures::write_all(&figures_dir, results)?;
     let tests = significance::tests(results);
     let mut md = table::markdown(results, header);
@@ -193,10 +196,10 @@ pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<St
             md.push_str(&format!("![{}]({})\n\n", rel.display(), rel.display()));
         }
     }
-    std::fs::write(dir.join("summary.md"), &md)?;
-    std::fs::write(dir.join("summary.csv"), table::csv(results))?;
-    std::fs::write(
-        dir.join("significance.csv"),
+    write_atomic(&dir.join("summary.md"), &md)?;
+    write_atomic(&dir.join("summary.csv"), table::csv(results))?;
+    write_atomic(
+        &dir.join("significance.csv"),
         significance::csv(results, &tests),
     )?;
     Ok(md)

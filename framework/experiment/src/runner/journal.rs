@@ -8,11 +8,19 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Read the complete records of a journal without changing it (an incomplete last line and
-/// unreadable lines are skipped with a warning).
+/// Read the complete records of a journal without changing it. An incomplete last line (left
+/// by a crash), unreadable lines and repeated records of one trial (two runs on one folder)
+/// are skipped with a warning.
 pub fn read(path: &Path) -> anyhow::Result<Vec<TrialRecord>> {
     let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let complete = complete_len(&text);
+    if complete < text.len() {
+        eprintln!(
+            "warning: {}: ignoring an incomplete last line ({} bytes) left by an interrupted run",
+            path.display(),
+            text.len() - complete
+        );
+    }
     Ok(parse(path, &text[..complete]))
 }
 
@@ -22,7 +30,9 @@ fn complete_len(text: &[u8]) -> usize {
 }
 
 fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
-    let mut records = Vec::new();
+    let mut records: Vec<TrialRecord> = Vec::new();
+    let mut seen: std::collections::HashMap<String, Vec<usize>> = Default::default();
+    let mut duplicates = 0usize;
     for (i, line) in String::from_utf8_lossy(text).lines().enumerate() {
         if line.trim().is_empty() {
             continue;
@@ -30,7 +40,13 @@ fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
         match serde_json::from_str::<TrialRecord>(line) {
             Ok(mut r) => {
                 r.upgrade();
-                records.push(r)
+                let same_key = seen.entry(r.key.clone()).or_default();
+                if same_key.iter().any(|&j| same_result(&records[j], &r)) {
+                    duplicates += 1;
+                } else {
+                    same_key.push(records.len());
+                    records.push(r);
+                }
             }
             Err(e) => eprintln!(
                 "warning: {}:{}: ignoring an unreadable record ({e})",
@@ -39,7 +55,22 @@ fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
             ),
         }
     }
+    if duplicates > 0 {
+        eprintln!(
+            "warning: {}: ignoring {duplicates} repeated record(s) of trials already recorded \
+             (two runs wrote to this folder)",
+            path.display()
+        );
+    }
     records
+}
+
+/// Whether two records of a trial hold the same result (only the wall-clock time may differ).
+fn same_result(a: &TrialRecord, b: &TrialRecord) -> bool {
+    TrialRecord {
+        seconds: b.seconds,
+        ..a.clone()
+    } == *b
 }
 
 /// The append-only trial log of an output directory.

@@ -9,6 +9,7 @@
 pub mod journal;
 pub mod trial;
 
+use crate::files::{write_atomic, DirLock};
 use crate::recipe::Recipe;
 use crate::record::{Status, TrialRecord};
 use crate::report::ResultSet;
@@ -100,14 +101,46 @@ pub fn header(name: &str, demos: &DemoMeta, metric: &str, eval_episodes: usize) 
     )
 }
 
-/// Rebuild the report of an output folder from its `trials.jsonl` alone (and its
-/// `demonstrations.json` for the context line, when present). No training.
-pub fn report(out: &std::path::Path) -> anyhow::Result<String> {
-    let records = journal::read(&out.join("trials.jsonl"))?;
+/// Rebuild the report of an output folder from its `trials.jsonl` (and its
+/// `demonstrations.json` for the context line, when present). No training. With `recipe`
+/// (usually the folder's own `recipe.toml`), exactly that recipe's trials are reported and
+/// every other record (an older configuration, a line pasted from elsewhere) is listed as
+/// skipped; without, every record is.
+pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<String> {
+    let journal_path = out.join("trials.jsonl");
+    let mut records = journal::read(&journal_path)?;
+    if let Some(recipe) = recipe {
+        let keys: BTreeSet<String> = trial::expand(recipe).into_iter().map(|t| t.key).collect();
+        let (mine, others): (Vec<TrialRecord>, Vec<TrialRecord>) =
+            records.into_iter().partition(|r| keys.contains(&r.key));
+        if !others.is_empty() {
+            eprintln!(
+                "note: {}: {} record(s) are not trials of {} and are left out of the report:",
+                journal_path.display(),
+                others.len(),
+                recipe.file.display()
+            );
+            for r in others.iter().take(10) {
+                eprintln!(
+                    "  {} ε={} {} seed {} (key {})",
+                    r.noise, r.epsilon, r.method, r.seed, r.key
+                );
+            }
+            if others.len() > 10 {
+                eprintln!("  … and {} more", others.len() - 10);
+            }
+        }
+        records = mine;
+    }
     anyhow::ensure!(
         !records.is_empty(),
-        "{}: no trial records",
-        out.join("trials.jsonl").display()
+        "{}: no trial records{}",
+        journal_path.display(),
+        if recipe.is_some() {
+            " of this recipe"
+        } else {
+            ""
+        }
     );
     let results = ResultSet::from_records(&records);
     let header = match std::fs::read_to_string(out.join("demonstrations.json"))
@@ -129,10 +162,12 @@ pub fn report(out: &std::path::Path) -> anyhow::Result<String> {
 pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     let out = &recipe.output;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    std::fs::write(out.join("recipe.toml"), &recipe.source)?;
+    // One run per output folder: a second one fails here, before it writes anything.
+    let _lock = DirLock::acquire(out)?;
+    write_atomic(&out.join("recipe.toml"), &recipe.source)?;
     let (demos, source) = demonstrations(recipe)?;
-    std::fs::write(
-        out.join("demonstrations.json"),
+    write_atomic(
+        &out.join("demonstrations.json"),
         serde_json::to_string_pretty(&demos.meta)? + "\n",
     )?;
 

@@ -7,9 +7,17 @@ use plotters::prelude::*;
 use std::path::Path;
 
 /// Draw estimator `e`'s figure into `path`.
+/// Written to `path` atomically.
 pub fn estimator_figure(path: &Path, r: &StudyResult, e: usize) -> anyhow::Result<()> {
+    let mut svg = String::new();
+    draw_estimator_figure(&mut svg, r, e)?;
+    crate::files::write_atomic(path, svg)
+}
+
+/// Draw estimator `e`'s figure into `path`.
+fn draw_estimator_figure(svg: &mut String, r: &StudyResult, e: usize) -> anyhow::Result<()> {
     let panels = r.noise.len().max(1);
-    let root = SVGBackend::new(path, (560 * panels as u32, 520)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (560 * panels as u32, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err)?;
     let title = format!(
         "{} — {}: per-batch L_pos (left axis) and U (right axis) per noise rate",

@@ -275,7 +275,7 @@ pub fn write(recipe: &Recipe, r: &StudyResult) -> anyhow::Result<PathBuf> {
             file.file_name().expect("file").to_string_lossy()
         );
     }
-    std::fs::write(dir.join("study.md"), &md)?;
-    std::fs::write(dir.join("study.csv"), csv(r))?;
+    crate::files::write_atomic(&dir.join("study.md"), &md)?;
+    crate::files::write_atomic(&dir.join("study.csv"), csv(r))?;
     Ok(dir)
 }
