@@ -13,6 +13,8 @@ mod conv;
 mod inference;
 mod loss_graph;
 mod network;
+#[cfg(test)]
+mod pinned;
 
 pub use adam::{Adam, AdamConfig};
 pub use conv::{output_shapes, ConvSpec, NATURE_CNN};

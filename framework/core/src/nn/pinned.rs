@@ -1,0 +1,168 @@
+//! The single-network training path pinned to the exact floats of the code before multi-head
+//! networks, summed losses and multi-set Adam were added (captured at commit `19a58c0`):
+//! a few steps of BC-like training (CE with dropout, GCE, CE plus USN's negative term, the
+//! DQN's TD loss) of the paper's 3 × 32 MLP, and CE steps of a small convolutional network.
+//! Any change of the arithmetic of `Network::forward_taped`, `Network::logits`, `LossGraph`,
+//! `td_huber_loss` or `Adam::step` on one network shows here as a changed bit.
+//!
+//! The values depend on the CPU's SIMD path through `gemm` (captured on x86-64 with AVX-512);
+//! another instruction set may round differently.
+
+use super::PositiveKind;
+use super::{td_huber_loss, Adam, AdamConfig, Architecture, ConvSpec, LossGraph, Network};
+use rand::Rng;
+
+/// FNV-1a over the bits of every parameter, in `named_parameters` order.
+fn parameter_hash(net: &Network) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for (_, _, values) in net.named_parameters() {
+        for v in values {
+            for byte in v.to_bits().to_le_bytes() {
+                h ^= u64::from(byte);
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    }
+    h
+}
+
+/// Runs the MLP steps; returns each step's loss bits, the parameter hash, the first three
+/// values of the first weight and the greedy logits of one state (bits).
+fn mlp_run() -> (Vec<u64>, u64, Vec<u32>, Vec<u32>) {
+    let mut net = Network::new(&[8, 32, 32, 32, 4], 0.2, 11);
+    let mut adam = Adam::new(
+        &net,
+        AdamConfig {
+            lr: 3e-3,
+            ..AdamConfig::default()
+        },
+    );
+    let mut rng = crate::rng::derived_rng(3, &["pinned"]);
+    let b = 16;
+    let mut losses = Vec::new();
+    for step in 0..6 {
+        let states: Vec<f32> = (0..b * 8).map(|_| rng.gen_range(-1.0..1.0)).collect();
+        let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..4)).collect();
+        let logits = net.forward_taped(&states, b, step % 2 == 0);
+        let loss = match step {
+            0 | 1 => LossGraph::new(logits, &labels, PositiveKind::Ce).finish(None),
+            2 => LossGraph::new(logits, &labels, PositiveKind::Gce { q: 0.7 }).finish(None),
+            3 | 4 => {
+                let graph = LossGraph::new(logits, &labels, PositiveKind::Ce);
+                // Soft negative targets on every other sample, uniform over the other actions.
+                let mut targets = vec![0.0f32; b * 4];
+                for i in (0..b).step_by(2) {
+                    for k in 0..4 {
+                        if k != labels[i] as usize {
+                            targets[i * 4 + k] = 1.0 / 3.0;
+                        }
+                    }
+                }
+                graph.finish(Some((&targets, 0.5)))
+            }
+            _ => {
+                let targets: Vec<f32> = (0..b).map(|_| rng.gen_range(-2.0..2.0)).collect();
+                td_huber_loss(logits, &labels, &targets)
+            }
+        };
+        losses.push(loss.value().to_bits());
+        adam.step(&mut net, &loss.backward());
+    }
+    let first: Vec<u32> = net.named_parameters()[0].2[..3]
+        .iter()
+        .map(|v| v.to_bits())
+        .collect();
+    let state = [0.1f32, -0.2, 0.3, -0.4, 0.5, -0.6, 0.7, -0.8];
+    let logits = net
+        .logits(&state, 1, false)
+        .iter()
+        .map(|v| v.to_bits())
+        .collect();
+    (losses, parameter_hash(&net), first, logits)
+}
+
+/// Runs three CE steps of a small torso network; returns the loss bits and parameter hash.
+fn cnn_run() -> (Vec<u64>, u64) {
+    let arch = Architecture {
+        input_shape: vec![2, 8, 8],
+        conv: vec![
+            ConvSpec {
+                out_channels: 4,
+                kernel: 3,
+                stride: 2,
+            },
+            ConvSpec {
+                out_channels: 3,
+                kernel: 2,
+                stride: 1,
+            },
+        ],
+        hidden: vec![6],
+        outputs: 3,
+        dropout: 0.0,
+    };
+    let mut net = Network::build(&arch, 4).unwrap();
+    let mut adam = Adam::new(&net, AdamConfig::default());
+    let mut rng = crate::rng::derived_rng(5, &["pinned-cnn"]);
+    let b = 4;
+    let mut losses = Vec::new();
+    for _ in 0..3 {
+        let states: Vec<f32> = (0..b * 128).map(|_| rng.gen_range(0.0..1.0)).collect();
+        let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..3)).collect();
+        let loss = LossGraph::new(
+            net.forward_taped(&states, b, false),
+            &labels,
+            PositiveKind::Ce,
+        )
+        .finish(None);
+        losses.push(loss.value().to_bits());
+        adam.step(&mut net, &loss.backward());
+    }
+    (losses, parameter_hash(&net))
+}
+
+/// Captured from the code at commit `19a58c0` (before multi-head networks).
+#[test]
+fn bc_training_steps_are_bit_identical_to_the_captured_ones() {
+    let (losses, hash, first, logits) = mlp_run();
+    assert_eq!(
+        losses,
+        [
+            0x3ff6_5725_de00_0000,
+            0x3ff5_aebf_9c00_0000,
+            0x3fec_38a8_f800_0000,
+            0x3ff7_2c67_7f89_ba72,
+            0x3ff7_1b23_9ed5_2d7f,
+            0x3fe7_655f_043c_4dd9,
+        ],
+        "MLP loss values"
+    );
+    assert_eq!(
+        hash, 0x8607_43ba_e0ce_242d,
+        "MLP parameters after six steps"
+    );
+    assert_eq!(
+        first,
+        [0xbe6a_3465, 0x3ba7_5473, 0xbe8d_5dc9],
+        "first weights"
+    );
+    assert_eq!(
+        logits,
+        [0x3e32_c0a7, 0x3d6a_9868, 0x3e3b_ec07, 0xbd98_0381],
+        "greedy logits"
+    );
+    let (losses, hash) = cnn_run();
+    assert_eq!(
+        losses,
+        [
+            0x3ff1_46c0_0800_0000,
+            0x3ff1_b0ec_9800_0000,
+            0x3ff2_52d7_1000_0000,
+        ],
+        "CNN loss values"
+    );
+    assert_eq!(
+        hash, 0x58e0_ea95_6f76_02a2,
+        "CNN parameters after three steps"
+    );
+}
