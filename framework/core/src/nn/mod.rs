@@ -3,24 +3,37 @@
 //! dfdx's own `Linear`, `Conv2D`, optimisers and checkpoints take compile-time sizes; recipes
 //! need run-time widths, depths and image sizes. So this module holds a thin layer of our own
 //! over dfdx tensors with run-time shapes: a [`Network`] (an MLP, optionally on a
-//! convolutional torso such as [`NATURE_CNN`]), an [`Adam`], the tensor side of the action losses
-//! ([`LossGraph`]), a plain-Rust greedy [`InferenceMlp`] for fast evaluation, and safetensors
+//! convolutional torso such as [`NATURE_CNN`]), a [`MultiHead`] (one trunk, several named
+//! heads), an [`Adam`] over one or several parameter sets, the tensor side of the losses
+//! ([`LossGraph`] for CE/GCE/USN, [`td_huber_loss`], [`mse_loss`], [`square_penalty`]; losses
+//! add and scale), a plain-Rust greedy [`InferenceMlp`] for fast evaluation, and safetensors
 //! checkpoints. Nothing outside `nn` sees a dfdx type, so the backend can be swapped.
+//!
+//! Gradients are keyed by parameter identity: a clone of a network shares its parameters'
+//! identities (as dfdx's tensor ids), so a loss computed through a clone gives gradients an
+//! optimiser applies to the original as well.
 
 mod adam;
 mod checkpoint;
 mod conv;
 mod inference;
 mod loss_graph;
+mod multihead;
 mod network;
 #[cfg(test)]
 mod pinned;
+#[cfg(test)]
+mod testutil;
 
-pub use adam::{Adam, AdamConfig};
+pub use adam::{Adam, AdamConfig, Parameters};
 pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
 pub use inference::InferenceMlp;
 pub(crate) use loss_graph::TorsoGraph;
-pub use loss_graph::{td_huber_loss, Grads, Logits, Loss, LossGraph, PositiveKind};
+pub use loss_graph::{
+    mse_loss, square_penalty, td_huber_loss, Grads, Logits, Loss, LossGraph, MseWeights,
+    PositiveKind,
+};
+pub use multihead::{HeadOutputs, HeadSpec, MultiHead, MultiHeadArchitecture};
 pub use network::{Activation, Architecture, Network, TorsoKind};
 
 use dfdx::tensor::{Cpu, OwnedTape, Tensor};
@@ -30,6 +43,14 @@ pub(crate) type Matrix = Tensor<(usize, usize), f32, Cpu>;
 pub(crate) type Vector = Tensor<(usize,), f32, Cpu>;
 pub(crate) type Tape = OwnedTape<f32, Cpu>;
 pub(crate) type TapedMatrix = Tensor<(usize, usize), f32, Cpu, Tape>;
+
+/// A fresh identity for a parameter set (a [`Network`] or a [`MultiHead`]), by which
+/// [`Grads`] knows which gradients belong to it. Clones keep their original's.
+pub(crate) fn new_parameter_key() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    NEXT.fetch_add(1, Ordering::Relaxed)
+}
 
 /// Row-wise softmax of a row-major `rows × cols` matrix of logits (numerically stable).
 pub fn softmax_rows(logits: &[f32], cols: usize) -> Vec<f32> {

@@ -4,6 +4,7 @@
 //! torso it is a multi-layer perceptron (the paper's 3 × 32 MLP).
 
 use super::conv::{ConvSpec, Torso};
+use super::loss_graph::Pending;
 use super::{Device, Matrix, Vector};
 use crate::policy::Policy;
 use dfdx::shapes::{Axis, HasShape};
@@ -110,9 +111,7 @@ impl Architecture {
     /// flattened torso output (or the input length without a torso); or why the architecture
     /// is impossible.
     pub fn dense_sizes(&self) -> Result<Vec<usize>, String> {
-        if self.input_shape.is_empty() || self.input_shape.contains(&0) {
-            return Err(format!("bad input shape {:?}", self.input_shape));
-        }
+        check_input(&self.input_shape)?;
         if self.outputs == 0 || self.hidden.contains(&0) {
             return Err(format!(
                 "layer widths must be ≥ 1, got hidden {:?} and {} outputs",
@@ -122,22 +121,7 @@ impl Architecture {
         if !(0.0..1.0).contains(&self.dropout) {
             return Err(format!("dropout {} not in [0, 1)", self.dropout));
         }
-        let features = match (self.conv.is_empty(), self.image()) {
-            (true, _) => self.input_dim(),
-            (false, Some(image)) => {
-                let (c, h, w) = *super::output_shapes(image, &self.conv)?
-                    .last()
-                    .expect("a non-empty torso");
-                c * h * w
-            }
-            (false, None) => {
-                return Err(format!(
-                    "a convolutional torso needs image observations (channels × height × \
-                     width), but the observations have the shape {:?}",
-                    self.input_shape
-                ))
-            }
-        };
+        let features = feature_len(&self.input_shape, &self.conv)?;
         let mut sizes = vec![features];
         sizes.extend(&self.hidden);
         sizes.push(self.outputs);
@@ -145,10 +129,43 @@ impl Architecture {
     }
 
     fn image(&self) -> Option<(usize, usize, usize)> {
-        match self.input_shape[..] {
-            [c, h, w] => Some((c, h, w)),
-            _ => None,
+        image(&self.input_shape)
+    }
+}
+
+/// `(channels, height, width)` of an image-shaped input.
+pub(crate) fn image(input_shape: &[usize]) -> Option<(usize, usize, usize)> {
+    match input_shape[..] {
+        [c, h, w] => Some((c, h, w)),
+        _ => None,
+    }
+}
+
+/// Whether `input_shape` is a possible observation shape (non-empty, no zero).
+pub(crate) fn check_input(input_shape: &[usize]) -> Result<(), String> {
+    if input_shape.is_empty() || input_shape.contains(&0) {
+        return Err(format!("bad input shape {input_shape:?}"));
+    }
+    Ok(())
+}
+
+/// The number of values the dense layers see per observation of `input_shape`: the
+/// flattened output of the torso `conv` (the input length without one); or why the input
+/// cannot be used.
+pub(crate) fn feature_len(input_shape: &[usize], conv: &[ConvSpec]) -> Result<usize, String> {
+    check_input(input_shape)?;
+    match (conv.is_empty(), image(input_shape)) {
+        (true, _) => Ok(input_shape.iter().product()),
+        (false, Some(image)) => {
+            let (c, h, w) = *super::output_shapes(image, conv)?
+                .last()
+                .expect("a non-empty torso");
+            Ok(c * h * w)
         }
+        (false, None) => Err(format!(
+            "a convolutional torso needs image observations (channels × height × width), but \
+             the observations have the shape {input_shape:?}"
+        )),
     }
 }
 
@@ -157,6 +174,77 @@ impl Architecture {
 pub(crate) struct Dense {
     pub(crate) w: Matrix,
     pub(crate) b: Vector,
+}
+
+impl Dense {
+    /// A `fan_in → fan_out` layer, weights then biases drawn by `draw(count, 1/√fan_in)`.
+    pub(crate) fn new(
+        dev: &Device,
+        (fan_in, fan_out): (usize, usize),
+        draw: &mut impl FnMut(usize, f32) -> Vec<f32>,
+    ) -> Self {
+        let bound = 1.0 / (fan_in as f32).sqrt();
+        Dense {
+            w: dev.tensor_from_vec(draw(fan_in * fan_out, bound), (fan_in, fan_out)),
+            b: dev.tensor_from_vec(draw(fan_out, bound), (fan_out,)),
+        }
+    }
+
+    /// Replace the values (same shapes).
+    pub(crate) fn set(&mut self, dev: &Device, w: Vec<f32>, b: Vec<f32>) {
+        let (fi, fo) = *self.w.shape();
+        self.w = dev.tensor_from_vec(w, (fi, fo));
+        self.b = dev.tensor_from_vec(b, (fo,));
+    }
+}
+
+/// `x` through `layers` (`x·W + b` each), with a ReLU (then dropout of probability `p` when
+/// `dropout = Some(p)`) after every layer but the last, and after the last too when
+/// `activate_last`.
+pub(crate) fn dense_forward<T>(
+    mut x: Tensor<(usize, usize), f32, Device, T>,
+    layers: &[Dense],
+    activate_last: bool,
+    dropout: Option<f32>,
+) -> Tensor<(usize, usize), f32, Device, T>
+where
+    T: Tape<f32, Device> + dfdx::tensor::Merge<dfdx::tensor::NoneTape>,
+{
+    let n = x.shape().0;
+    let last = layers.len().saturating_sub(1);
+    for (i, layer) in layers.iter().enumerate() {
+        let out = layer.b.shape().0;
+        x = x.matmul(layer.w.clone()) + layer.b.clone().broadcast_like::<_, Axis<0>>(&(n, out));
+        if i < last || activate_last {
+            x = x.relu();
+            if let Some(p) = dropout {
+                x = x.dropout(p);
+            }
+        }
+    }
+    x
+}
+
+/// Every parameter of a torso as `(name, shape, values)`: `conv{i}.weight`, `conv{i}.bias`.
+pub(crate) fn torso_parameters(torso: &Torso, out: &mut Vec<(String, Vec<usize>, Vec<f32>)>) {
+    for (i, c) in torso.layers.iter().enumerate() {
+        out.push((format!("conv{i}.weight"), c.weight_shape(), c.w.clone()));
+        out.push((format!("conv{i}.bias"), vec![c.b.len()], c.b.clone()));
+    }
+}
+
+/// Every parameter of `layers` as `(name, shape, values)`: `{prefix}{i}.weight`,
+/// `{prefix}{i}.bias`.
+pub(crate) fn dense_parameters(
+    layers: &[Dense],
+    prefix: &str,
+    out: &mut Vec<(String, Vec<usize>, Vec<f32>)>,
+) {
+    for (i, l) in layers.iter().enumerate() {
+        let (fi, fo) = *l.w.shape();
+        out.push((format!("{prefix}{i}.weight"), vec![fi, fo], l.w.as_vec()));
+        out.push((format!("{prefix}{i}.bias"), vec![fo], l.b.as_vec()));
+    }
 }
 
 /// A classifier (or Q-network) producing logits: optional convolutional torso, dense layers.
@@ -168,6 +256,8 @@ pub struct Network {
     pub(crate) layers: Vec<Dense>,
     arch: Architecture,
     sizes: Vec<usize>,
+    /// The parameter set's identity in [`super::Grads`].
+    pub(crate) key: u64,
 }
 
 impl Network {
@@ -202,14 +292,7 @@ impl Network {
         };
         let layers = sizes
             .windows(2)
-            .map(|io| {
-                let (fan_in, fan_out) = (io[0], io[1]);
-                let bound = 1.0 / (fan_in as f32).sqrt();
-                Dense {
-                    w: dev.tensor_from_vec(draw(fan_in * fan_out, bound), (fan_in, fan_out)),
-                    b: dev.tensor_from_vec(draw(fan_out, bound), (fan_out,)),
-                }
-            })
+            .map(|io| Dense::new(&dev, (io[0], io[1]), &mut draw))
             .collect();
         Ok(Self {
             dev,
@@ -217,6 +300,7 @@ impl Network {
             layers,
             arch: arch.clone(),
             sizes,
+            key: super::new_parameter_key(),
         })
     }
 
@@ -260,20 +344,25 @@ impl Network {
         match &self.torso {
             None => {
                 let x = self.matrix(states.to_vec(), n).leaky_traced();
-                super::Logits::new(self.forward_dense(x, train_dropout))
+                super::Logits {
+                    t: self.forward_dense(x, train_dropout),
+                    pending: Pending::network(self.key, None),
+                }
             }
             Some(torso) => {
                 let (features, tape) = torso.forward_taped(states, n);
                 let leaf = self.matrix(features, n);
                 let logits = self.forward_dense(leaf.clone().leaky_traced(), train_dropout);
-                super::Logits::with_torso(
-                    logits,
-                    super::TorsoGraph {
-                        torso: torso.clone(),
-                        tape,
-                        features: leaf,
-                    },
-                )
+                let graph = super::TorsoGraph {
+                    torso: torso.clone(),
+                    tape,
+                    features: leaf,
+                    key: self.key,
+                };
+                super::Logits {
+                    t: logits,
+                    pending: Pending::network(self.key, Some(graph)),
+                }
             }
         }
     }
@@ -304,25 +393,14 @@ impl Network {
 
     fn forward_dense<T>(
         &self,
-        mut x: Tensor<(usize, usize), f32, Device, T>,
+        x: Tensor<(usize, usize), f32, Device, T>,
         dropout: bool,
     ) -> Tensor<(usize, usize), f32, Device, T>
     where
         T: Tape<f32, Device> + dfdx::tensor::Merge<dfdx::tensor::NoneTape>,
     {
-        let n = x.shape().0;
-        let last = self.layers.len() - 1;
-        for (i, layer) in self.layers.iter().enumerate() {
-            let out = layer.b.shape().0;
-            x = x.matmul(layer.w.clone()) + layer.b.clone().broadcast_like::<_, Axis<0>>(&(n, out));
-            if i < last {
-                x = x.relu();
-                if dropout && self.arch.dropout > 0.0 {
-                    x = x.dropout(self.arch.dropout);
-                }
-            }
-        }
-        x
+        let p = self.arch.dropout;
+        dense_forward(x, &self.layers, false, (dropout && p > 0.0).then_some(p))
     }
 
     /// A plain-Rust copy of a dense-only network for fast greedy inference (no dropout).
@@ -359,16 +437,9 @@ impl Network {
     pub fn named_parameters(&self) -> Vec<(String, Vec<usize>, Vec<f32>)> {
         let mut out = Vec::new();
         if let Some(torso) = &self.torso {
-            for (i, c) in torso.layers.iter().enumerate() {
-                out.push((format!("conv{i}.weight"), c.weight_shape(), c.w.clone()));
-                out.push((format!("conv{i}.bias"), vec![c.b.len()], c.b.clone()));
-            }
+            torso_parameters(torso, &mut out);
         }
-        for (i, l) in self.layers.iter().enumerate() {
-            let (fi, fo) = *l.w.shape();
-            out.push((format!("layer{i}.weight"), vec![fi, fo], l.w.as_vec()));
-            out.push((format!("layer{i}.bias"), vec![fo], l.b.as_vec()));
-        }
+        dense_parameters(&self.layers, "layer", &mut out);
         out
     }
 
@@ -382,11 +453,11 @@ impl Network {
             }
         }
         for l in &mut self.layers {
-            let (fi, fo) = *l.w.shape();
-            l.w = self
-                .dev
-                .tensor_from_vec(it.next().expect("weight"), (fi, fo));
-            l.b = self.dev.tensor_from_vec(it.next().expect("bias"), (fo,));
+            l.set(
+                &self.dev,
+                it.next().expect("weight"),
+                it.next().expect("bias"),
+            );
         }
     }
 }
@@ -463,7 +534,8 @@ mod tests {
             .backward();
         let params = net.named_parameters();
         let analytic: Vec<Vec<f32>> = grads
-            .torso
+            .torso(net.key)
+            .unwrap()
             .iter()
             .flat_map(|(w, b)| [w.clone(), b.clone()])
             .chain(net.layers.iter().flat_map(|l| {
