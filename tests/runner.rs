@@ -326,3 +326,48 @@ fn the_report_holds_exactly_the_recipes_trials_each_once() {
     let md = usn_experiment::runner::report(&edited.output, Some(&edited)).unwrap();
     assert!(md.contains("(n=2)") && !md.contains("(n=4)"), "{md}");
 }
+
+/// SIGTERM (or Ctrl-C) during a run: it says what was kept and how to resume, exits 130, and
+/// the rerun does the rest (issue 10: it used to end without a word).
+#[test]
+fn a_terminated_run_says_what_was_kept_and_how_to_resume() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write_recipe(
+        dir.path(),
+        &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 150"),
+    );
+    let journal = dir.path().join("out/trials.jsonl");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
+        .args(["run", "--no-progress", "--threads", "1"])
+        .arg(&path)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while std::fs::read_to_string(&journal)
+        .map(|t| t.matches('\n').count())
+        .unwrap_or(0)
+        < 2
+    {
+        assert!(start.elapsed().as_secs() < 120, "no trial finished");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(130), "{stderr}");
+    assert!(
+        stderr.contains("interrupted: every finished trial is kept in")
+            && stderr.contains("again to resume"),
+        "{stderr}"
+    );
+    let recipe = Recipe::load(&path, &usn::registry()).unwrap();
+    let report = run(&recipe, &RunOptions::default()).unwrap();
+    assert_eq!(report.executed + report.skipped, 16);
+    assert!(report.skipped >= 2);
+}

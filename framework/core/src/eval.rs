@@ -122,12 +122,50 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
         return (mean, 0.0);
     }
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-    (mean, var.sqrt())
+    let std = var.sqrt();
+    // The plain two-pass sums overflow for |values| near 1e155 and underflow near 1e-162;
+    // only then (so ordinary results keep their exact bits) the same sums are formed on the
+    // values scaled by a power of two, which is exact.
+    let all_equal = values.iter().all(|&v| v == values[0]);
+    if mean.is_finite() && std.is_finite() && (std > 0.0 || all_equal) {
+        return (mean, std);
+    }
+    let largest = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !largest.is_finite() || largest == 0.0 {
+        return (mean, std);
+    }
+    let scale = 2f64.powi(-largest.log2().ceil() as i32);
+    let scaled: Vec<f64> = values.iter().map(|v| v * scale).collect();
+    let m = scaled.iter().sum::<f64>() / n as f64;
+    let v = scaled.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+    (m / scale, v.sqrt() / scale)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 10: the mean ± std of values near 1e200 overflowed (inf) and near 1e-170
+    /// underflowed to 0; scaled sums keep both, and ordinary values keep their exact bits.
+    #[test]
+    fn mean_std_survives_extreme_magnitudes() {
+        let base = [1.0, 2.0, 4.0];
+        let (m, s) = mean_std(&base);
+        for scale in [1e200, 1e-170, -1e300] {
+            let v: Vec<f64> = base.iter().map(|x| x * scale).collect();
+            let (ms, ss) = mean_std(&v);
+            assert!((ms / (m * scale) - 1.0).abs() < 1e-12, "{scale}: mean {ms}");
+            assert!(
+                (ss / (s * scale.abs()) - 1.0).abs() < 1e-12,
+                "{scale}: std {ss}"
+            );
+        }
+        assert_eq!(mean_std(&[3.0, 3.0]), (3.0, 0.0));
+        let plain = [0.1, 0.7, 0.2];
+        let mean = plain.iter().sum::<f64>() / 3.0;
+        let var = plain.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / 2.0;
+        assert_eq!(mean_std(&plain), (mean, var.sqrt()));
+    }
 
     #[test]
     fn mean_std_known_answer() {

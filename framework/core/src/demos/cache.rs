@@ -40,34 +40,82 @@ pub fn load_or_collect(
     collect: impl FnOnce() -> anyhow::Result<Demonstrations>,
 ) -> anyhow::Result<(Demonstrations, DemosOrigin, PathBuf)> {
     let dir = path(cache_dir, description);
-    if Demonstrations::is_old_layout(&dir) {
+    let parent = dir.parent().expect("cache entries have a parent");
+    remove_stale_temporaries(parent);
+    if dir.exists() {
+        let problem = if Demonstrations::is_old_layout(&dir) {
+            anyhow::anyhow!(
+                "written before `terminated` and `truncated` were stored apart (the same \
+                 transitions, from the same seed, are collected again)"
+            )
+        } else {
+            match Demonstrations::load(&dir) {
+                Ok(demos) => return Ok((demos, DemosOrigin::Cached, dir)),
+                Err(e) => e,
+            }
+        };
         eprintln!(
-            "note: {} was written before `terminated` and `truncated` were stored apart; \
-             collecting it again (the same transitions, from the same seed)",
+            "note: the cached demonstrations in {} cannot be used ({problem:#}); collecting \
+             them again",
             dir.display()
         );
-        std::fs::remove_dir_all(&dir)
-            .with_context(|| format!("removing the old cache entry {}", dir.display()))?;
-    }
-    if dir.join("meta.json").exists() {
-        let demos = Demonstrations::load(&dir)
-            .with_context(|| format!("loading cached demonstrations from {}", dir.display()))?;
-        return Ok((demos, DemosOrigin::Cached, dir));
+        std::fs::remove_dir_all(&dir).with_context(|| {
+            format!(
+                "removing the unusable cache entry {} (delete that folder by hand)",
+                dir.display()
+            )
+        })?;
     }
     let demos = collect()?;
-    let parent = dir.parent().expect("cache entries have a parent");
+    demos
+        .check_finite()
+        .context("the collected demonstrations cannot be used")?;
     std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
     let tmp = tempdir_in(parent)?;
-    demos.save(&tmp)?;
-    std::fs::write(
-        tmp.join("description.json"),
-        serde_json::to_string_pretty(description)? + "\n",
-    )?;
+    let stored = (|| {
+        demos.save(&tmp)?;
+        std::fs::write(
+            tmp.join("description.json"),
+            serde_json::to_string_pretty(description)? + "\n",
+        )
+        .with_context(|| format!("writing {}", tmp.join("description.json").display()))
+    })();
+    if let Err(e) = stored {
+        std::fs::remove_dir_all(&tmp).ok();
+        return Err(e.context(format!("storing demonstrations in {}", parent.display())));
+    }
     if std::fs::rename(&tmp, &dir).is_err() {
         // Another process stored the same entry first; ours is identical.
         std::fs::remove_dir_all(&tmp).ok();
     }
     Ok((demos, DemosOrigin::Collected, dir))
+}
+
+/// Remove the temporary folders (`.tmp-<pid>-<i>`) that processes no longer running left in
+/// `parent` (a kill during collection); those of running processes are left alone.
+fn remove_stale_temporaries(parent: &Path) {
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let pid = name
+            .strip_prefix(".tmp-")
+            .and_then(|rest| rest.split('-').next())
+            .and_then(|p| p.parse::<u32>().ok());
+        if let Some(pid) = pid {
+            if pid != std::process::id() && !process_is_running(pid) {
+                std::fs::remove_dir_all(entry.path()).ok();
+            }
+        }
+    }
+}
+
+/// Whether a process with this id runs on this machine (Linux: `/proc/<pid>`; elsewhere every
+/// process is assumed to run, so nothing is removed).
+fn process_is_running(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    !proc.is_dir() || proc.join(pid.to_string()).exists()
 }
 
 fn tempdir_in(parent: &Path) -> anyhow::Result<PathBuf> {
@@ -113,5 +161,115 @@ mod tests {
             key(&desc),
             key(&serde_json::json!({"env": "CartPole-v1", "steps": 301, "seed": 1}))
         );
+    }
+
+    fn clean_set() -> Demonstrations {
+        Demonstrations::collect(
+            &mut CartPole::new(),
+            &mut CartPoleHeuristic,
+            "heuristic",
+            Budget::Steps(300),
+            1,
+        )
+        .unwrap()
+    }
+
+    /// Issue 10: a damaged or tampered cache entry used to train silently. Each damage below
+    /// is detected on load and the set is collected again (and stored again), giving the
+    /// clean set.
+    #[test]
+    fn a_damaged_entry_is_detected_and_collected_again() {
+        let desc = serde_json::json!({"env": "CartPole-v1", "steps": 300, "seed": 1});
+        let clean = clean_set();
+        type Damage = fn(&Path);
+        let damages: [(&str, Damage); 6] = [
+            ("flipped bytes in states.npy", |d| {
+                let p = d.join("states.npy");
+                let mut b = std::fs::read(&p).unwrap();
+                let i = b.len() - 5;
+                b[i] ^= 0x40;
+                std::fs::write(&p, b).unwrap();
+            }),
+            ("a NaN in states.npy", |d| {
+                let p = d.join("states.npy");
+                let mut b = std::fs::read(&p).unwrap();
+                let i = b.len() - 4;
+                b[i..].copy_from_slice(&f32::NAN.to_le_bytes());
+                std::fs::write(&p, b).unwrap();
+            }),
+            ("states and next_states swapped", |d| {
+                std::fs::rename(d.join("states.npy"), d.join("x")).unwrap();
+                std::fs::rename(d.join("next_states.npy"), d.join("states.npy")).unwrap();
+                std::fs::rename(d.join("x"), d.join("next_states.npy")).unwrap();
+            }),
+            ("num_actions 2 → 3 in meta.json", |d| {
+                let p = d.join("meta.json");
+                let t = std::fs::read_to_string(&p).unwrap();
+                assert!(t.contains("\"num_actions\": 2"));
+                std::fs::write(&p, t.replace("\"num_actions\": 2", "\"num_actions\": 3")).unwrap();
+            }),
+            ("meta.json deleted", |d| {
+                std::fs::remove_file(d.join("meta.json")).unwrap()
+            }),
+            ("the checksum removed", |d| {
+                let p = d.join("meta.json");
+                let mut m: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+                m.as_object_mut().unwrap().remove("checksum");
+                std::fs::write(&p, m.to_string()).unwrap();
+            }),
+        ];
+        for (what, damage) in damages {
+            let dir = tempfile::tempdir().unwrap();
+            let (_, _, entry) = load_or_collect(dir.path(), &desc, || Ok(clean_set())).unwrap();
+            damage(&entry);
+            assert!(Demonstrations::load(&entry).is_err(), "{what}: loaded");
+            let mut collected = false;
+            let (again, src, _) = load_or_collect(dir.path(), &desc, || {
+                collected = true;
+                Ok(clean_set())
+            })
+            .unwrap();
+            assert!(collected && src == DemosOrigin::Collected, "{what}");
+            assert_eq!(again, clean, "{what}");
+            // Stored again: the next call loads it.
+            let (_, src, _) =
+                load_or_collect(dir.path(), &desc, || panic!("{what}: not stored")).unwrap();
+            assert_eq!(src, DemosOrigin::Cached, "{what}");
+        }
+    }
+
+    #[test]
+    fn temporaries_of_dead_processes_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let demos = dir.path().join("demos");
+        // No process has a pid this large (Linux caps pids at 2^22).
+        let stale = demos.join(".tmp-4294967-0");
+        let mine = demos.join(format!(".tmp-{}-7", std::process::id()));
+        std::fs::create_dir_all(&stale).unwrap();
+        std::fs::create_dir_all(&mine).unwrap();
+        let desc = serde_json::json!({"env": "CartPole-v1", "steps": 300, "seed": 1});
+        load_or_collect(dir.path(), &desc, || Ok(clean_set())).unwrap();
+        assert!(
+            !stale.exists(),
+            "a dead process's temporary folder was kept"
+        );
+        assert!(
+            mine.exists(),
+            "a running process's temporary folder was removed"
+        );
+    }
+
+    #[test]
+    fn non_finite_collected_states_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let desc = serde_json::json!({"nan": true});
+        let err = load_or_collect(dir.path(), &desc, || {
+            let mut d = clean_set();
+            d.states[7] = f32::INFINITY;
+            Ok(d)
+        })
+        .unwrap_err();
+        assert!(format!("{err:#}").contains("non-finite"), "{err:#}");
     }
 }

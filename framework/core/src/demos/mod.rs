@@ -58,6 +58,10 @@ pub struct DemoMeta {
     /// Names of the side columns (`side.npy`), none in sets collected from an expert.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub side_columns: Vec<String>,
+    /// SHA-256 of the set's content (every array file and this metadata without the checksum),
+    /// written by [`Demonstrations::save`] and verified by [`Demonstrations::load`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checksum: Option<String>,
 }
 
 impl DemoMeta {
@@ -156,6 +160,7 @@ impl Demonstrations {
                 num_actions: env.num_actions(),
                 labels: LabelKind::Action,
                 side_columns: Vec::new(),
+                checksum: None,
             },
             states: Vec::new(),
             actions: Vec::new(),
@@ -211,6 +216,24 @@ impl Demonstrations {
         Ok(demos)
     }
 
+    /// Fail if a state, next state or side value is NaN or infinite (a learner must never
+    /// train on them).
+    pub fn check_finite(&self) -> anyhow::Result<()> {
+        for (name, values) in [
+            ("states", &self.states),
+            ("next_states", &self.next_states),
+            ("side", &self.side),
+        ] {
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                anyhow::bail!(
+                    "`{name}` holds a non-finite value ({}) at index {i}",
+                    values[i]
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// Write the set into the folder `dir`: `states.npy` (f32, steps × dim), `actions.npy`
     /// (u32), `next_states.npy`, `terminated.npy` and `truncated.npy` (bool), `rewards.npy`
     /// (f32), `side.npy` (f32, steps × columns, only with side columns) and `meta.json`.
@@ -227,7 +250,9 @@ impl Demonstrations {
         if w > 0 {
             npy::write_f32(&dir.join("side.npy"), &self.side, &[n, w])?;
         }
-        let meta = serde_json::to_string_pretty(&self.meta)?;
+        let mut meta = self.meta.clone();
+        meta.checksum = Some(content_checksum(dir, &meta)?);
+        let meta = serde_json::to_string_pretty(&meta)?;
         std::fs::write(dir.join("meta.json"), meta + "\n")
             .with_context(|| format!("writing {}/meta.json", dir.display()))
     }
@@ -246,6 +271,22 @@ impl Demonstrations {
                 .with_context(|| format!("reading {}", meta_path.display()))?,
         )
         .with_context(|| format!("parsing {}", meta_path.display()))?;
+        match meta.checksum.clone() {
+            None => anyhow::bail!(
+                "{}: no checksum (written by an older version), so its content cannot be trusted",
+                meta_path.display()
+            ),
+            Some(stored) => {
+                let actual = content_checksum(dir, &meta)?;
+                ensure!(
+                    stored == actual,
+                    "{}: the content does not match its checksum (a file was changed or damaged)",
+                    dir.display()
+                );
+            }
+        }
+        // Verified: the in-memory set is what was collected (its checksum is the file's).
+        meta.checksum = None;
         let (n, d, w) = (meta.steps, meta.state_dim, meta.side_columns.len());
         meta.state_shape = meta.shape();
         let demos = Self {
@@ -262,6 +303,9 @@ impl Demonstrations {
             },
             meta,
         };
+        demos
+            .check_finite()
+            .with_context(|| format!("{}", dir.display()))?;
         ensure!(
             demos
                 .actions
@@ -273,6 +317,42 @@ impl Demonstrations {
         );
         Ok(demos)
     }
+}
+
+/// The array files of a set, in checksum order (`side.npy` only with side columns).
+fn array_files(meta: &DemoMeta) -> Vec<&'static str> {
+    let mut files = vec![
+        "states.npy",
+        "actions.npy",
+        "next_states.npy",
+        "terminated.npy",
+        "truncated.npy",
+        "rewards.npy",
+    ];
+    if !meta.side_columns.is_empty() {
+        files.push("side.npy");
+    }
+    files
+}
+
+/// SHA-256 over the metadata (without its checksum) and every array file of the set in `dir`,
+/// each file's name and length before its bytes (so a swap of two files changes it).
+fn content_checksum(dir: &Path, meta: &DemoMeta) -> anyhow::Result<String> {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    let plain = DemoMeta {
+        checksum: None,
+        ..meta.clone()
+    };
+    h.update(serde_json::to_string(&plain)?.as_bytes());
+    for name in array_files(meta) {
+        let path = dir.join(name);
+        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        h.update(name.as_bytes());
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(&bytes);
+    }
+    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
 
 #[cfg(test)]
