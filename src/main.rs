@@ -193,21 +193,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Study { recipe } => {
             let r = Recipe::load(&recipe, &registry)?;
             let start = std::time::Instant::now();
-            // Every finished trial is already on disk (trials.jsonl is synced per trial), so an
-            // interrupted run only has to say so; a line being written is dropped on resume.
-            let (journal, command) = (
-                r.output.join("trials.jsonl"),
-                std::env::args().collect::<Vec<_>>().join(" "),
-            );
-            ctrlc::set_handler(move || {
-                eprintln!(
-                    "\ninterrupted: every finished trial is kept in {}; run `{command}` again to \
-                     resume with the missing ones",
-                    journal.display()
-                );
-                std::process::exit(130);
-            })
-            .context("installing the interrupt handler")?;
             let result = usn_experiment::study::run(&r)
                 .with_context(|| format!("studying {}", recipe.display()))?;
             let dir = usn_experiment::study::write(&r, &result)?;

@@ -72,18 +72,10 @@ impl MultiHeadArchitecture {
         heads: Vec<HeadSpec>,
         dropout: f32,
     ) -> Self {
-        let cnn = torso.is_cnn(shape);
+        let (input_shape, conv) = torso.input_layout(shape);
         Self {
-            input_shape: if cnn {
-                shape.to_vec()
-            } else {
-                vec![shape.iter().product()]
-            },
-            conv: if cnn {
-                super::NATURE_CNN.to_vec()
-            } else {
-                Vec::new()
-            },
+            input_shape,
+            conv,
             trunk,
             heads,
             dropout,

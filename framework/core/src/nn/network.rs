@@ -43,6 +43,17 @@ impl TorsoKind {
             TorsoKind::NatureCnn => true,
         }
     }
+
+    /// The network's input shape and convolutional torso for observations of `shape`: the
+    /// shape itself and the Nature-DQN layers with a torso; without one, the observation is a
+    /// flat vector, whatever its shape, and there are no convolutions.
+    pub fn input_layout(self, shape: &[usize]) -> (Vec<usize>, Vec<ConvSpec>) {
+        if self.is_cnn(shape) {
+            (shape.to_vec(), super::NATURE_CNN.to_vec())
+        } else {
+            (vec![shape.iter().product()], Vec::new())
+        }
+    }
 }
 
 /// What a [`Network`] looks like (stored in its checkpoints).
@@ -71,19 +82,10 @@ impl Architecture {
         outputs: usize,
         dropout: f32,
     ) -> Self {
-        let cnn = torso.is_cnn(shape);
+        let (input_shape, conv) = torso.input_layout(shape);
         Self {
-            // Without a torso the observation is a flat vector, whatever its shape.
-            input_shape: if cnn {
-                shape.to_vec()
-            } else {
-                vec![shape.iter().product()]
-            },
-            conv: if cnn {
-                super::NATURE_CNN.to_vec()
-            } else {
-                Vec::new()
-            },
+            input_shape,
+            conv,
             hidden,
             outputs,
             dropout,
