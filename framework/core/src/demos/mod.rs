@@ -397,4 +397,37 @@ mod tests {
         d.save(dir.path()).unwrap();
         assert_eq!(Demonstrations::load(dir.path()).unwrap(), d);
     }
+
+    /// Side columns (CIL's measurements, continuous targets) and command labels are stored,
+    /// checked and handed to learners by name.
+    #[test]
+    fn side_columns_and_command_labels_round_trip() {
+        let mut d = Demonstrations::collect(
+            &mut CartPole::new(),
+            &mut CartPoleHeuristic,
+            "heuristic",
+            Budget::Steps(50),
+            1,
+        )
+        .unwrap();
+        d.meta.side_columns = vec!["speed".into(), "steer".into()];
+        d.meta.labels = LabelKind::Command;
+        d.side = (0..100).map(|i| i as f32 * 0.5).collect();
+        let dir = tempfile::tempdir().unwrap();
+        d.save(dir.path()).unwrap();
+        let back = Demonstrations::load(dir.path()).unwrap();
+        assert_eq!(back, d);
+        let set = back.training_set(&back.actions, None);
+        assert_eq!(set.label_kind, LabelKind::Command);
+        let side = set.side.unwrap();
+        assert_eq!(side.column("steer"), Some(1));
+        assert_eq!(side.row(3), &[3.0, 3.5]);
+        // The side file is covered by the checksum too.
+        let p = dir.path().join("side.npy");
+        let mut bytes = std::fs::read(&p).unwrap();
+        let last = bytes.len() - 1;
+        bytes[last] ^= 1;
+        std::fs::write(&p, bytes).unwrap();
+        assert!(Demonstrations::load(dir.path()).is_err());
+    }
 }

@@ -125,3 +125,27 @@ impl Journal {
             .with_context(|| format!("syncing {}", self.path.display()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::Status;
+
+    /// A line written before records named their metric loads as scored by its mean return.
+    #[test]
+    fn records_from_before_metrics_load_as_return() {
+        let old = r#"{"key":"k","experiment":"e","noise":"symmetric","noise_index":0,"epsilon":0.2,"method":"BC","method_index":0,"loss":"ce","seed":0,"status":"ok","flip_rate":0.2,"return_mean":187.5,"return_std":3.0,"returns":[185.0,190.0],"epochs":[{"epoch":1,"loss":0.5,"l_pos":0.5}],"seconds":1.0}"#;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("trials.jsonl");
+        std::fs::write(&path, format!("{old}\n")).unwrap();
+        let records = read(&path).unwrap();
+        assert_eq!(records.len(), 1);
+        let r = &records[0];
+        assert_eq!(
+            (r.status, r.metric.as_str(), r.score),
+            (Status::Ok, "return", Some(187.5))
+        );
+        assert_eq!(r.scores.get("return"), Some(&187.5));
+        assert!(r.epochs[0].extra.is_empty());
+    }
+}
