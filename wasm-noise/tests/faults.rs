@@ -484,7 +484,7 @@ fn host_input_that_does_not_fit_is_an_error_not_a_panic() {
     let states = [0.0f32; 7];
     let input = |states, num_actions| NoiseInput {
         samples: Labelled {
-            states: states,
+            states,
             state_dim: 2,
             labels: &actions,
             num_classes: num_actions,

@@ -205,7 +205,7 @@ pub(crate) mod test_support {
                 num_classes: num_actions,
             },
             epsilon: 0.3,
-            seed: seed,
+            seed,
         };
         let a = model.corrupt(&input(1)).unwrap();
         assert_eq!(a, model.corrupt(&input(1)).unwrap());

@@ -62,7 +62,7 @@ mod tests {
                     labels: &actions,
                     num_classes: num_actions,
                 },
-                epsilon: epsilon,
+                epsilon,
                 seed: 11,
             };
             let (_, report) = corrupt(&PairFlip, &input).unwrap();

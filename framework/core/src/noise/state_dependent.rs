@@ -115,7 +115,7 @@ mod tests {
                     labels: &actions,
                     num_classes: num_actions,
                 },
-                epsilon: epsilon,
+                epsilon,
                 seed: 8,
             };
             let (_, report) = corrupt(&StateDependent::default(), &input).unwrap();

@@ -63,7 +63,7 @@ mod tests {
                     labels: &actions,
                     num_classes: num_actions,
                 },
-                epsilon: epsilon,
+                epsilon,
                 seed: 5,
             };
             let (_, report) = corrupt(&Symmetric, &input).unwrap();
