@@ -35,7 +35,7 @@ fn a_typo_in_a_key_names_the_file_line_and_key() {
         "params = { epochs = 2, hiden = [16, 16] }",
     );
     assert!(
-        e.contains("`methods[0].params`: learner `bc`: unknown field `hiden`"),
+        e.contains("`methods[0].params.hiden`: learner `bc`: unknown field `hiden`"),
         "{e}"
     );
 }
@@ -51,7 +51,7 @@ fn a_wrong_type_says_what_was_expected() {
     );
     let e = error_of("params = { epochs = 2,", "params = { epochs = \"two\",");
     assert!(
-        e.contains("learner `bc`: invalid type: string \"two\", expected usize"),
+        e.contains("learner `bc`: invalid type: string \"two\", expected a non-negative integer"),
         "{e}"
     );
 }
@@ -274,4 +274,27 @@ fn validating_a_dqn_recipe_does_not_train() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(!dir.path().join("cache").exists(), "nothing was cached");
+}
+
+/// A wrong type inside a plugin's `params` names the key, not the table, in words a user
+/// reads (not `usize`).
+#[test]
+fn type_errors_in_plugin_params_name_the_key() {
+    let e = error_of("params = { epochs = 2,", "params = { epochs = \"two\",");
+    assert!(
+        e.contains("`methods[0].params.epochs`: learner `bc`: invalid type: string \"two\", expected a non-negative integer"),
+        "{e}"
+    );
+    let e = error_of("hidden = [16, 16] }", "hidden = [16, \"x\"] }");
+    assert!(e.contains("`methods[0].params.hidden`"), "{e}");
+    let e = error_of(
+        "kind = \"heuristic\"",
+        "kind = \"dqn\"\nparams = { gamma = \"high\" }",
+    );
+    assert!(e.contains("`expert.params.gamma`"), "{e}");
+    let e = error_of(
+        "rates = [0.1, 0.4]",
+        "rates = [0.1, 0.4]\nparams = { shared_weights = 3 }",
+    );
+    assert!(e.contains("`noise[1].params.shared_weights`"), "{e}");
 }

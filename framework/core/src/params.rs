@@ -90,12 +90,191 @@ impl From<&str> for ParamError {
     }
 }
 
-/// Deserialize plugin parameters from a TOML table, with serde's message on failure
-/// (unknown keys and wrong types name the key).
+/// Deserialize plugin parameters from a TOML table. On failure the error names the key at
+/// fault (`params.epochs`, not the whole table), serde's message is put in a user's words
+/// (`expected a non-negative integer`, not `expected usize`) and any text of the user's it
+/// quotes is clipped ([`clip_quoted`]).
 pub fn params_from_table<T: DeserializeOwned>(table: &toml::Table) -> Result<T, ParamError> {
-    toml::Value::Table(table.clone())
-        .try_into::<T>()
-        .map_err(|e| ParamError::params(e.message()))
+    let parse = |t: &toml::Table| toml::Value::Table(t.clone()).try_into::<T>();
+    let message = match parse(table) {
+        Ok(value) => return Ok(value),
+        Err(e) => e.message().to_string(),
+    };
+    let shown = clip_quoted(&in_words(&message));
+    // A missing key names itself.
+    if let Some(name) = message
+        .strip_prefix("missing field `")
+        .and_then(|m| m.strip_suffix('`'))
+    {
+        return Err(ParamError::param(&clip(name), shown));
+    }
+    // Otherwise the key whose value alone gives the same error (serde reports the first bad
+    // entry in the table's order, which is the order tried here).
+    for (k, v) in table {
+        let alone = toml::Table::from_iter([(k.clone(), v.clone())]);
+        if matches!(parse(&alone), Err(e) if e.message() == message) {
+            return Err(ParamError::param(&clip(k), shown));
+        }
+    }
+    Err(ParamError::params(shown))
+}
+
+/// serde's words for types and keys replaced by a recipe writer's: `usize` → `a non-negative
+/// integer`, `f32` → `a number`, `a sequence` → `an array`, `missing field` → `missing key`, ….
+pub fn in_words(message: &str) -> String {
+    const WORDS: [(&str, &str); 16] = [
+        ("expected usize", "expected a non-negative integer"),
+        ("expected u64", "expected a non-negative integer"),
+        ("expected u32", "expected a non-negative integer below 2^32"),
+        (
+            "expected u16",
+            "expected a non-negative integer below 65536",
+        ),
+        ("expected u8", "expected a non-negative integer below 256"),
+        ("expected isize", "expected an integer"),
+        ("expected i64", "expected an integer"),
+        ("expected i32", "expected an integer in [-2^31, 2^31)"),
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected a sequence", "expected an array"),
+        ("expected a map", "expected a table"),
+        ("invalid type: sequence", "invalid type: array"),
+        ("invalid type: map", "invalid type: table"),
+        ("missing field", "missing key"),
+        ("floating point", "float"),
+    ];
+    let mut out = message.to_string();
+    for (serde, user) in WORDS {
+        // Whole words only: `expected u8` must not rewrite `expected u80…`.
+        let mut from = 0;
+        while let Some(at) = out[from..].find(serde).map(|i| i + from) {
+            let end = at + serde.len();
+            if out[end..].starts_with(|c: char| c.is_alphanumeric() || c == '_') {
+                from = end;
+                continue;
+            }
+            out.replace_range(at..end, user);
+            from = at + user.len();
+        }
+    }
+    // `expected struct Foo` is a table to a user.
+    while let Some(at) = out.find("expected struct ") {
+        let rest = &out[at + "expected struct ".len()..];
+        let name = rest
+            .find(|c: char| !(c.is_alphanumeric() || c == '_'))
+            .unwrap_or(rest.len());
+        out.replace_range(at..at + "expected struct ".len() + name, "expected a table");
+    }
+    out
+}
+
+/// How many characters of a user's text (a key, an id, a value) a message quotes.
+pub const MAX_QUOTED_CHARS: usize = 80;
+
+/// The longest message, in characters, a recipe problem shows.
+pub const MAX_MESSAGE_CHARS: usize = 1000;
+
+/// A user's text as a message quotes it: control characters escaped (`\n`), at most
+/// [`MAX_QUOTED_CHARS`] characters, `…` when cut.
+pub fn clip(text: &str) -> String {
+    let mut out = String::new();
+    for (i, c) in text.chars().enumerate() {
+        if i == MAX_QUOTED_CHARS {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// A message with every quoted part (between backticks or double quotes, where messages put a
+/// user's text) clipped to [`MAX_QUOTED_CHARS`] characters, control characters escaped, and
+/// the whole cut at [`MAX_MESSAGE_CHARS`] characters (each cut marked `…`).
+pub fn clip_quoted(message: &str) -> String {
+    let mut out = String::new();
+    let (mut open, mut inside, mut escaped) = (None::<char>, 0usize, false);
+    let mut shown = 0;
+    for c in message.chars() {
+        if shown == MAX_MESSAGE_CHARS {
+            out.push('…');
+            break;
+        }
+        let closes = open == Some(c) && !escaped;
+        escaped = open == Some('"') && c == '\\' && !escaped;
+        if open.is_some() && !closes {
+            inside += 1;
+            if inside == MAX_QUOTED_CHARS + 1 {
+                out.push('…');
+            }
+            if inside > MAX_QUOTED_CHARS {
+                continue;
+            }
+        } else if closes {
+            open = None;
+        } else if c == '`' || c == '"' {
+            (open, inside) = (Some(c), 0);
+        }
+        shown += 1;
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// The widest hidden layer a plugin's dense network may have.
+pub const MAX_LAYER_WIDTH: usize = 16_384;
+
+/// The most hidden layers a plugin's dense network may have.
+pub const MAX_HIDDEN_LAYERS: usize = 64;
+
+/// The most weights between consecutive hidden layers (Σ wᵢ·wᵢ₊₁; 2²⁸, 1 GiB of `f32`).
+pub const MAX_HIDDEN_WEIGHTS: usize = 1 << 28;
+
+/// Check a list of hidden layer widths (`params.<name>`) against the upper bounds
+/// [`MAX_HIDDEN_LAYERS`], [`MAX_LAYER_WIDTH`] and [`MAX_HIDDEN_WEIGHTS`], so that a recipe
+/// cannot ask for a network that does not fit in memory. The lower bounds (at least one
+/// layer, each width ≥ 1) are the plugin's own.
+pub fn check_hidden_bounds(name: &str, hidden: &[usize]) -> Result<(), ParamError> {
+    if hidden.len() > MAX_HIDDEN_LAYERS {
+        return Err(ParamError::param(
+            name,
+            format!(
+                "`{name}` lists {} layers, at most {MAX_HIDDEN_LAYERS} are allowed",
+                hidden.len()
+            ),
+        ));
+    }
+    if let Some((i, w)) = hidden
+        .iter()
+        .enumerate()
+        .find(|(_, &w)| w > MAX_LAYER_WIDTH)
+    {
+        return Err(ParamError::param(
+            name,
+            format!("`{name}[{i}]` = {w}: a layer width must be at most {MAX_LAYER_WIDTH}"),
+        ));
+    }
+    // Each width ≤ 2¹⁴ and ≤ 64 layers: the sum cannot overflow.
+    let weights: usize = hidden.windows(2).map(|w| w[0] * w[1]).sum();
+    if weights > MAX_HIDDEN_WEIGHTS {
+        return Err(ParamError::param(
+            name,
+            format!(
+                "`{name}` = {}: {weights} weights between its layers, at most \
+                 {MAX_HIDDEN_WEIGHTS} (1 GiB of f32) are allowed",
+                clip(&format!("{hidden:?}"))
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Reject any parameter: `what` takes none.
@@ -103,8 +282,8 @@ pub fn no_params(what: &str, table: &toml::Table) -> Result<(), ParamError> {
     match table.keys().next() {
         None => Ok(()),
         Some(k) => Err(ParamError::param(
-            k,
-            format!("{what} takes no parameters, got `{k}`"),
+            &clip(k),
+            format!("{what} takes no parameters, got `{}`", clip(k)),
         )),
     }
 }
@@ -121,5 +300,106 @@ mod tests {
         assert_eq!(e.key.to_string(), "params.width");
         assert_eq!(ParamError::from("bad").key, ParamKey::Params);
         assert_eq!(ParamError::entry("path", "m").key.to_string(), "path");
+    }
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Demo {
+        #[serde(default)]
+        width: usize,
+        #[serde(default)]
+        rate: f64,
+        #[serde(default)]
+        layers: Vec<usize>,
+        name: String,
+    }
+
+    fn table(s: &str) -> toml::Table {
+        s.parse().unwrap()
+    }
+
+    #[test]
+    fn deserialising_params_names_the_key_in_words() {
+        let e = params_from_table::<Demo>(&table("name = \"a\"\nrate = 0.5\nwidth = \"x\""))
+            .unwrap_err();
+        assert_eq!(e.key.to_string(), "params.width");
+        assert_eq!(
+            e.message,
+            "invalid type: string \"x\", expected a non-negative integer"
+        );
+        let e = params_from_table::<Demo>(&table("name = \"a\"\nlayers = [1, -2]")).unwrap_err();
+        assert_eq!(e.key.to_string(), "params.layers");
+        let e = params_from_table::<Demo>(&table("name = \"a\"\nrate = [1]")).unwrap_err();
+        assert_eq!(
+            (e.key.to_string().as_str(), e.message.as_str()),
+            ("params.rate", "invalid type: array, expected a number")
+        );
+        let e = params_from_table::<Demo>(&table("width = 3")).unwrap_err();
+        assert_eq!(
+            (e.key.to_string().as_str(), e.message.as_str()),
+            ("params.name", "missing key `name`")
+        );
+        let e = params_from_table::<Demo>(&table("name = \"a\"\nwidht = 3")).unwrap_err();
+        assert_eq!(e.key.to_string(), "params.widht");
+        assert!(
+            e.message.starts_with("unknown field `widht`"),
+            "{}",
+            e.message
+        );
+        let long = "k".repeat(10_000);
+        let e =
+            params_from_table::<Demo>(&table(&format!("name = \"a\"\n{long} = 1"))).unwrap_err();
+        assert!(
+            e.key.to_string().len() < 100 && e.message.len() < 400,
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn user_text_is_clipped() {
+        assert_eq!(clip("short"), "short");
+        assert_eq!(clip("a\nb"), "a\\nb");
+        let long = "é".repeat(100);
+        assert_eq!(clip(&long), format!("{}…", "é".repeat(MAX_QUOTED_CHARS)));
+        let msg = format!("unknown `{long}`; registered: `a`, \"{long}\" and \"x\\\"{long}\"");
+        let clipped = clip_quoted(&msg);
+        let cut = format!("{}…", "é".repeat(MAX_QUOTED_CHARS));
+        assert_eq!(
+            clipped,
+            format!(
+                "unknown `{cut}`; registered: `a`, \"{cut}\" and \"x\\\"{}…\"",
+                "é".repeat(77)
+            )
+        );
+        let huge = "word ".repeat(1000);
+        assert_eq!(clip_quoted(&huge).chars().count(), MAX_MESSAGE_CHARS + 1);
+        assert_eq!(clip_quoted("line\nbreak"), "line\\nbreak");
+    }
+
+    #[test]
+    fn serde_words_become_a_users() {
+        assert_eq!(
+            in_words("invalid type: floating point `1.5`, expected usize"),
+            "invalid type: float `1.5`, expected a non-negative integer"
+        );
+        assert_eq!(in_words("expected u80"), "expected u80");
+        assert_eq!(
+            in_words("invalid type: string \"x\", expected struct RawEnv"),
+            "invalid type: string \"x\", expected a table"
+        );
+    }
+
+    #[test]
+    fn hidden_layers_are_bounded() {
+        assert!(check_hidden_bounds("hidden", &[16_384, 16_384]).is_ok());
+        assert!(check_hidden_bounds("hidden", &[4; 64]).is_ok());
+        let e = check_hidden_bounds("hidden", &[4; 65]).unwrap_err();
+        assert!(e.message.contains("at most 64"), "{e}");
+        let e = check_hidden_bounds("hidden", &[8, 16_385]).unwrap_err();
+        assert_eq!(e.key.to_string(), "params.hidden");
+        assert!(e.message.contains("`hidden[1]` = 16385"), "{e}");
+        let e = check_hidden_bounds("hidden", &[16_384; 3]).unwrap_err();
+        assert!(e.message.contains("536870912 weights"), "{e}");
     }
 }

@@ -17,7 +17,7 @@ use usn_core::loss::LossBatch;
 #[cfg(test)]
 use usn_core::nn::NATURE_CNN;
 use usn_core::nn::{Adam, AdamConfig, Architecture, Network, TorsoKind};
-use usn_core::params::{params_from_table, ParamError};
+use usn_core::params::{check_hidden_bounds, clip, params_from_table, ParamError};
 use usn_core::rng::{derive_seed, derived_rng};
 
 /// BC's hyper-parameters (a method's `params` table; every key optional).
@@ -45,6 +45,12 @@ pub struct BcParams {
     pub lr: f64,
 }
 
+/// The most `epochs` a recipe may ask for (the paper trains 20).
+pub const MAX_EPOCHS: usize = 100_000;
+
+/// The largest `batch_size` a recipe may ask for.
+pub const MAX_BATCH_SIZE: usize = 1_000_000;
+
 fn default_epochs() -> usize {
     20
 }
@@ -69,17 +75,21 @@ impl Default for BcParams {
 }
 
 impl BcParams {
-    /// Check every value is in range; the message names the key.
+    /// Check every value is in range, counts against their upper bounds too ([`MAX_EPOCHS`],
+    /// [`MAX_BATCH_SIZE`], [`usn_core::params::check_hidden_bounds`]); the message names the
+    /// key.
     pub fn check(self) -> Result<BcLearner, ParamError> {
         if let Some(hidden) = &self.hidden {
             if hidden.is_empty() || hidden.contains(&0) {
                 return Err(ParamError::param(
                     "hidden",
                     format!(
-                        "`hidden` must list at least one layer width, each ≥ 1, got {hidden:?}"
+                        "`hidden` must list at least one layer width, each ≥ 1, got {}",
+                        clip(&format!("{hidden:?}"))
                     ),
                 ));
             }
+            check_hidden_bounds("hidden", hidden)?;
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return Err(ParamError::param(
@@ -90,10 +100,25 @@ impl BcParams {
         if self.epochs == 0 {
             return Err(ParamError::param("epochs", "`epochs` must be at least 1"));
         }
+        if self.epochs > MAX_EPOCHS {
+            return Err(ParamError::param(
+                "epochs",
+                format!("`epochs` must be at most {MAX_EPOCHS}, got {}", self.epochs),
+            ));
+        }
         if self.batch_size == 0 {
             return Err(ParamError::param(
                 "batch_size",
                 "`batch_size` must be at least 1",
+            ));
+        }
+        if self.batch_size > MAX_BATCH_SIZE {
+            return Err(ParamError::param(
+                "batch_size",
+                format!(
+                    "`batch_size` must be at most {MAX_BATCH_SIZE}, got {}",
+                    self.batch_size
+                ),
             ));
         }
         if !(self.lr > 0.0 && self.lr.is_finite()) {
@@ -256,6 +281,16 @@ mod tests {
         let key = BcPlugin.build(&table("dropout = 1.0")).err().unwrap().key;
         assert_eq!(key.to_string(), "params.dropout");
         assert!(BcPlugin.build(&table("hidden = []")).is_err());
+        let key = |t: &str| BcPlugin.build(&table(t)).err().unwrap().key.to_string();
+        assert_eq!(key("epochs = 100001"), "params.epochs");
+        assert_eq!(key("batch_size = 1000001"), "params.batch_size");
+        assert_eq!(key("hidden = [16385]"), "params.hidden");
+        assert_eq!(key("epochs = \"many\""), "params.epochs");
+        assert!(BcPlugin
+            .build(&table(
+                "epochs = 100000\nbatch_size = 1000000\nhidden = [16384, 16384]"
+            ))
+            .is_ok());
         assert!(BcPlugin.build(&table("lr = 0.0")).is_err());
         let mlp: BcParams = params_from_table(&table("torso = \"mlp\"")).unwrap();
         assert_eq!(mlp.torso, TorsoKind::Mlp);

@@ -165,8 +165,26 @@ impl Default for DqnParams {
     }
 }
 
+/// The most environment steps a DQN may count to (`train_steps`, `learning_starts`,
+/// `train_freq`, `target_update`, `checkpoint_every`); the Nature DQN trained 50 M.
+pub const MAX_STEPS: usize = 1_000_000_000;
+
+/// The largest replay `buffer` (the Nature DQN's held 1 M transitions).
+pub const MAX_BUFFER: usize = 10_000_000;
+
+/// The largest `batch_size`.
+pub const MAX_BATCH_SIZE: usize = 1_000_000;
+
+/// The most `gradient_steps` per update.
+pub const MAX_GRADIENT_STEPS: usize = 100_000;
+
+/// The most `eval_episodes` and `checkpoint_episodes`.
+pub const MAX_EPISODES: usize = 100_000;
+
 impl DqnParams {
-    /// Reject out-of-range values, naming the parameter.
+    /// Reject out-of-range values, naming the parameter; every count has an upper bound
+    /// ([`MAX_STEPS`], [`MAX_BUFFER`], [`MAX_BATCH_SIZE`], [`MAX_GRADIENT_STEPS`],
+    /// [`MAX_EPISODES`], [`crate::params::check_hidden_bounds`]).
     pub fn check(&self) -> Result<(), ParamError> {
         let bad = |what: &str, v: String, want: &str| {
             Err(ParamError::param(what, format!("`{what}` = {v}: {want}")))
@@ -174,10 +192,11 @@ impl DqnParams {
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad(
                 "hidden",
-                format!("{:?}", self.hidden),
+                crate::params::clip(&format!("{:?}", self.hidden)),
                 "need ≥ 1 positive widths",
             );
         }
+        crate::params::check_hidden_bounds("hidden", &self.hidden)?;
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return bad("lr", self.lr.to_string(), "must be > 0");
         }
@@ -196,6 +215,26 @@ impl DqnParams {
         ] {
             if v == 0 {
                 return bad(what, v.to_string(), "must be ≥ 1");
+            }
+        }
+        for (what, v, max) in [
+            ("train_steps", self.train_steps, MAX_STEPS),
+            ("learning_starts", self.learning_starts, MAX_STEPS),
+            ("train_freq", self.train_freq, MAX_STEPS),
+            ("target_update", self.target_update, MAX_STEPS),
+            ("checkpoint_every", self.checkpoint_every, MAX_STEPS),
+            ("buffer", self.buffer, MAX_BUFFER),
+            ("batch_size", self.batch_size, MAX_BATCH_SIZE),
+            ("gradient_steps", self.gradient_steps, MAX_GRADIENT_STEPS),
+            ("eval_episodes", self.eval_episodes, MAX_EPISODES),
+            (
+                "checkpoint_episodes",
+                self.checkpoint_episodes,
+                MAX_EPISODES,
+            ),
+        ] {
+            if v > max {
+                return bad(what, v.to_string(), &format!("must be at most {max}"));
             }
         }
         if self.batch_size > self.buffer {
@@ -598,6 +637,45 @@ mod tests {
             ..DqnParams::default()
         };
         assert!(bad.check().unwrap_err().key.to_string() == "params.learning_starts");
+        for (bad, key) in [
+            (
+                DqnParams {
+                    train_steps: MAX_STEPS + 1,
+                    ..DqnParams::default()
+                },
+                "train_steps",
+            ),
+            (
+                DqnParams {
+                    buffer: MAX_BUFFER + 1,
+                    ..DqnParams::default()
+                },
+                "buffer",
+            ),
+            (
+                DqnParams {
+                    eval_episodes: MAX_EPISODES + 1,
+                    ..DqnParams::default()
+                },
+                "eval_episodes",
+            ),
+            (
+                DqnParams {
+                    hidden: vec![100_000],
+                    ..DqnParams::default()
+                },
+                "hidden",
+            ),
+        ] {
+            let e = bad.check().unwrap_err();
+            assert_eq!(e.key.to_string(), format!("params.{key}"), "{e}");
+        }
+        assert!(DqnParams {
+            train_steps: MAX_STEPS,
+            ..DqnParams::default()
+        }
+        .check()
+        .is_ok());
         let p = DqnParams::default();
         assert_eq!(p.epsilon(0), 1.0);
         assert!((p.epsilon(p.train_steps) - 0.01).abs() < 1e-12);
