@@ -32,8 +32,8 @@ enum Command {
     Run {
         /// The recipe file.
         recipe: PathBuf,
-        /// Worker threads (default: the recipe's `threads`, else every core).
-        #[arg(long)]
+        /// Worker threads, 1 to 1024 (default: the recipe's `threads`, else every core).
+        #[arg(long, value_parser = threads)]
         threads: Option<usize>,
         /// Run at most this many of the missing trials, then stop.
         #[arg(long)]
@@ -105,6 +105,14 @@ enum NoiseCommand {
         #[arg(long, default_value = "{}")]
         params: String,
     },
+}
+
+/// `--threads`: checked as a recipe's `threads` is, with the same words.
+fn threads(text: &str) -> Result<usize, String> {
+    let n: u64 = text
+        .parse()
+        .map_err(|_| format!("expected a number of threads, got `{text}`"))?;
+    usn_experiment::recipe::limits::check_threads(n)
 }
 
 fn main() -> ExitCode {

@@ -1,6 +1,11 @@
 //! Recipe errors that name the file, the line, the key and what was expected.
 
 use std::path::{Path, PathBuf};
+use usn_core::params::{clip, clip_quoted};
+
+/// The longest key, in characters, a problem names (keys are built from the recipe's own
+/// names, clipped; this bounds what a plugin returns too).
+pub const MAX_KEY_CHARS: usize = 200;
 
 /// One problem in a recipe.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -32,16 +37,14 @@ impl std::fmt::Display for RecipeError {
             if n == 1 { "" } else { "s" }
         )?;
         for i in &self.issues {
-            match i.line {
-                Some(line) => writeln!(
-                    f,
-                    "  {}:{line}: `{}`: {}",
-                    self.file.display(),
-                    i.key,
-                    i.message
-                )?,
-                None => writeln!(f, "  {}: `{}`: {}", self.file.display(), i.key, i.message)?,
+            write!(f, "  {}", self.file.display())?;
+            if let Some(line) = i.line {
+                write!(f, ":{line}")?;
             }
+            if !i.key.is_empty() {
+                write!(f, ": `{}`", i.key)?;
+            }
+            writeln!(f, ": {}", i.message)?;
         }
         Ok(())
     }
@@ -65,16 +68,27 @@ impl<'a> Issues<'a> {
         }
     }
 
+    /// The recipe file.
+    pub(crate) fn file(&self) -> &'a Path {
+        self.file
+    }
+
     /// The 1-based line of a byte offset (None for the empty span of a default value).
     pub(crate) fn line_of(&self, span: &std::ops::Range<usize>) -> Option<usize> {
         (span.end > 0).then(|| {
-            self.source[..span.start.min(self.source.len())]
-                .matches('\n')
+            self.source.as_bytes()[..span.start.min(self.source.len())]
+                .iter()
+                .filter(|&&b| b == b'\n')
                 .count()
                 + 1
         })
     }
 
+    /// Record a problem at `span` (`0..0`: no line). Whatever the key and the message quote
+    /// of the user's text is clipped here, whoever wrote them (a plugin too): every quoted
+    /// part to [`usn_core::params::MAX_QUOTED_CHARS`] characters, the message to
+    /// [`usn_core::params::MAX_MESSAGE_CHARS`], the key to [`MAX_KEY_CHARS`], control
+    /// characters (line breaks) escaped, so that each problem is one short line.
     pub(crate) fn at(
         &mut self,
         span: &std::ops::Range<usize>,
@@ -82,10 +96,31 @@ impl<'a> Issues<'a> {
         message: impl Into<String>,
     ) {
         let line = self.line_of(span);
+        let key = key.into();
+        let key = if key.chars().count() > MAX_KEY_CHARS || key.chars().any(char::is_control) {
+            let mut short: String = key
+                .chars()
+                .take(MAX_KEY_CHARS)
+                .flat_map(|c| {
+                    let escaped: Vec<char> = if c.is_control() {
+                        c.escape_default().collect()
+                    } else {
+                        vec![c]
+                    };
+                    escaped
+                })
+                .collect();
+            if key.chars().count() > MAX_KEY_CHARS {
+                short.push('…');
+            }
+            short
+        } else {
+            key
+        };
         self.list.push(Issue {
             line,
-            key: key.into(),
-            message: message.into(),
+            key,
+            message: clip_quoted(&message.into()),
         });
     }
 
@@ -101,17 +136,19 @@ impl<'a> Issues<'a> {
         }
     }
 
-    /// A TOML syntax or type error: toml's own message, with the line and the key read off
-    /// the offending line.
-    pub(crate) fn from_toml(file: &Path, source: &str, err: &toml::de::Error) -> RecipeError {
-        let issues = Issues::new(file, source);
-        let (line, key) = match err.span() {
+    /// A TOML syntax error: the parser's message, with the line and the key read off the
+    /// offending line.
+    pub(crate) fn from_syntax(
+        file: &Path,
+        source: &str,
+        err: &toml_edit::TomlError,
+    ) -> RecipeError {
+        let mut issues = Issues::new(file, source);
+        let (span, key) = match err.span() {
             Some(span) => {
                 let line = issues.line_of(&span);
-                let text = source[..span.start.min(source.len())]
-                    .rsplit('\n')
-                    .next()
-                    .unwrap_or("");
+                let start = floor_char_boundary(source, span.start);
+                let text = source[..start].rsplit('\n').next().unwrap_or("");
                 let key = text
                     .split('=')
                     .next()
@@ -131,17 +168,33 @@ impl<'a> Issues<'a> {
                 } else {
                     key
                 };
-                (line, key)
+                (span, clip(&key))
             }
-            None => (None, String::new()),
+            None => (0..0, String::new()),
         };
+        let message = err.message().trim_end().replace('\n', "; ");
+        issues.at(&span, key, message);
+        issues.into_result(|| ()).unwrap_err()
+    }
+
+    /// A problem with the recipe as a whole (its size, its encoding), not with a key.
+    pub(crate) fn whole(file: &Path, message: impl Into<String>) -> RecipeError {
         RecipeError {
             file: file.to_path_buf(),
             issues: vec![Issue {
-                line,
-                key,
-                message: err.message().to_string(),
+                line: None,
+                key: String::new(),
+                message: message.into(),
             }],
         }
     }
+}
+
+/// The largest char boundary of `s` at or below `i`.
+fn floor_char_boundary(s: &str, i: usize) -> usize {
+    let mut i = i.min(s.len());
+    while !s.is_char_boundary(i) {
+        i -= 1;
+    }
+    i
 }

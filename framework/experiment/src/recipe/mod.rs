@@ -8,7 +8,8 @@ mod error;
 pub mod raw;
 mod validate;
 
-pub use error::{Issue, RecipeError};
+pub use error::{Issue, RecipeError, MAX_KEY_CHARS};
+pub use validate::limits;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -147,20 +148,73 @@ pub struct MethodSpec {
     pub description: serde_json::Value,
 }
 
+/// The largest recipe file, in bytes (1 MiB; the shipped recipes are 1–3 KiB).
+pub const MAX_RECIPE_BYTES: usize = 1 << 20;
+
+/// Read the recipe file at `path`: a regular file (not a directory, a device such as
+/// `/dev/zero` or a pipe, which are refused before they are opened) of at most
+/// [`MAX_RECIPE_BYTES`], in UTF-8. Never reads more than that.
+fn read_recipe(path: &Path) -> Result<String, RecipeError> {
+    use std::io::Read;
+    let whole = |m: String| error::Issues::whole(path, m);
+    let cannot = |e: std::io::Error| whole(format!("cannot read the recipe: {e}"));
+    let regular = |meta: &std::fs::Metadata| {
+        if meta.is_file() {
+            Ok(())
+        } else {
+            Err(whole(
+                "not a regular file (a directory, a device or a pipe); a recipe is a TOML file"
+                    .into(),
+            ))
+        }
+    };
+    regular(&std::fs::metadata(path).map_err(cannot)?)?;
+    let file = std::fs::File::open(path).map_err(cannot)?;
+    regular(&file.metadata().map_err(cannot)?)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_RECIPE_BYTES as u64 + 1)
+        .read_to_end(&mut bytes)
+        .map_err(cannot)?;
+    if bytes.len() > MAX_RECIPE_BYTES {
+        return Err(too_large(path));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let line = e.as_bytes()[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+        whole(format!(
+            "not UTF-8 text: invalid bytes on line {line}; a recipe is a TOML file"
+        ))
+    })
+}
+
+fn too_large(path: &Path) -> RecipeError {
+    error::Issues::whole(
+        path,
+        format!("the file is larger than 1 MiB ({MAX_RECIPE_BYTES} bytes); a recipe is a short TOML file"),
+    )
+}
+
 impl Recipe {
-    /// Read and validate the recipe at `path`; relative paths in it are taken from the
-    /// current directory.
+    /// Read and validate the recipe at `path` (see [`Recipe::parse`]; a regular file of at most
+    /// [`MAX_RECIPE_BYTES`]); relative paths in it are taken from the current directory.
     pub fn load(path: &Path, registry: &Registry) -> anyhow::Result<Self> {
-        let source = std::fs::read_to_string(path)
-            .map_err(|e| anyhow::anyhow!("{}: cannot read the recipe: {e}", path.display()))?;
+        let source = read_recipe(path)?;
         Ok(Self::parse(path, &source, registry)?)
     }
 
-    /// Validate recipe text (`path` names it in errors).
+    /// Validate recipe text (`path` names it in errors): unknown keys, wrong types, unknown
+    /// names, values out of range (every count against its upper bound) and the output and
+    /// cache folders (creatable, without creating them), every problem at once. Text over
+    /// [`MAX_RECIPE_BYTES`] is refused unread.
     pub fn parse(path: &Path, source: &str, registry: &Registry) -> Result<Self, RecipeError> {
-        let raw: raw::RawRecipe =
-            toml::from_str(source).map_err(|e| error::Issues::from_toml(path, source, &e))?;
-        validate::validate(path, source, raw, registry)
+        if source.len() > MAX_RECIPE_BYTES {
+            return Err(too_large(path));
+        }
+        let doc = toml_edit::ImDocument::parse(source)
+            .map_err(|e| error::Issues::from_syntax(path, source, &e))?;
+        let mut issues = error::Issues::new(path, source);
+        let raw = raw::read(doc.as_table(), &mut issues);
+        validate::validate(issues, source, raw, registry)
     }
 
     /// What the expert's factory and check receive: the recipe's environment, its params, the

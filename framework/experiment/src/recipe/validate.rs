@@ -2,7 +2,7 @@
 //! range-checked, every problem collected with its line and key.
 
 use super::error::Issues;
-use super::raw::{RawMethod, RawRecipe};
+use super::raw::{RawMethod, RawNoise, RawRecipe};
 use super::{DemoSpec, EnvSpec, ExpertSpec, MethodSpec, NoiseSpec, Recipe, RecipeError};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -12,7 +12,7 @@ use usn_core::env::EnvBuilder;
 use usn_core::expert::ExpertArgs;
 use usn_core::learner::{LabelKind, Offer, RETURN};
 use usn_core::loss::{ActionLoss, LossKind, PositiveKind, UsnConfig};
-use usn_core::params::ParamKey;
+use usn_core::params::{clip, ParamKey};
 use usn_core::registry::{Category, NoiseArgs, Registry};
 
 fn table(t: &Option<Spanned<toml::Table>>) -> toml::Table {
@@ -27,205 +27,437 @@ fn one_of(names: &[String]) -> String {
         .join(", ")
 }
 
+/// The upper bounds of a recipe's counts, checked at validation so that no count a recipe
+/// gives can make a run allocate without limit or never end (every one is documented in
+/// `examples/recipes/README.md`; a plugin bounds its own parameters).
+pub mod limits {
+    /// `experiment.seeds`: at most this many seeds (the paper uses 5).
+    pub const MAX_SEEDS: usize = 1_000;
+    /// `experiment.threads` and `usn run --threads`.
+    pub const MAX_THREADS: u64 = 1_024;
+    /// `[[noise]]` entries.
+    pub const MAX_NOISE_ENTRIES: usize = 100;
+    /// `noise[i].rates`: rates per entry.
+    pub const MAX_RATES: usize = 100;
+    /// `[[methods]]` entries.
+    pub const MAX_METHODS: usize = 100;
+    /// Trials a recipe expands to (noise settings × methods × seeds).
+    pub const MAX_TRIALS: usize = 1_000_000;
+    /// `demonstrations.steps`.
+    pub const MAX_DEMO_STEPS: u64 = 100_000_000;
+    /// `demonstrations.episodes`.
+    pub const MAX_DEMO_EPISODES: u64 = 1_000_000;
+    /// `evaluation.episodes`.
+    pub const MAX_EVAL_EPISODES: u64 = 100_000;
+    /// `study.batch_size`.
+    pub const MAX_STUDY_BATCH: u64 = 1_000_000;
+    /// `study.estimators`.
+    pub const MAX_STUDY_ESTIMATORS: usize = 100;
+
+    /// Check a number of worker threads (`experiment.threads`, `usn run --threads`): at least
+    /// 1, at most [`MAX_THREADS`]; the message is the same wherever it was given.
+    pub fn check_threads(n: u64) -> Result<usize, String> {
+        match n {
+            0 => Err("expected at least 1 thread (leave it out to use every core)".into()),
+            n if n > MAX_THREADS => Err(format!("expected at most {MAX_THREADS} threads, got {n}")),
+            n => Ok(n as usize),
+        }
+    }
+}
+
+use limits::*;
+
+/// Report `n` (of `what`, at `key`) when it is more than `max`.
+fn at_most(
+    v: &mut Issues<'_>,
+    span: &std::ops::Range<usize>,
+    key: &str,
+    n: usize,
+    max: usize,
+    what: &str,
+) -> bool {
+    if n > max {
+        v.at(span, key, format!("expected at most {max} {what}, got {n}"));
+        false
+    } else {
+        true
+    }
+}
+
+/// Why `path` cannot be a folder a run writes into, if it cannot: it exists and is not a
+/// directory; a folder it would be created in is not one; or nothing can be written where it
+/// is, or would be, created. Writability is probed by creating and removing a file in `path`
+/// itself when it exists, else in its nearest existing ancestor: no folder is created.
+pub(super) fn unusable_folder(path: &Path) -> Option<String> {
+    use std::io::ErrorKind;
+    let shown = |p: &Path| clip(&p.display().to_string());
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_dir() => {
+            return probe(path)
+                .err()
+                .map(|e| format!("`{}` is not writable ({e})", shown(path)))
+        }
+        Ok(_) => return Some(format!("`{}` exists and is not a directory", shown(path))),
+        Err(e) if !matches!(e.kind(), ErrorKind::NotFound | ErrorKind::NotADirectory) => {
+            return Some(format!("`{}` cannot be used: {e}", shown(path)))
+        }
+        Err(_) => {}
+    }
+    for up in path.ancestors().skip(1) {
+        let dir = if up.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            up
+        };
+        match std::fs::metadata(dir) {
+            Ok(m) if m.is_dir() => {
+                return probe(dir).err().map(|e| {
+                    format!(
+                        "`{}` cannot be created: nothing can be written in `{}` ({e})",
+                        shown(path),
+                        shown(dir)
+                    )
+                })
+            }
+            Ok(_) => {
+                return Some(format!(
+                    "`{}` cannot be created: `{}` is not a directory",
+                    shown(path),
+                    shown(dir)
+                ))
+            }
+            Err(e) if matches!(e.kind(), ErrorKind::NotFound | ErrorKind::NotADirectory) => {}
+            Err(e) => return Some(format!("`{}` cannot be created: {e}", shown(path))),
+        }
+    }
+    None
+}
+
+/// Create and remove a file of a name of its own in `dir`.
+fn probe(dir: &Path) -> std::io::Result<()> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    loop {
+        let n = NEXT.fetch_add(1, Ordering::Relaxed);
+        let p = dir.join(format!(".usn-write-probe-{}-{n}", std::process::id()));
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&p)
+        {
+            Ok(file) => {
+                drop(file);
+                return std::fs::remove_file(&p);
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && n < 1_000_000 => {}
+            Err(e) => return Err(e),
+        }
+    }
+}
+
 pub(super) fn validate(
-    file: &Path,
+    mut v: Issues<'_>,
     source: &str,
     raw: RawRecipe,
     registry: &Registry,
 ) -> Result<Recipe, RecipeError> {
-    let mut v = Issues::new(file, source);
+    let file = v.file().to_path_buf();
 
     // [experiment]
     let ex = &raw.experiment;
-    if ex.name.get_ref().trim().is_empty() {
-        v.at(
-            &ex.name.span(),
-            "experiment.name",
-            "expected a non-empty name",
-        );
+    if let Some(name) = &ex.name {
+        if name.get_ref().trim().is_empty() {
+            v.at(&name.span(), "experiment.name", "expected a non-empty name");
+        }
     }
-    if ex.seeds.get_ref().is_empty() {
-        v.at(
-            &ex.seeds.span(),
-            "experiment.seeds",
-            "expected at least one seed, got an empty list",
-        );
-    }
-    if ex.seeds.get_ref().iter().collect::<BTreeSet<_>>().len() != ex.seeds.get_ref().len() {
-        v.at(
-            &ex.seeds.span(),
-            "experiment.seeds",
-            "expected distinct seeds, got a repeated one",
-        );
-    }
-    if ex.output.get_ref().trim().is_empty() {
-        v.at(
-            &ex.output.span(),
-            "experiment.output",
-            "expected an output directory",
-        );
-    }
-    if let Some(t) = &ex.threads {
-        if *t.get_ref() == 0 {
+    if let Some(seeds) = &ex.seeds {
+        let list = seeds.get_ref();
+        if list.is_empty() {
             v.at(
-                &t.span(),
-                "experiment.threads",
-                "expected at least 1 thread (leave it out to use every core)",
+                &seeds.span(),
+                "experiment.seeds",
+                "expected at least one seed, got an empty list",
             );
         }
+        if at_most(
+            &mut v,
+            &seeds.span(),
+            "experiment.seeds",
+            list.len(),
+            MAX_SEEDS,
+            "seeds",
+        ) && list.iter().collect::<BTreeSet<_>>().len() != list.len()
+        {
+            v.at(
+                &seeds.span(),
+                "experiment.seeds",
+                "expected distinct seeds, got a repeated one",
+            );
+        }
+    }
+    if let Some(output) = &ex.output {
+        if output.get_ref().trim().is_empty() {
+            v.at(
+                &output.span(),
+                "experiment.output",
+                "expected an output directory",
+            );
+        } else if let Some(why) = unusable_folder(Path::new(output.get_ref())) {
+            v.at(
+                &output.span(),
+                "experiment.output",
+                format!("{why}; the output folder must be a directory usn can create or write in"),
+            );
+        }
+    }
+    let threads = ex
+        .threads
+        .as_ref()
+        .and_then(|t| match check_threads(*t.get_ref()) {
+            Ok(n) => Some(n),
+            Err(e) => {
+                v.at(&t.span(), "experiment.threads", e);
+                None
+            }
+        });
+
+    let (cache_dir, cache_from) = match (&ex.cache_dir, std::env::var_os("USN_CACHE_DIR")) {
+        (Some(c), _) => (PathBuf::from(c.get_ref()), None),
+        (None, Some(env)) => (
+            PathBuf::from(env),
+            Some(" (`experiment.cache_dir` is not set; this is $USN_CACHE_DIR)"),
+        ),
+        (None, None) => (
+            PathBuf::from(".usn-cache"),
+            Some(" (`experiment.cache_dir` is not set; this is the default)"),
+        ),
+    };
+    // An empty `cache_dir` is the current folder (`demos/`, `experts/` directly in it).
+    let cache_at = if cache_dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        cache_dir.as_path()
+    };
+    if let Some(why) = unusable_folder(cache_at) {
+        v.at(
+            &ex.cache_dir.as_ref().map_or(0..0, |c| c.span()),
+            "experiment.cache_dir",
+            format!(
+                "{why}{}; the cache folder must be a directory usn can create or write in",
+                cache_from.unwrap_or("")
+            ),
+        );
     }
 
     // [env]
-    let env_id = raw.env.id.get_ref().clone();
-    let env_params = table(&raw.env.params);
-    let env = match registry.env(&env_id) {
-        None => {
-            v.at(
-                &raw.env.id.span(),
-                "env.id",
-                format!(
-                    "unknown environment `{env_id}`; registered: {}",
-                    one_of(&registry.names(Category::Env))
-                ),
-            );
-            None
-        }
-        Some(entry) => match (entry.make)(&env_params) {
-            Err(e) => {
-                let span = raw
-                    .env
-                    .params
-                    .as_ref()
-                    .map(|p| p.span())
-                    .unwrap_or(raw.env.id.span());
-                v.at(&span, "env.params", format!("{e:#}"));
-                None
-            }
-            Ok(instance) => Some(EnvSpec {
-                builder: EnvBuilder {
-                    id: env_id.clone(),
-                    params: env_params,
-                    factory: entry.make.clone(),
+    let env = match &raw.env.id {
+        None => None,
+        Some(_) if raw.env.broken => None,
+        Some(id) => {
+            let env_id = id.get_ref().clone();
+            let env_params = table(&raw.env.params);
+            match registry.env(&env_id) {
+                None => {
+                    v.at(
+                        &id.span(),
+                        "env.id",
+                        format!(
+                            "unknown environment `{}`; registered: {}",
+                            clip(&env_id),
+                            one_of(&registry.names(Category::Env))
+                        ),
+                    );
+                    None
+                }
+                Some(entry) => match (entry.make)(&env_params) {
+                    Err(e) => {
+                        let span = raw
+                            .env
+                            .params
+                            .as_ref()
+                            .map(|p| p.span())
+                            .unwrap_or(id.span());
+                        v.at(&span, "env.params", format!("{e:#}"));
+                        None
+                    }
+                    Ok(instance) => Some(EnvSpec {
+                        builder: EnvBuilder {
+                            id: env_id.clone(),
+                            params: env_params,
+                            factory: entry.make.clone(),
+                        },
+                        state_dim: instance.observation_dim(),
+                        num_actions: instance.num_actions(),
+                    }),
                 },
-                state_dim: instance.observation_dim(),
-                num_actions: instance.num_actions(),
-            }),
-        },
+            }
+        }
     };
-
-    let cache_dir = ex
-        .cache_dir
-        .clone()
-        .map(PathBuf::from)
-        .or_else(|| std::env::var_os("USN_CACHE_DIR").map(PathBuf::from))
-        .unwrap_or_else(|| PathBuf::from(".usn-cache"));
 
     // [expert]: its parameters are checked, it is not built (building may train it; the
     // runner builds it when the demonstrations are not cached).
-    let kind = raw.expert.kind.get_ref().clone();
     let expert_params = table(&raw.expert.params);
-    let expert = match (&env, registry.expert(&kind, &env_id)) {
+    let expert = match (&env, &raw.expert.kind) {
         // The environment is unknown or failed to build (reported above): its experts are not
         // looked up or checked, which would mostly repeat that error (e.g. a missing package).
-        (None, _) => None,
-        (Some(_), None) => {
-            v.at(
-                &raw.expert.kind.span(),
-                "expert.kind",
-                format!(
-                    "no expert `{kind}` for `{env_id}`; experts for it: {}",
-                    one_of(&registry.experts_for(&env_id))
-                ),
-            );
-            None
-        }
-        (Some(env), Some(e)) => match (e.check)(&ExpertArgs {
-            env: &env.builder,
-            cache_dir: &cache_dir,
-            params: &expert_params,
-        }) {
-            Err(e) => {
-                let span = raw
-                    .expert
-                    .params
-                    .as_ref()
-                    .map(|p| p.span())
-                    .unwrap_or(raw.expert.kind.span());
-                v.at(&span, format!("expert.{}", e.key), e.message);
-                None
+        (None, _) | (_, None) => None,
+        (Some(_), Some(_)) if raw.expert.broken => None,
+        (Some(env), Some(kind_at)) => {
+            let kind = kind_at.get_ref().clone();
+            match registry.expert(&kind, env.id()) {
+                None => {
+                    v.at(
+                        &kind_at.span(),
+                        "expert.kind",
+                        format!(
+                            "no expert `{}` for `{}`; experts for it: {}",
+                            clip(&kind),
+                            clip(env.id()),
+                            one_of(&registry.experts_for(env.id()))
+                        ),
+                    );
+                    None
+                }
+                Some(e) => match (e.check)(&ExpertArgs {
+                    env: &env.builder,
+                    cache_dir: &cache_dir,
+                    params: &expert_params,
+                }) {
+                    Err(e) => {
+                        let span = raw
+                            .expert
+                            .params
+                            .as_ref()
+                            .map(|p| p.span())
+                            .unwrap_or(kind_at.span());
+                        v.at(&span, format!("expert.{}", e.key), e.message);
+                        None
+                    }
+                    Ok(()) => Some(ExpertSpec {
+                        kind: kind.clone(),
+                        params: expert_params,
+                        make: e.make.clone(),
+                    }),
+                },
             }
-            Ok(()) => Some(ExpertSpec {
-                kind: kind.clone(),
-                params: expert_params,
-                make: e.make.clone(),
-            }),
-        },
+        }
     };
 
     // [demonstrations]
-    let d = raw.demonstrations.get_ref();
-    let budget = match (&d.steps, &d.episodes) {
-        (Some(s), None) if *s.get_ref() > 0 => Some(Budget::Steps(*s.get_ref())),
-        (None, Some(e)) if *e.get_ref() > 0 => Some(Budget::Episodes(*e.get_ref())),
-        (Some(s), None) => {
-            v.at(
-                &s.span(),
-                "demonstrations.steps",
-                "expected at least 1 step",
-            );
-            None
+    let budget = raw.demonstrations.as_ref().and_then(|d| {
+        let span = d.span();
+        let d = d.get_ref();
+        match (&d.steps, &d.episodes) {
+            (Some(s), None) => match *s.get_ref() {
+                0 => {
+                    v.at(
+                        &s.span(),
+                        "demonstrations.steps",
+                        "expected at least 1 step",
+                    );
+                    None
+                }
+                n if n > MAX_DEMO_STEPS => {
+                    v.at(
+                        &s.span(),
+                        "demonstrations.steps",
+                        format!("expected at most {MAX_DEMO_STEPS} steps, got {n}"),
+                    );
+                    None
+                }
+                n => Some(Budget::Steps(n as usize)),
+            },
+            (None, Some(e)) => match *e.get_ref() {
+                0 => {
+                    v.at(
+                        &e.span(),
+                        "demonstrations.episodes",
+                        "expected at least 1 episode",
+                    );
+                    None
+                }
+                n if n > MAX_DEMO_EPISODES => {
+                    v.at(
+                        &e.span(),
+                        "demonstrations.episodes",
+                        format!("expected at most {MAX_DEMO_EPISODES} episodes, got {n}"),
+                    );
+                    None
+                }
+                n => Some(Budget::Episodes(n as usize)),
+            },
+            // A mistyped `steps` or `episodes` was reported.
+            (None, None) if d.broken => None,
+            _ => {
+                v.at(
+                    &span,
+                    "demonstrations",
+                    "expected exactly one of `steps` or `episodes`",
+                );
+                None
+            }
         }
-        (None, Some(e)) => {
-            v.at(
-                &e.span(),
-                "demonstrations.episodes",
-                "expected at least 1 episode",
-            );
-            None
-        }
-        _ => {
-            v.at(
-                &raw.demonstrations.span(),
-                "demonstrations",
-                "expected exactly one of `steps` or `episodes`",
-            );
-            None
-        }
-    };
+    });
 
     // [[noise]]
-    if raw.noise.get_ref().is_empty() {
-        v.at(
-            &raw.noise.span(),
+    let mut noise = Vec::new();
+    let raw_noise: &[RawNoise] = raw.noise.as_ref().map_or(&[], |n| n.get_ref());
+    if let Some(list) = &raw.noise {
+        if list.get_ref().is_empty() {
+            v.at(
+                &list.span(),
+                "noise",
+                "expected at least one [[noise]] entry",
+            );
+        }
+        at_most(
+            &mut v,
+            &list.span(),
             "noise",
-            "expected at least one [[noise]] entry",
+            list.get_ref().len(),
+            MAX_NOISE_ENTRIES,
+            "[[noise]] entries",
         );
     }
-    let mut noise = Vec::new();
     let mut labels = BTreeSet::new();
-    for (i, n) in raw.noise.get_ref().iter().enumerate() {
+    for (i, n) in raw_noise.iter().enumerate() {
         let key = |k: &str| format!("noise[{i}].{k}");
-        let kind = n.kind.get_ref();
+        let Some(kind_at) = &n.kind else { continue };
+        let kind = kind_at.get_ref();
         let label = n
             .name
             .as_ref()
             .map(|s| s.get_ref().clone())
             .unwrap_or_else(|| kind.clone());
         if !labels.insert(label.clone()) {
-            let span = n.name.as_ref().map(|s| s.span()).unwrap_or(n.kind.span());
+            let span = n.name.as_ref().map(|s| s.span()).unwrap_or(kind_at.span());
             v.at(
                 &span,
                 key("name"),
-                format!("two noise entries are both called `{label}`; give one a distinct `name`"),
+                format!(
+                    "two noise entries are both called `{}`; give one a distinct `name`",
+                    clip(&label)
+                ),
             );
         }
-        let rates = n.rates.get_ref();
+        let Some(rates_at) = &n.rates else { continue };
+        let rates = rates_at.get_ref();
         if rates.is_empty() {
             v.at(
-                &n.rates.span(),
+                &rates_at.span(),
                 key("rates"),
                 "expected at least one noise rate",
             );
+        }
+        if !at_most(
+            &mut v,
+            &rates_at.span(),
+            &key("rates"),
+            rates.len(),
+            MAX_RATES,
+            "rates",
+        ) {
+            continue;
         }
         for (j, r) in rates.iter().enumerate() {
             let eps = *r.get_ref();
@@ -245,18 +477,22 @@ pub(super) fn validate(
             != rates.len()
         {
             v.at(
-                &n.rates.span(),
+                &rates_at.span(),
                 key("rates"),
                 "expected distinct rates, got a repeated one",
             );
         }
+        if n.broken {
+            continue;
+        }
         let params = table(&n.params);
         match registry.noise(kind) {
             None => v.at(
-                &n.kind.span(),
+                &kind_at.span(),
                 key("kind"),
                 format!(
-                    "unknown noise model `{kind}`; registered: {}",
+                    "unknown noise model `{}`; registered: {}",
+                    clip(kind),
                     one_of(&registry.names(Category::Noise))
                 ),
             ),
@@ -276,7 +512,7 @@ pub(super) fn validate(
                         _ => n.params.as_ref().map(|p| p.span()),
                     };
                     v.at(
-                        &span.unwrap_or(n.kind.span()),
+                        &span.unwrap_or(kind_at.span()),
                         key(&e.key.to_string()),
                         e.message,
                     )
@@ -293,11 +529,23 @@ pub(super) fn validate(
     }
 
     // [[methods]]
-    if raw.methods.get_ref().is_empty() {
-        v.at(
-            &raw.methods.span(),
+    let raw_methods: &[RawMethod] = raw.methods.as_ref().map_or(&[], |m| m.get_ref());
+    let methods_span = raw.methods.as_ref().map_or(0..0, |m| m.span());
+    if let Some(list) = &raw.methods {
+        if list.get_ref().is_empty() {
+            v.at(
+                &list.span(),
+                "methods",
+                "expected at least one [[methods]] entry",
+            );
+        }
+        at_most(
+            &mut v,
+            &list.span(),
             "methods",
-            "expected at least one [[methods]] entry",
+            list.get_ref().len(),
+            MAX_METHODS,
+            "[[methods]] entries",
         );
     }
     let metric = raw
@@ -309,7 +557,7 @@ pub(super) fn validate(
         .evaluation
         .metric
         .as_ref()
-        .map_or(raw.methods.span(), |m| m.span());
+        .map_or(methods_span.clone(), |m| m.span());
     // What demonstrations collected from an expert offer a learner.
     let offer = Offer {
         environment: true,
@@ -319,18 +567,23 @@ pub(super) fn validate(
     };
     let mut methods = Vec::new();
     let mut names = BTreeSet::new();
-    for (i, m) in raw.methods.get_ref().iter().enumerate() {
-        if !names.insert(m.name.get_ref().clone()) {
-            v.at(
-                &m.name.span(),
-                format!("methods[{i}].name"),
-                format!("two methods are both called `{}`", m.name.get_ref()),
-            );
+    for (i, m) in raw_methods.iter().enumerate() {
+        if let Some(name) = &m.name {
+            if !names.insert(name.get_ref().clone()) {
+                v.at(
+                    &name.span(),
+                    format!("methods[{i}].name"),
+                    format!("two methods are both called `{}`", clip(name.get_ref())),
+                );
+            }
         }
+        // A method with an unreadable key (reported) is still checked; it is not built into
+        // the recipe, which has a problem anyway.
         if let Some(spec) = method(&mut v, i, m, registry) {
+            let learner_span = m.learner.as_ref().map_or(m.span.clone(), |l| l.span());
             for unmet in spec.learner.needs().unmet(&offer) {
                 v.at(
-                    &m.learner.span(),
+                    &learner_span,
                     format!("methods[{i}].learner"),
                     format!(
                         "learner `{}` cannot run on this recipe: {unmet}",
@@ -344,9 +597,10 @@ pub(super) fn validate(
                     &metric_span,
                     "evaluation.metric",
                     format!(
-                        "method `{}` (learner `{}`) cannot be scored by `{metric}`; it reports {}",
-                        spec.name,
+                        "method `{}` (learner `{}`) cannot be scored by `{}`; it reports {}",
+                        clip(&spec.name),
                         spec.learner_name,
+                        clip(&metric),
                         one_of(&metrics)
                     ),
                 );
@@ -357,37 +611,71 @@ pub(super) fn validate(
 
     // [evaluation]
     let episodes = *raw.evaluation.episodes.get_ref();
-    if episodes == 0 {
-        v.at(
-            &raw.evaluation.episodes.span(),
-            "evaluation.episodes",
-            "expected at least 1 evaluation episode",
-        );
+    let episodes_span = raw.evaluation.episodes.span();
+    let eval_seeds = match episodes {
+        0 => {
+            v.at(
+                &episodes_span,
+                "evaluation.episodes",
+                "expected at least 1 evaluation episode",
+            );
+            Vec::new()
+        }
+        n if n > MAX_EVAL_EPISODES => {
+            v.at(
+                &episodes_span,
+                "evaluation.episodes",
+                format!("expected at most {MAX_EVAL_EPISODES} evaluation episodes, got {n}"),
+            );
+            Vec::new()
+        }
+        n => (0..n)
+            .map(|k| raw.evaluation.seed.wrapping_add(k))
+            .collect(),
+    };
+
+    // The whole: noise settings × methods × seeds.
+    if let (Some(seeds), Some(_), Some(_)) = (&ex.seeds, &raw.noise, &raw.methods) {
+        let settings: usize = raw_noise
+            .iter()
+            .map(|n| n.rates.as_ref().map_or(0, |r| r.get_ref().len()))
+            .sum();
+        let trials =
+            (settings as u128) * (raw_methods.len() as u128) * (seeds.get_ref().len() as u128);
+        if trials > MAX_TRIALS as u128 {
+            v.at(
+                &seeds.span(),
+                "experiment.seeds",
+                format!(
+                    "the recipe expands to {trials} trials ({settings} noise settings × {} methods × {} seeds), at most {MAX_TRIALS} are allowed",
+                    raw_methods.len(),
+                    seeds.get_ref().len()
+                ),
+            );
+        }
     }
-    let eval_seeds = (0..episodes as u64)
-        .map(|k| raw.evaluation.seed + k)
-        .collect();
 
     let study = raw
         .study
         .as_ref()
-        .and_then(|st| study(&mut v, st, &raw.methods, &methods, registry));
+        .and_then(|st| study(&mut v, st, raw_methods, &methods, registry));
 
     let ex = raw.experiment;
+    let demo_seed = raw.demonstrations.as_ref().map_or(0, |d| d.get_ref().seed);
     v.into_result(|| Recipe {
-        file: file.to_path_buf(),
+        file,
         source: source.to_string(),
-        name: ex.name.into_inner(),
-        seeds: ex.seeds.into_inner(),
+        name: ex.name.expect("no issue ⇒ a name").into_inner(),
+        seeds: ex.seeds.expect("no issue ⇒ seeds").into_inner(),
         master_seed: ex.seed,
-        output: PathBuf::from(ex.output.into_inner()),
-        threads: ex.threads.map(|t| t.into_inner()),
+        output: PathBuf::from(ex.output.expect("no issue ⇒ an output").into_inner()),
+        threads,
         cache_dir,
         env: env.expect("no issue ⇒ env resolved"),
         expert: expert.expect("no issue ⇒ expert resolved"),
         demos: DemoSpec {
             budget: budget.expect("no issue ⇒ budget"),
-            seed: d.seed,
+            seed: demo_seed,
         },
         noise,
         methods,
@@ -402,32 +690,28 @@ pub(super) fn validate(
 fn study(
     v: &mut Issues<'_>,
     st: &Spanned<super::raw::RawStudy>,
-    raw_methods: &Spanned<Vec<RawMethod>>,
+    raw_methods: &[RawMethod],
     methods: &[MethodSpec],
     registry: &Registry,
 ) -> Option<super::StudySpec> {
     let s = st.get_ref();
     let start = v.list.len();
+    let name_of = |m: &RawMethod| m.name.as_ref().map(|n| n.get_ref().clone());
     let method = match &s.method {
         None => 0,
         Some(name) => match raw_methods
-            .get_ref()
             .iter()
-            .position(|m| m.name.get_ref() == name.get_ref())
+            .position(|m| name_of(m).as_ref() == Some(name.get_ref()))
         {
             Some(i) => i,
             None => {
-                let names: Vec<String> = raw_methods
-                    .get_ref()
-                    .iter()
-                    .map(|m| m.name.get_ref().clone())
-                    .collect();
+                let names: Vec<String> = raw_methods.iter().filter_map(name_of).collect();
                 v.at(
                     &name.span(),
                     "study.method",
                     format!(
                         "no method called `{}`; methods: {}",
-                        name.get_ref(),
+                        clip(name.get_ref()),
                         one_of(&names)
                     ),
                 );
@@ -437,9 +721,8 @@ fn study(
     };
     let spec = methods.iter().find(|m| {
         raw_methods
-            .get_ref()
             .get(method)
-            .is_some_and(|r| r.name.get_ref() == &m.name)
+            .is_some_and(|r| name_of(r).as_ref() == Some(&m.name))
     });
     let defaults = ["ece", "entropy", "max-prob", "mc-dropout"];
     let names: Vec<(String, std::ops::Range<usize>)> = match &s.estimators {
@@ -450,6 +733,17 @@ fn study(
                     "study.estimators",
                     "expected at least one estimator",
                 );
+            }
+            let n = list.get_ref().len();
+            if !at_most(
+                v,
+                &list.span(),
+                "study.estimators",
+                n,
+                MAX_STUDY_ESTIMATORS,
+                "estimators",
+            ) {
+                return None;
             }
             list.get_ref()
                 .iter()
@@ -469,7 +763,8 @@ fn study(
                 span,
                 format!("study.estimators[{i}]"),
                 format!(
-                    "unknown estimator `{name}`; registered: {}",
+                    "unknown estimator `{}`; registered: {}",
+                    clip(name),
                     one_of(&registry.names(Category::Estimator))
                 ),
             ),
@@ -494,7 +789,18 @@ fn study(
             );
             0
         }
-        Some(b) => *b.get_ref(),
+        Some(b) if *b.get_ref() > MAX_STUDY_BATCH => {
+            v.at(
+                &b.span(),
+                "study.batch_size",
+                format!(
+                    "expected a batch size of at most {MAX_STUDY_BATCH}, got {}",
+                    b.get_ref()
+                ),
+            );
+            0
+        }
+        Some(b) => *b.get_ref() as usize,
         None => 64,
     };
     (v.list.len() == start && spec.is_some()).then_some(super::StudySpec {
@@ -507,16 +813,26 @@ fn study(
 /// Validate one `[[methods]]` entry.
 fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> Option<MethodSpec> {
     let key = |k: &str| format!("methods[{i}].{k}");
+    // Missing ones were reported when the recipe was read; without a name the method is
+    // still checked, without a learner or a loss there is nothing to check.
+    let (Some(learner_at), Some(loss_at)) = (&m.learner, &m.loss) else {
+        return None;
+    };
+    let name = m
+        .name
+        .as_ref()
+        .map_or(String::new(), |n| n.get_ref().clone());
     let start = v.list.len();
-    let loss_name = m.loss.get_ref().as_str();
+    let loss_name = loss_at.get_ref().as_str();
     let loss_kind = LossKind::parse(loss_name);
     let is_usn = loss_kind == Some(LossKind::Usn);
     if loss_kind.is_none() {
         v.at(
-            &m.loss.span(),
+            &loss_at.span(),
             key("loss"),
             format!(
-                "unknown loss `{loss_name}`; expected {}",
+                "unknown loss `{}`; expected {}",
+                clip(loss_name),
                 LossKind::list(&LossKind::ALL)
             ),
         );
@@ -533,7 +849,14 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         ("alpha", m.alpha.as_ref().map(|s| s.span())),
     ] {
         if let (Some(span), false) = (span, is_usn) {
-            v.at(&span, key(name), format!("`{name}` applies only to `loss = \"usn\"`, this method has `loss = \"{loss_name}\"`"));
+            v.at(
+                &span,
+                key(name),
+                format!(
+                    "`{name}` applies only to `loss = \"usn\"`, this method has `loss = \"{}\"`",
+                    clip(loss_name)
+                ),
+            );
         }
     }
     let positive_name = m
@@ -548,7 +871,8 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
                 &p.span(),
                 key("positive"),
                 format!(
-                    "unknown positive loss `{positive_name}`; expected {}",
+                    "unknown positive loss `{}`; expected {}",
+                    clip(positive_name),
                     LossKind::list(&LossKind::POSITIVE)
                 ),
             );
@@ -597,15 +921,16 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         x
     });
 
-    let learner_name = m.learner.get_ref();
+    let learner_name = learner_at.get_ref();
     let params = table(&m.params);
     let learner = match registry.learner(learner_name) {
         None => {
             v.at(
-                &m.learner.span(),
+                &learner_at.span(),
                 key("learner"),
                 format!(
-                    "unknown learner `{learner_name}`; registered: {}",
+                    "unknown learner `{}`; registered: {}",
+                    clip(learner_name),
                     one_of(&registry.names(Category::Learner))
                 ),
             );
@@ -617,7 +942,7 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
                     &m.params
                         .as_ref()
                         .map(|p| p.span())
-                        .unwrap_or(m.learner.span()),
+                        .unwrap_or(learner_at.span()),
                     key(&e.key.to_string()),
                     format!("learner `{learner_name}`: {}", e.message),
                 );
@@ -637,14 +962,15 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             .estimator
             .as_ref()
             .map(|e| e.span())
-            .unwrap_or(m.loss.span());
+            .unwrap_or(loss_at.span());
         match registry.estimator(estimator_name) {
             None => {
                 v.at(
                     &span,
                     key("estimator"),
                     format!(
-                        "unknown estimator `{estimator_name}`; registered: {}",
+                        "unknown estimator `{}`; registered: {}",
+                        clip(estimator_name),
                         one_of(&registry.names(Category::Estimator))
                     ),
                 );
@@ -711,7 +1037,7 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         "alpha": if is_usn { Some(alpha) } else { None },
     });
     Some(MethodSpec {
-        name: m.name.get_ref().clone(),
+        name,
         learner_name: learner_name.clone(),
         learner: learner.expect("no issue ⇒ learner built").into(),
         loss,
