@@ -9,6 +9,9 @@ use crate::registry::{Registry, ANY_ENV};
 use crate::uncertainty::{Ece, Entropy, MaxProb, McDropout};
 use std::sync::Arc;
 
+/// The most stochastic forward passes MC dropout may make per batch.
+pub const MAX_DROPOUT_PASSES: usize = 10_000;
+
 impl Registry {
     /// The framework's own environments, experts, noise models and estimators.
     pub fn builtin() -> Self {
@@ -102,10 +105,13 @@ impl Registry {
             "4 × mean variance over T dropout passes (SPEC §3); params: passes (10); needs dropout",
             |p| {
                 let est = params_from_table::<McDropout>(p)?;
-                if est.passes < 2 {
+                if !(2..=MAX_DROPOUT_PASSES).contains(&est.passes) {
                     return Err(ParamError::param(
                         "passes",
-                        format!("`passes` must be at least 2, got {}", est.passes),
+                        format!(
+                            "`passes` must be in 2..={MAX_DROPOUT_PASSES}, got {}",
+                            est.passes
+                        ),
                     ));
                 }
                 Ok(Arc::new(est))
@@ -191,6 +197,8 @@ mod tests {
         );
         let mut passes = toml::Table::new();
         passes.insert("passes".into(), toml::Value::Integer(1));
+        assert!((r.estimator("mc-dropout").unwrap().make)(&passes).is_err());
+        passes.insert("passes".into(), toml::Value::Integer(1_000_000_000));
         assert!((r.estimator("mc-dropout").unwrap().make)(&passes).is_err());
     }
 
