@@ -371,3 +371,43 @@ fn a_terminated_run_says_what_was_kept_and_how_to_resume() {
     assert_eq!(report.executed + report.skipped, 16);
     assert!(report.skipped >= 2);
 }
+
+/// A full disk: the run stops at the first trial it cannot record, with an error naming the
+/// file, and keeps every complete line (issue 10). Needs a small tmpfs, so root; skipped
+/// (with a note) where it cannot be mounted.
+#[test]
+fn a_full_disk_stops_the_run_naming_the_file_and_keeps_finished_trials() {
+    struct Mount(std::path::PathBuf);
+    impl Drop for Mount {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full");
+    std::fs::create_dir_all(&full).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=16k", "tmpfs"])
+        .arg(&full)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        return;
+    }
+    let _guard = Mount(full.clone());
+    let text = small_recipe(dir.path(), "").replace(
+        &format!("output = \"{}\"", dir.path().join("out").display()),
+        &format!("output = \"{}\"", full.join("out").display()),
+    );
+    let recipe = Recipe::load(&write_recipe(dir.path(), &text), &usn::registry()).unwrap();
+    let err = format!("{:#}", run(&recipe, &RunOptions::default()).unwrap_err());
+    assert!(
+        err.contains("No space left on device") && err.contains("trials.jsonl"),
+        "{err}"
+    );
+    let journal = std::fs::read(full.join("out/trials.jsonl")).unwrap_or_default();
+    let complete = journal.iter().filter(|&&b| b == b'\n').count();
+    assert!(complete < 16, "{complete} trials recorded on a 16 KiB disk");
+}

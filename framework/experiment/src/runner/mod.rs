@@ -221,6 +221,10 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
                     .build()
                     .expect("a one-thread pool");
                 while let Some(t) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
+                    // A trial that cannot be recorded (a full disk) is not worth running.
+                    if write_error.lock().expect("lock").is_some() {
+                        break;
+                    }
                     let progress = TrialProgress {
                         bar: &bar,
                         label: format!(
