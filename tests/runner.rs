@@ -31,6 +31,33 @@ fn load(dir: &Path, extra: &str, registry: &Registry) -> Recipe {
     Recipe::load(&write_recipe(dir, &small_recipe(dir, extra)), registry).unwrap()
 }
 
+/// Start `usn run` on `recipe` (one thread, stderr to `stderr`) and return once `lines`
+/// trials are recorded in `journal`.
+fn run_until_recorded(
+    recipe: &Path,
+    journal: &Path,
+    lines: usize,
+    stderr: std::process::Stdio,
+) -> std::process::Child {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
+        .args(["run", "--no-progress", "--threads", "1"])
+        .arg(recipe)
+        .stdout(std::process::Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while std::fs::read_to_string(journal)
+        .map(|t| t.matches('\n').count())
+        .unwrap_or(0)
+        < lines
+    {
+        assert!(start.elapsed().as_secs() < 120, "no trial finished");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child
+}
+
 #[test]
 fn parallel_and_serial_runs_give_identical_numbers() {
     let registry = usn::registry();
@@ -152,22 +179,7 @@ fn a_killed_process_keeps_its_finished_trials_and_the_rerun_does_the_rest() {
         &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 150"),
     );
     let journal = dir.path().join("out/trials.jsonl");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
-        .args(["run", "--no-progress", "--threads", "1"])
-        .arg(&path)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = std::time::Instant::now();
-    while std::fs::read_to_string(&journal)
-        .map(|t| t.matches('\n').count())
-        .unwrap_or(0)
-        < 3
-    {
-        assert!(start.elapsed().as_secs() < 120, "no trial finished");
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
+    let mut child = run_until_recorded(&path, &journal, 3, std::process::Stdio::null());
     child.kill().unwrap();
     child.wait().unwrap();
     // Complete lines only: the kill may land in the middle of writing one (the resume drops it).
@@ -337,22 +349,7 @@ fn a_terminated_run_says_what_was_kept_and_how_to_resume() {
         &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 150"),
     );
     let journal = dir.path().join("out/trials.jsonl");
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
-        .args(["run", "--no-progress", "--threads", "1"])
-        .arg(&path)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let start = std::time::Instant::now();
-    while std::fs::read_to_string(&journal)
-        .map(|t| t.matches('\n').count())
-        .unwrap_or(0)
-        < 2
-    {
-        assert!(start.elapsed().as_secs() < 120, "no trial finished");
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
+    let child = run_until_recorded(&path, &journal, 2, std::process::Stdio::piped());
     let killed = std::process::Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
