@@ -13,6 +13,7 @@
 
 use super::conv::{ConvSpec, Torso};
 use super::loss_graph::{Pending, SharedPass};
+use super::network::check_batch;
 use super::network::torso_parameters;
 use super::network::{check_input, dense_forward, dense_parameters, feature_len, image};
 use super::network::{Dense, TorsoKind};
@@ -276,7 +277,7 @@ impl MultiHead {
     /// (`a + b`) and back-propagated once; a head whose outputs reach no loss gets zero
     /// gradients.
     pub fn forward_taped(&self, states: &[f32], n: usize, train_dropout: bool) -> HeadOutputs {
-        self.check_batch(states, n);
+        check_batch(states, n, self.input_dim());
         let (x, torso) = match &self.torso {
             None => (self.matrix(states.to_vec(), n), None),
             Some(torso) => {
@@ -352,21 +353,12 @@ impl MultiHead {
     }
 
     fn trunk_features(&self, states: &[f32], n: usize, stochastic: bool) -> Matrix {
-        self.check_batch(states, n);
+        check_batch(states, n, self.input_dim());
         let x = match &self.torso {
             None => self.matrix(states.to_vec(), n),
             Some(torso) => self.matrix(torso.forward(states, n), n),
         };
         dense_forward(x, &self.trunk, true, self.dropout(stochastic))
-    }
-
-    fn check_batch(&self, states: &[f32], n: usize) {
-        assert_eq!(
-            states.len(),
-            n * self.input_dim(),
-            "batch of {n} needs {} values",
-            n * self.input_dim()
-        );
     }
 
     /// `n` rows of the trunk's input width.

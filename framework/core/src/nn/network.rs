@@ -34,6 +34,16 @@ pub enum TorsoKind {
     NatureCnn,
 }
 
+/// Panic unless `states` holds `n` rows of `input_dim` values (a caller's bug, not user input).
+pub(super) fn check_batch(states: &[f32], n: usize, input_dim: usize) {
+    assert_eq!(
+        states.len(),
+        n * input_dim,
+        "batch of {n} needs {} values",
+        n * input_dim
+    );
+}
+
 impl TorsoKind {
     /// Whether observations of `shape` get the Nature-DQN torso.
     pub fn is_cnn(self, shape: &[usize]) -> bool {
@@ -342,7 +352,7 @@ impl Network {
     /// With a torso, the torso runs first (recording its own tape) and its features enter the
     /// dfdx graph as a leaf whose gradient [`super::Loss::backward`] hands back to the torso.
     pub fn forward_taped(&self, states: &[f32], n: usize, train_dropout: bool) -> super::Logits {
-        self.check_batch(states, n);
+        check_batch(states, n, self.input_dim());
         match &self.torso {
             None => {
                 let x = self.matrix(states.to_vec(), n).leaky_traced();
@@ -371,21 +381,12 @@ impl Network {
 
     /// Logits of a batch without recording a graph; dropout active only if `stochastic`.
     pub fn logits(&self, states: &[f32], n: usize, stochastic: bool) -> Vec<f32> {
-        self.check_batch(states, n);
+        check_batch(states, n, self.input_dim());
         let x = match &self.torso {
             None => self.matrix(states.to_vec(), n),
             Some(torso) => self.matrix(torso.forward(states, n), n),
         };
         self.forward_dense(x, stochastic).as_vec()
-    }
-
-    fn check_batch(&self, states: &[f32], n: usize) {
-        assert_eq!(
-            states.len(),
-            n * self.input_dim(),
-            "batch of {n} needs {} values",
-            n * self.input_dim()
-        );
     }
 
     /// `n` rows of the dense part's input width.
