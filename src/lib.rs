@@ -12,6 +12,8 @@ use usn_core::registry::Registry;
 pub fn registry() -> Registry {
     let mut r = Registry::builtin();
     r.register_learner(usn_bc::BcPlugin);
+    r.register_learner(usn_bcq::BcqPlugin);
+    r.register_learner(usn_bcq::UwacPlugin);
     usn_wasm_noise::register(&mut r);
     #[cfg(feature = "gym")]
     usn_gym::register(&mut r);

@@ -1,22 +1,49 @@
-//! The native CartPole-v1 against trajectories recorded from gymnasium
-//! (`tests/fixtures/make_cartpole_fixture.py`): same initial state, same actions ⇒ the same
-//! states, observations, rewards and termination/truncation flags at every step.
+//! The native CartPole-v1 and CartPole-v0 against trajectories recorded from gymnasium
+//! (`tests/fixtures/make_cartpole_fixture.py [CartPole-v0]`): same initial state, same actions
+//! ⇒ the same states, observations, rewards and termination/truncation flags at every step.
 
 mod common;
 
 use common::floats;
-use usn_core::env::{CartPole, Env};
+use usn_core::env::{CartPole, CartPoleV0, Env};
 use usn_core::expert::CartPoleHeuristic;
 use usn_core::policy::Policy;
 
 #[test]
 fn replays_gymnasium_trajectories_exactly() {
-    let fx = common::fixture("cartpole_gymnasium.json");
+    let (steps, truncations, terminations) = replay("cartpole_gymnasium.json", CartPole::new);
+    // The fixture covers both ways an episode ends.
+    assert!(
+        steps > 1000 && truncations >= 2 && terminations >= 4,
+        "{steps} {truncations} {terminations}"
+    );
+}
+
+/// CartPole-v0: the same dynamics, truncated after 200 steps (the heuristic's episodes).
+#[test]
+fn replays_gymnasium_v0_trajectories_exactly() {
+    let (steps, truncations, terminations) = replay("cartpole_v0_gymnasium.json", CartPoleV0::new);
+    assert!(
+        steps > 400 && truncations >= 2 && terminations >= 4,
+        "{steps} {truncations} {terminations}"
+    );
+}
+
+/// Replays every episode of `fixture` in environments from `make`; returns the number of
+/// steps, truncations and terminations seen.
+fn replay<D>(
+    fixture: &str,
+    make: fn() -> usn_core::env::classic::ClassicControl<D>,
+) -> (usize, usize, usize)
+where
+    D: usn_core::env::classic::Dynamics<State = [f64; 4], Observation = [f32; 4]>,
+{
+    let fx = common::fixture(fixture);
     let episodes = fx["episodes"].as_array().unwrap();
     let (mut steps, mut truncations, mut terminations) = (0, 0, 0);
     for ep in episodes {
         let s0 = floats(&ep["initial_state"]);
-        let mut env = CartPole::new();
+        let mut env = make();
         env.set_state([s0[0], s0[1], s0[2], s0[3]]);
         let obs0 = floats(&ep["initial_obs"]);
         assert_eq!(
@@ -72,9 +99,5 @@ fn replays_gymnasium_trajectories_exactly() {
             terminations += usize::from(out.terminated);
         }
     }
-    // The fixture covers both ways an episode ends.
-    assert!(
-        steps > 1000 && truncations >= 2 && terminations >= 4,
-        "{steps} {truncations} {terminations}"
-    );
+    (steps, truncations, terminations)
 }

@@ -1,7 +1,7 @@
 //! The framework's own registrations: the native environments and their heuristic experts,
 //! the DQN expert, the noise models of SPEC §2 and the estimators of SPEC §3.
 
-use crate::env::{Acrobot, CartPole, MountainCar};
+use crate::env::{Acrobot, CartPole, CartPoleV0, MountainCar};
 use crate::expert::{dqn, AcrobotHeuristic, CartPoleHeuristic, MountainCarHeuristic};
 use crate::noise::{PairFlip, StateDependent, Symmetric};
 use crate::params::{no_params, params_from_table, ParamError};
@@ -24,10 +24,18 @@ impl Registry {
                 Ok(Box::new(CartPole::new()))
             },
         );
+        r.register_env(
+            "CartPole-v0",
+            "native CartPole-v0 (CartPole-v1's dynamics, 200-step limit; the paper's Table 17)",
+            |p| {
+                no_params("CartPole-v0", p).map_err(anyhow::Error::msg)?;
+                Ok(Box::new(CartPoleV0::new()))
+            },
+        );
         r.register_expert(
             "heuristic",
             "CartPole: push towards the pole's fall, action = 1 if θ + 0.5·θ̇ > 0",
-            &["CartPole-v1"],
+            &["CartPole-v1", "CartPole-v0"],
             |a| no_params("the CartPole heuristic", a.params),
             |_| Ok(Box::new(CartPoleHeuristic)),
         );

@@ -6,7 +6,7 @@
 //! reports, statistics) is `usn-experiment`.
 //!
 //! Where things live:
-//! - [`mod@env`]: the [`env::Env`] trait and the native environments (CartPole-v1,
+//! - [`mod@env`]: the [`env::Env`] trait and the native environments (CartPole-v1, CartPole-v0,
 //!   Acrobot-v1, MountainCar-v0).
 //! - [`policy`]: the [`policy::Policy`] trait (what acts in an environment).
 //! - [`expert`]: heuristic experts, the DQN expert and what an expert's factory receives.

@@ -1,9 +1,10 @@
-//! Native CartPole-v1, matching gymnasium 1.x `CartPoleEnv` exactly: the same constants,
-//! Euler integration in `f64`, the same termination thresholds, observations cast to `f32`,
-//! reward 1 per step (including the terminating one) and the 500-step truncation of
-//! `TimeLimit`. The initial state is uniform in ±0.05 per component, drawn from usn's own
-//! seeded generator (gymnasium's numpy stream is not reproduced; the dynamics are, see the
-//! fixture test in `tests/cartpole_fixture.rs`).
+//! Native CartPole-v1 and CartPole-v0, matching gymnasium 1.x `CartPoleEnv` exactly: the same
+//! constants, Euler integration in `f64`, the same termination thresholds, observations cast
+//! to `f32`, reward 1 per step (including the terminating one) and the 500-step truncation of
+//! `TimeLimit` (CartPole-v0: the same dynamics with the 200-step limit of its registration,
+//! the environment of the paper's Table 17). The initial state is uniform in ±0.05 per
+//! component, drawn from usn's own seeded generator (gymnasium's numpy stream is not
+//! reproduced; the dynamics are, see the fixture tests in `tests/cartpole_fixture.rs`).
 
 use super::classic::{ClassicControl, Dynamics, DynamicsStep};
 use rand::Rng as _;
@@ -20,6 +21,8 @@ const THETA_THRESHOLD: f64 = 12.0 * 2.0 * std::f64::consts::PI / 360.0;
 const X_THRESHOLD: f64 = 2.4;
 /// `max_episode_steps` of CartPole-v1's registration.
 pub const MAX_EPISODE_STEPS: u32 = 500;
+/// `max_episode_steps` of CartPole-v0's registration.
+pub const MAX_EPISODE_STEPS_V0: u32 = 200;
 
 /// CartPole-v1 (state `[x, ẋ, θ, θ̇]`, actions 0 = push left, 1 = push right); built by
 /// `CartPole::new()` at the origin, call [`crate::env::Env::reset`] before stepping.
@@ -76,6 +79,39 @@ impl Dynamics for CartPoleDynamics {
             terminated: !(-X_THRESHOLD..=X_THRESHOLD).contains(&x)
                 || !(-THETA_THRESHOLD..=THETA_THRESHOLD).contains(&theta),
         }
+    }
+}
+
+/// CartPole-v0 (gymnasium's registration: CartPole-v1's dynamics, a 200-step limit and
+/// reward threshold 195); built by `CartPoleV0::new()`.
+pub type CartPoleV0 = ClassicControl<CartPoleV0Dynamics>;
+
+/// CartPole-v0's dynamics: [`CartPoleDynamics`] with its own id (so its episodes' initial
+/// states are drawn from their own seed path) and time limit.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CartPoleV0Dynamics;
+
+impl Dynamics for CartPoleV0Dynamics {
+    const ID: &'static str = "CartPole-v0";
+    const NUM_ACTIONS: u32 = 2;
+    const MAX_EPISODE_STEPS: u32 = MAX_EPISODE_STEPS_V0;
+    type State = [f64; 4];
+    type Observation = [f32; 4];
+
+    fn initial_state(&self) -> [f64; 4] {
+        CartPoleDynamics.initial_state()
+    }
+
+    fn reset_state(&self, rng: &mut crate::rng::Rng) -> [f64; 4] {
+        CartPoleDynamics.reset_state(rng)
+    }
+
+    fn observe(&self, state: &[f64; 4]) -> [f32; 4] {
+        CartPoleDynamics.observe(state)
+    }
+
+    fn step(&self, state: &[f64; 4], action: u32) -> DynamicsStep<[f64; 4]> {
+        CartPoleDynamics.step(state, action)
     }
 }
 

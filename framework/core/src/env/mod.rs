@@ -9,7 +9,7 @@ pub mod classic;
 pub mod mountain_car;
 
 pub use acrobot::Acrobot;
-pub use cartpole::CartPole;
+pub use cartpole::{CartPole, CartPoleV0};
 pub use classic::{ClassicControl, Dynamics};
 pub use mountain_car::MountainCar;
 

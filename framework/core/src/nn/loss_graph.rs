@@ -84,7 +84,7 @@ impl Pending {
     }
 
     /// Both, a shared pass appearing once.
-    fn merge(mut self, other: Self) -> Self {
+    pub(crate) fn merge(mut self, other: Self) -> Self {
         self.torsos.extend(other.torsos);
         for p in other.shared {
             if !self.shared.iter().any(|q| Rc::ptr_eq(q, &p)) {
@@ -426,6 +426,26 @@ impl LossGraph {
 /// with respect to `q`, `G_ij = [j = a_i]·clamp(Q(s_i, a_i) − y_i, −1, 1)/B`, as the surrogate
 /// `Σ G ⊙ q`; the value is computed alongside.
 pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
+    huber(q, actions, targets, None)
+}
+
+/// [`td_huber_loss`] with one weight per sample (no gradient): `(1/B)·Σ_i w_i·huber(Q(s_i,
+/// a_i) − y_i)`, gradient `G_ij = [j = a_i]·w_i·clamp(Q(s_i, a_i) − y_i, −1, 1)/B`. UWAC's
+/// uncertainty-weighted Bellman error (Wu et al. 2021, SPEC §6) weights each transition by
+/// `β / Var[Q_target]`.
+///
+/// # Panics
+/// As [`td_huber_loss`], and if `weights` does not have one entry per sample.
+pub fn td_huber_loss_weighted(
+    q: Logits,
+    actions: &[u32],
+    targets: &[f32],
+    weights: &[f32],
+) -> Loss {
+    huber(q, actions, targets, Some(weights))
+}
+
+fn huber(q: Logits, actions: &[u32], targets: &[f32], weights: Option<&[f32]>) -> Loss {
     let (rows, cols) = q.shape();
     assert_eq!(
         actions.len(),
@@ -439,6 +459,9 @@ pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
         "{} targets for a batch of {rows}",
         targets.len()
     );
+    if let Some(w) = weights {
+        assert_eq!(w.len(), rows, "{} weights for a batch of {rows}", w.len());
+    }
     let values = q.values();
     let scale = 1.0 / rows as f64;
     let mut value = 0.0;
@@ -447,12 +470,23 @@ pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
         let a = a as usize;
         assert!(a < cols, "action {a} out of range for {cols} Q-values");
         let d = f64::from(values[i * cols + a]) - f64::from(y);
-        value += if d.abs() <= 1.0 {
+        let h = if d.abs() <= 1.0 {
             0.5 * d * d
         } else {
             d.abs() - 0.5
         };
-        grad[i * cols + a] = (d.clamp(-1.0, 1.0) * scale) as f32;
+        match weights {
+            // The unweighted arithmetic exactly as before weights existed (pinned DQN bits).
+            None => {
+                value += h;
+                grad[i * cols + a] = (d.clamp(-1.0, 1.0) * scale) as f32;
+            }
+            Some(w) => {
+                let w = f64::from(w[i]);
+                value += w * h;
+                grad[i * cols + a] = (w * d.clamp(-1.0, 1.0) * scale) as f32;
+            }
+        }
     }
     let Logits { t: q, pending } = q;
     let dev = q.device().clone();
@@ -599,6 +633,32 @@ mod tests {
         assert!((loss.value() - 0.8125).abs() < 1e-9, "{}", loss.value());
         let g = loss.backward().dense.get(&q).as_vec();
         assert_eq!(g, vec![0.0, 0.25, -0.5, 0.0]);
+    }
+
+    /// Known answer, weighted: the same batch with weights (2, 0.5): (2·0.125 + 0.5·1.5)/2 =
+    /// 0.5; the gradients scale by the weights; unit weights give the unweighted loss exactly.
+    #[test]
+    fn td_huber_weighted_known_answer() {
+        let dev = crate::nn::Device::default();
+        let q: crate::nn::Matrix = dev.tensor_from_vec(vec![1.0, 3.0, 0.0, -2.0], (2, 2));
+        let loss = td_huber_loss_weighted(
+            Logits::new(q.clone().leaky_traced()),
+            &[1, 0],
+            &[2.5, 2.0],
+            &[2.0, 0.5],
+        );
+        assert!((loss.value() - 0.5).abs() < 1e-12, "{}", loss.value());
+        assert_eq!(
+            loss.backward().dense.get(&q).as_vec(),
+            vec![0.0, 0.5, -0.25, 0.0]
+        );
+        let ones = td_huber_loss_weighted(
+            Logits::new(q.clone().leaky_traced()),
+            &[1, 0],
+            &[2.5, 2.0],
+            &[1.0, 1.0],
+        );
+        assert_eq!(ones.value(), 0.8125);
     }
 
     /// Back-propagation through an MLP agrees with finite differences.

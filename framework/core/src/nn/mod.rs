@@ -20,18 +20,19 @@ mod inference;
 mod loss_graph;
 mod multihead;
 mod network;
+mod ops;
 #[cfg(test)]
 mod pinned;
 #[cfg(test)]
-mod testutil;
+pub(crate) mod testutil;
 
 pub use adam::{Adam, AdamConfig, Parameters};
 pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
 pub use inference::InferenceMlp;
 pub(crate) use loss_graph::TorsoGraph;
 pub use loss_graph::{
-    mse_loss, square_penalty, td_huber_loss, Grads, Logits, Loss, LossGraph, MseWeights,
-    PositiveKind,
+    mse_loss, square_penalty, td_huber_loss, td_huber_loss_weighted, Grads, Logits, Loss,
+    LossGraph, MseWeights, PositiveKind,
 };
 pub use multihead::{HeadOutputs, HeadSpec, MultiHead, MultiHeadArchitecture};
 pub use network::{Activation, Architecture, Network, TorsoKind};

@@ -379,6 +379,32 @@ impl Network {
         }
     }
 
+    /// Continue the recorded graph of `input` (`B × input_dim`, e.g. another network's
+    /// outputs, or their [`super::Logits::concat`]) through this network's dense layers:
+    /// gradients of any loss on the result reach this network's parameters and, through
+    /// `input`, whatever computed it. Dropout as in [`Network::forward_taped`].
+    ///
+    /// # Panics
+    /// If the network has a convolutional torso, or `input` is not `input_dim` wide.
+    pub fn forward_from(&self, input: super::Logits, train_dropout: bool) -> super::Logits {
+        assert!(
+            self.torso.is_none(),
+            "forward_from continues a graph through dense layers; this network has a torso"
+        );
+        assert_eq!(
+            input.shape().1,
+            self.sizes[0],
+            "an input of {} columns for a network of input width {}",
+            input.shape().1,
+            self.sizes[0]
+        );
+        let super::Logits { t, pending } = input;
+        super::Logits {
+            t: self.forward_dense(t, train_dropout),
+            pending: pending.merge(Pending::network(self.key, None)),
+        }
+    }
+
     /// Logits of a batch without recording a graph; dropout active only if `stochastic`.
     pub fn logits(&self, states: &[f32], n: usize, stochastic: bool) -> Vec<f32> {
         check_batch(states, n, self.input_dim());
@@ -446,8 +472,12 @@ impl Network {
         out
     }
 
-    /// Replace every parameter from values in [`Network::named_parameters`] order and shapes.
-    pub(crate) fn set_parameters(&mut self, values: Vec<Vec<f32>>) {
+    /// Replace every parameter from values in [`Network::named_parameters`] order and shapes
+    /// (e.g. weights set by hand in a test, or loaded from elsewhere).
+    ///
+    /// # Panics
+    /// If there are fewer tensors than parameters or a tensor has the wrong length.
+    pub fn set_parameters(&mut self, values: Vec<Vec<f32>>) {
         let mut it = values.into_iter();
         if let Some(torso) = &mut self.torso {
             for c in &mut Arc::make_mut(torso).layers {

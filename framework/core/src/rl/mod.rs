@@ -10,19 +10,23 @@
 //!   Mnih et al. 2015), another network's argmax (Double DQN, van Hasselt et al. 2016), an
 //!   argmax over allowed actions (discrete BCQ, Fujimoto et al. 2019), or given;
 //! - [`TargetNetwork`]: the target network and its copy schedule (a hard copy of the online
-//!   network every `every` steps).
+//!   network every `every` steps);
+//! - [`Icm`]: the Intrinsic Curiosity Module (Pathak et al. 2017, SPEC §6), the reward of
+//!   offline imitation learners that must not read the environment's.
 //!
 //! Only `terminated` stops bootstrapping. A transition cut by a time limit (`truncated`) is
 //! stored as not terminated, so its target still bootstraps from `s'`: the episode did not
 //! end in a terminal state, it was merely stopped.
 //!
-//! Nothing here names the tensor backend: Q-values come in as row-major slices
+//! Nothing here names the tensor backend (the ICM's networks are [`crate::nn`]'s): Q-values come in as row-major slices
 //! (`batch × actions`), as [`crate::nn::Network::logits`] returns them.
 
+mod icm;
 mod replay;
 mod target;
 mod td;
 
+pub use icm::{Icm, IcmConfig, IcmStep};
 pub use replay::{Batch, ReplayBuffer, Transition};
 pub use target::TargetNetwork;
 pub use td::{masked_argmax, td_targets, NextAction};

@@ -1,0 +1,274 @@
+//! The training loop shared by `bcq` and `uwac` (SPEC §6; the paper's Algorithm 5, §5.3).
+//!
+//! Per update, on a batch of `B` transitions `(s, ã, s', terminated)` drawn uniformly with
+//! replacement from the demonstrations (`ã` the noisy label, the only action there is):
+//!
+//! 1. the ICM gives the intrinsic rewards `r` and takes its own step ([`usn_core::rl::Icm`]);
+//!    the environment's reward is never read (the training set does not even carry it);
+//! 2. the bootstrap action `a* = argmax_{a allowed by G(·|s')} Q(s', a)` (the online network,
+//!    dropout off; [`crate::policy::allowed_actions`]) valued by the target network:
+//!    `y = r + γ·(1 − terminated)·Q_target(s', a*)` — for UWAC the mean of `T` dropout passes,
+//!    and the transition weighted by [`crate::uwac::weights`];
+//! 3. the loss `huber(Q(s, ã) − y)` (weighted for UWAC) `+ L_G + λ_z·mean(z_G²)`, where `L_G`
+//!    is the recipe's loss (CE → BCQ_ICM, GCE → BCQ_ICM-GCE, USN → BCQ_ICM-USN) of `G`'s
+//!    logits `z_G` against `ã` and `λ_z` the imitation-logits penalty; one Adam step over the
+//!    Q-network and `G` together (as tianshou's one optimiser over both);
+//! 4. the target network is copied every `target_update` updates.
+//!
+//! Terminated transitions do not bootstrap; truncated ones (a time limit) do.
+
+use crate::params::BcqParams;
+use crate::policy::{allowed_actions, BcqPolicy};
+use crate::uwac;
+use rand::Rng as _;
+use std::collections::BTreeMap;
+use usn_core::batch::Labelled;
+use usn_core::learner::{EpochAccumulator, EpochMetrics, TrainContext, TrainingSet};
+use usn_core::loss::LossBatch;
+use usn_core::nn::{
+    square_penalty, td_huber_loss, td_huber_loss_weighted, Adam, AdamConfig, Architecture, Network,
+};
+use usn_core::rl::{masked_argmax, td_targets, Icm, NextAction, TargetNetwork};
+use usn_core::rng::{derive_seed, derived_rng};
+
+/// UWAC's settings, when the learner is UWAC.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UwacSettings {
+    /// `β` of `β / Var[Q_target]`.
+    pub beta: f64,
+    /// Dropout passes `T`.
+    pub passes: usize,
+    /// The weights' range.
+    pub clip: [f64; 2],
+}
+
+/// What training produced.
+pub struct BcqOutcome {
+    /// The Q-network.
+    pub q: Network,
+    /// The generative model `G(a|s)`, the target model.
+    pub g: Network,
+    /// One record per `log_every` updates.
+    pub epochs: Vec<EpochMetrics>,
+}
+
+/// One batch, gathered from the training set.
+#[derive(Default)]
+struct Sampled {
+    states: Vec<f32>,
+    next: Vec<f32>,
+    labels: Vec<u32>,
+    clean: Vec<u32>,
+    terminated: Vec<bool>,
+}
+
+impl Sampled {
+    fn draw(&mut self, data: &TrainingSet<'_>, size: usize, rng: &mut usn_core::rng::Rng) {
+        self.states.clear();
+        self.next.clear();
+        self.labels.clear();
+        self.clean.clear();
+        self.terminated.clear();
+        let d = data.samples.state_dim;
+        for _ in 0..size {
+            let i = rng.gen_range(0..data.len());
+            self.states.extend_from_slice(data.samples.state(i));
+            self.next
+                .extend_from_slice(&data.next_states[i * d..(i + 1) * d]);
+            self.labels.push(data.samples.labels[i]);
+            if let Some(c) = data.clean_labels {
+                self.clean.push(c[i]);
+            }
+            self.terminated.push(data.terminated[i]);
+        }
+    }
+}
+
+/// Sums of the learner's own per-update numbers over a logging interval.
+#[derive(Default)]
+struct Extras {
+    n: usize,
+    q_loss: f64,
+    penalty: f64,
+    icm_loss: f64,
+    icm_inverse_accuracy: f64,
+    intrinsic_reward: f64,
+    allowed: f64,
+    weight: f64,
+    clipped: f64,
+}
+
+impl Extras {
+    fn finish(&self, uwac: bool) -> BTreeMap<String, f64> {
+        let n = self.n.max(1) as f64;
+        let mut out = BTreeMap::from([
+            ("q_loss".to_string(), self.q_loss / n),
+            ("imitation_penalty".to_string(), self.penalty / n),
+            ("icm_loss".to_string(), self.icm_loss / n),
+            (
+                "icm_inverse_accuracy".to_string(),
+                self.icm_inverse_accuracy / n,
+            ),
+            ("intrinsic_reward".to_string(), self.intrinsic_reward / n),
+            ("allowed_actions".to_string(), self.allowed / n),
+        ]);
+        if uwac {
+            out.insert("uwac_weight".to_string(), self.weight / n);
+            out.insert("uwac_clipped".to_string(), self.clipped / n);
+        }
+        out
+    }
+}
+
+/// Train BCQ (or UWAC, with `uwac`) on `ctx`'s demonstrations.
+pub fn train(
+    p: &BcqParams,
+    q_dropout: f32,
+    uwac: Option<UwacSettings>,
+    ctx: &TrainContext<'_>,
+) -> anyhow::Result<BcqOutcome> {
+    let (data, seed) = (ctx.data, ctx.seed);
+    let name = if uwac.is_some() { "UWAC" } else { "BCQ" };
+    anyhow::ensure!(!data.is_empty(), "{name}: no demonstrations to train on");
+    let n = data.len();
+    anyhow::ensure!(
+        data.next_states.len() == n * data.samples.state_dim && data.terminated.len() == n,
+        "{name} needs transitions (next states and termination flags); these demonstrations \
+         have none"
+    );
+    let k = data.samples.num_classes;
+    let shape = data.state_shape;
+    let hidden = p.hidden_for(shape);
+    let arch =
+        |dropout: f32| Architecture::for_observations(p.torso, shape, hidden.clone(), k, dropout);
+    let build = |dropout: f32, part: &str| {
+        Network::build(&arch(dropout), derive_seed(seed, &["bcq", part]))
+            .map_err(|e| anyhow::anyhow!("{name} (torso = {:?}): {e}", p.torso))
+    };
+    let mut q = build(q_dropout, "q")?;
+    let mut g = build(p.dropout, "g")?;
+    let mut target = TargetNetwork::new(&q, p.target_update);
+    let mut icm = Icm::new(shape, k, p.icm(), derive_seed(seed, &["bcq", "icm"]))
+        .map_err(|e| anyhow::anyhow!("{name}'s ICM: {e}"))?;
+    let mut adam = Adam::for_sets(
+        &[&q, &g],
+        AdamConfig {
+            lr: p.lr as f32,
+            ..AdamConfig::default()
+        },
+    );
+    let mut sample_rng = derived_rng(seed, &["bcq", "batches"]);
+    let mut loss_rng = derived_rng(seed, &["bcq", "loss"]);
+    let log_tau = (p.tau as f32).ln();
+    let (gamma, penalty) = (p.gamma as f32, p.imitation_penalty as f32);
+    let b = p.batch_size;
+    let mut batch = Sampled::default();
+    let mut epochs = Vec::new();
+    let (mut acc, mut extras) = (EpochAccumulator::default(), Extras::default());
+    for step in 1..=p.updates {
+        batch.draw(data, b, &mut sample_rng);
+        // 1. The intrinsic reward, from the ICM before its step on this batch.
+        let icm_out = icm.step(&batch.states, &batch.labels, &batch.next, b);
+        let rewards = &icm_out.rewards;
+        // 2. The bootstrap action and the TD targets (no gradient).
+        let q_next = q.logits(&batch.next, b, false);
+        let allowed = allowed_actions(&g.logits(&batch.next, b, false), k, log_tau);
+        let (targets, weights) = match uwac {
+            None => {
+                let next_q = target.get().logits(&batch.next, b, false);
+                let choice = NextAction::MaskedArgmaxOf {
+                    values: &q_next,
+                    allowed: &allowed,
+                };
+                (
+                    td_targets(rewards, &batch.terminated, &next_q, k, gamma, choice),
+                    None,
+                )
+            }
+            Some(u) => {
+                let a_star: Vec<u32> = q_next
+                    .chunks(k)
+                    .zip(allowed.chunks(k))
+                    .map(|(v, m)| masked_argmax(v, m).expect("G's top action is allowed") as u32)
+                    .collect();
+                let passes: Vec<Vec<f32>> = (0..u.passes)
+                    .map(|_| target.get().logits(&batch.next, b, true))
+                    .collect();
+                let (means, vars) = uwac::pass_moments(&passes, &a_star, k);
+                // The mean pass as the target's values at a* (a one-column matrix).
+                let y = td_targets(
+                    rewards,
+                    &batch.terminated,
+                    &means,
+                    1,
+                    gamma,
+                    NextAction::Given(&vec![0; b]),
+                );
+                let w = uwac::weights(&vars, &batch.terminated, u.beta, u.clip);
+                (y, Some(w))
+            }
+        };
+        // 3. One Adam step on the Q loss plus G's loss.
+        let q_taped = q.forward_taped(&batch.states, b, true);
+        let q_loss = match &weights {
+            None => td_huber_loss(q_taped, &batch.labels, &targets),
+            Some(w) => td_huber_loss_weighted(q_taped, &batch.labels, &targets, w),
+        };
+        let (g_logits, g_again) = g.forward_taped(&batch.states, b, true).fork();
+        let loss_batch = LossBatch {
+            samples: Labelled {
+                states: &batch.states,
+                state_dim: data.samples.state_dim,
+                labels: &batch.labels,
+                num_classes: k,
+            },
+            clean_labels: data.clean_labels.map(|_| batch.clean.as_slice()),
+        };
+        let (g_loss, diag) = ctx
+            .loss
+            .batch_loss(g_logits, &loss_batch, &g, &mut loss_rng);
+        let pen = square_penalty(g_again);
+        extras.n += 1;
+        extras.q_loss += q_loss.value();
+        extras.penalty += pen.value();
+        extras.icm_loss += icm_out.loss;
+        extras.icm_inverse_accuracy += icm_out.inverse_accuracy;
+        extras.intrinsic_reward += rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / b as f64;
+        extras.allowed += allowed.iter().filter(|&&a| a).count() as f64 / (b * k) as f64;
+        if let (Some(w), Some(u)) = (&weights, uwac) {
+            extras.weight += w.iter().map(|&x| f64::from(x)).sum::<f64>() / b as f64;
+            let at_bound = |x: f32| {
+                let x = f64::from(x);
+                x <= u.clip[0] || x >= u.clip[1]
+            };
+            extras.clipped += w.iter().filter(|&&x| at_bound(x)).count() as f64 / b as f64;
+        }
+        let total = q_loss + g_loss + penalty * pen;
+        anyhow::ensure!(
+            total.value().is_finite(),
+            "{name}: the loss became {} at update {step}",
+            total.value()
+        );
+        let grads = total.backward();
+        adam.step_sets(&mut [&mut q, &mut g], &grads);
+        acc.add(&diag);
+        // 4. The target copy.
+        target.after_step(step, &q);
+        if step % p.log_every == 0 || step == p.updates {
+            let mut m = acc.finish(epochs.len() + 1);
+            m.extra = extras.finish(uwac.is_some());
+            epochs.push(m);
+            acc = EpochAccumulator::default();
+            extras = Extras::default();
+            ctx.progress.update(step as u64, p.updates as u64);
+        }
+    }
+    Ok(BcqOutcome { q, g, epochs })
+}
+
+impl BcqOutcome {
+    /// The greedy constrained policy at threshold `τ`.
+    pub fn policy(&self, tau: f64) -> BcqPolicy {
+        BcqPolicy::new(&self.q, &self.g, tau)
+    }
+}
