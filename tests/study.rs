@@ -89,3 +89,28 @@ fn mc_dropout_without_dropout_is_rejected() {
     );
     assert!(e.contains("`study.method`: no method called `BCX`"), "{e}");
 }
+
+/// The study on BCQ's generative model G (the paper's Table 3 layout): `Trained::target` of the
+/// `bcq` learner is what the estimators inspect.
+#[test]
+fn the_study_inspects_bcqs_generative_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = study_recipe(dir.path(), r#"["ece", "mc-dropout"]"#, "dropout = 0.1")
+        .replace("id = \"CartPole-v1\"", "id = \"CartPole-v0\"")
+        .replace(
+            "name = \"BC\"\nlearner = \"bc\"\nloss = \"ce\"\nparams = { epochs = 10, dropout = 0.1 }",
+            "name = \"BC\"\nlearner = \"bcq\"\nloss = \"ce\"\nparams = { updates = 1500, dropout = 0.1 }",
+        );
+    assert!(text.contains("learner = \"bcq\""), "{text}");
+    let recipe = Recipe::load(&write_recipe(dir.path(), &text), &usn::registry()).unwrap();
+    let r = study::run(&recipe).unwrap();
+    assert_eq!(r.batches.len(), 40 * 5 + 40 * 2);
+    // G imitates the labels like BC's policy: its loss and ECE rise with symmetric noise.
+    let sym = r.correlations[0][0];
+    assert!(sym.loss_eps.unwrap() > 0.7, "{sym:?}");
+    assert!(sym.u_eps.unwrap() > 0.5, "ECE on symmetric noise: {sym:?}");
+    let out = study::write(&recipe, &r).unwrap();
+    assert!(std::fs::read_to_string(out.join("study.md"))
+        .unwrap()
+        .contains("| ece |"));
+}

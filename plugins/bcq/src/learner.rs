@@ -52,18 +52,34 @@ pub struct BcqOutcome {
     pub epochs: Vec<EpochMetrics>,
 }
 
-/// One batch, gathered from the training set.
-#[derive(Default)]
-struct Sampled {
-    states: Vec<f32>,
-    next: Vec<f32>,
-    labels: Vec<u32>,
-    clean: Vec<u32>,
-    terminated: Vec<bool>,
+/// One batch of transitions, row-major, as an update takes it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TransitionBatch {
+    /// States `s`, `B × state_dim`.
+    pub states: Vec<f32>,
+    /// Next states `s'`, `B × state_dim`.
+    pub next: Vec<f32>,
+    /// The (noisy) action labels `ã`.
+    pub labels: Vec<u32>,
+    /// The clean labels, when known (USN's selection precision only), else empty.
+    pub clean: Vec<u32>,
+    /// Whether `s'` is terminal.
+    pub terminated: Vec<bool>,
 }
 
-impl Sampled {
-    fn draw(&mut self, data: &TrainingSet<'_>, size: usize, rng: &mut usn_core::rng::Rng) {
+impl TransitionBatch {
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    /// Refill with `size` transitions of `data` drawn uniformly with replacement.
+    pub fn draw(&mut self, data: &TrainingSet<'_>, size: usize, rng: &mut usn_core::rng::Rng) {
         self.states.clear();
         self.next.clear();
         self.labels.clear();
@@ -99,6 +115,20 @@ struct Extras {
 }
 
 impl Extras {
+    fn add(&mut self, u: &UpdateReport) {
+        self.n += 1;
+        self.q_loss += u.q_loss;
+        self.penalty += u.imitation_penalty;
+        self.icm_loss += u.icm_loss;
+        self.icm_inverse_accuracy += u.icm_inverse_accuracy;
+        self.intrinsic_reward += u.intrinsic_reward;
+        self.allowed += u.allowed_actions;
+        if let Some((w, c)) = u.uwac {
+            self.weight += w;
+            self.clipped += c;
+        }
+    }
+
     fn finish(&self, uwac: bool) -> BTreeMap<String, f64> {
         let n = self.n.max(1) as f64;
         let mut out = BTreeMap::from([
@@ -120,6 +150,213 @@ impl Extras {
     }
 }
 
+/// What one update reports.
+#[derive(Debug, Clone)]
+pub struct UpdateReport {
+    /// `G`'s loss and USN's diagnostics.
+    pub g: usn_core::loss::StepDiagnostics,
+    /// The (weighted) Huber loss of the Q-network.
+    pub q_loss: f64,
+    /// `mean(z_G²)`, before its weight.
+    pub imitation_penalty: f64,
+    /// The ICM's loss and its inverse model's accuracy on the batch.
+    pub icm_loss: f64,
+    /// See [`UpdateReport::icm_loss`].
+    pub icm_inverse_accuracy: f64,
+    /// The batch's mean intrinsic reward.
+    pub intrinsic_reward: f64,
+    /// The fraction of (next state, action) pairs `G` allows.
+    pub allowed_actions: f64,
+    /// UWAC: the batch's mean weight and the fraction of weights at a clip bound.
+    pub uwac: Option<(f64, f64)>,
+}
+
+/// The networks and optimisers of one BCQ (or UWAC) run, updated one batch at a time.
+#[derive(Clone)]
+pub struct Trainer {
+    q: Network,
+    g: Network,
+    target: TargetNetwork<Network>,
+    icm: Icm,
+    adam: Adam,
+    loss_rng: usn_core::rng::Rng,
+    log_tau: f32,
+    gamma: f32,
+    penalty: f32,
+    num_actions: usize,
+    state_dim: usize,
+    uwac: Option<UwacSettings>,
+    updates: usize,
+}
+
+impl Trainer {
+    /// Fresh networks for observations of `shape` and `num_actions` actions, from `seed`.
+    pub fn new(
+        p: &BcqParams,
+        q_dropout: f32,
+        uwac: Option<UwacSettings>,
+        shape: &[usize],
+        num_actions: usize,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
+        let name = if uwac.is_some() { "UWAC" } else { "BCQ" };
+        let hidden = p.hidden_for(shape);
+        let build = |dropout: f32, part: &str| {
+            let arch = Architecture::for_observations(
+                p.torso,
+                shape,
+                hidden.clone(),
+                num_actions,
+                dropout,
+            );
+            Network::build(&arch, derive_seed(seed, &["bcq", part]))
+                .map_err(|e| anyhow::anyhow!("{name} (torso = {:?}): {e}", p.torso))
+        };
+        let q = build(q_dropout, "q")?;
+        let g = build(p.dropout, "g")?;
+        let icm = Icm::new(
+            shape,
+            num_actions,
+            p.icm(),
+            derive_seed(seed, &["bcq", "icm"]),
+        )
+        .map_err(|e| anyhow::anyhow!("{name}'s ICM: {e}"))?;
+        let adam = Adam::for_sets(
+            &[&q, &g],
+            AdamConfig {
+                lr: p.lr as f32,
+                ..AdamConfig::default()
+            },
+        );
+        Ok(Self {
+            target: TargetNetwork::new(&q, p.target_update),
+            q,
+            g,
+            icm,
+            adam,
+            loss_rng: derived_rng(seed, &["bcq", "loss"]),
+            log_tau: (p.tau as f32).ln(),
+            gamma: p.gamma as f32,
+            penalty: p.imitation_penalty as f32,
+            num_actions,
+            state_dim: shape.iter().product(),
+            uwac,
+            updates: 0,
+        })
+    }
+
+    /// The Q-network.
+    pub fn q(&self) -> &Network {
+        &self.q
+    }
+
+    /// The generative model `G`.
+    pub fn g(&self) -> &Network {
+        &self.g
+    }
+
+    /// One update on `batch` with `loss` on `G` (the module documentation's steps 1–4).
+    pub fn update(
+        &mut self,
+        batch: &TransitionBatch,
+        loss: &usn_core::loss::ActionLoss,
+    ) -> anyhow::Result<UpdateReport> {
+        let (b, k) = (batch.len(), self.num_actions);
+        // 1. The intrinsic reward, from the ICM before its step on this batch.
+        let icm_out = self.icm.step(&batch.states, &batch.labels, &batch.next, b);
+        let rewards = &icm_out.rewards;
+        // 2. The bootstrap action and the TD targets (no gradient).
+        let q_next = self.q.logits(&batch.next, b, false);
+        let allowed = allowed_actions(&self.g.logits(&batch.next, b, false), k, self.log_tau);
+        let (targets, weights) = match self.uwac {
+            None => {
+                let next_q = self.target.get().logits(&batch.next, b, false);
+                let choice = NextAction::MaskedArgmaxOf {
+                    values: &q_next,
+                    allowed: &allowed,
+                };
+                let y = td_targets(rewards, &batch.terminated, &next_q, k, self.gamma, choice);
+                (y, None)
+            }
+            Some(u) => {
+                let a_star: Vec<u32> = q_next
+                    .chunks(k)
+                    .zip(allowed.chunks(k))
+                    .map(|(v, m)| masked_argmax(v, m).expect("G's top action is allowed") as u32)
+                    .collect();
+                let passes: Vec<Vec<f32>> = (0..u.passes)
+                    .map(|_| self.target.get().logits(&batch.next, b, true))
+                    .collect();
+                let (means, vars) = uwac::pass_moments(&passes, &a_star, k);
+                // The mean pass as the target's value at a* (a one-column matrix).
+                let y = td_targets(
+                    rewards,
+                    &batch.terminated,
+                    &means,
+                    1,
+                    self.gamma,
+                    NextAction::Given(&vec![0; b]),
+                );
+                let w = uwac::weights(&vars, &batch.terminated, u.beta, u.clip);
+                (y, Some(w))
+            }
+        };
+        // 3. One Adam step on the Q loss plus G's loss.
+        let q_taped = self.q.forward_taped(&batch.states, b, true);
+        let q_loss = match &weights {
+            None => td_huber_loss(q_taped, &batch.labels, &targets),
+            Some(w) => td_huber_loss_weighted(q_taped, &batch.labels, &targets, w),
+        };
+        let (g_logits, g_again) = self.g.forward_taped(&batch.states, b, true).fork();
+        let loss_batch = LossBatch {
+            samples: Labelled {
+                states: &batch.states,
+                state_dim: self.state_dim,
+                labels: &batch.labels,
+                num_classes: k,
+            },
+            clean_labels: (!batch.clean.is_empty()).then_some(batch.clean.as_slice()),
+        };
+        let (g_loss, diag) = loss.batch_loss(g_logits, &loss_batch, &self.g, &mut self.loss_rng);
+        let pen = square_penalty(g_again);
+        let uwac = match (&weights, self.uwac) {
+            (Some(w), Some(u)) => {
+                let mean = w.iter().map(|&x| f64::from(x)).sum::<f64>() / b as f64;
+                let at_bound = |x: f32| {
+                    let x = f64::from(x);
+                    x <= u.clip[0] || x >= u.clip[1]
+                };
+                let clipped = w.iter().filter(|&&x| at_bound(x)).count() as f64 / b as f64;
+                Some((mean, clipped))
+            }
+            _ => None,
+        };
+        let report = UpdateReport {
+            g: diag,
+            q_loss: q_loss.value(),
+            imitation_penalty: pen.value(),
+            icm_loss: icm_out.loss,
+            icm_inverse_accuracy: icm_out.inverse_accuracy,
+            intrinsic_reward: rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / b as f64,
+            allowed_actions: allowed.iter().filter(|&&a| a).count() as f64 / (b * k) as f64,
+            uwac,
+        };
+        let total = q_loss + g_loss + self.penalty * pen;
+        self.updates += 1;
+        anyhow::ensure!(
+            total.value().is_finite(),
+            "the loss became {} at update {}",
+            total.value(),
+            self.updates
+        );
+        let grads = total.backward();
+        self.adam.step_sets(&mut [&mut self.q, &mut self.g], &grads);
+        // 4. The target copy.
+        self.target.after_step(self.updates, &self.q);
+        Ok(report)
+    }
+}
+
 /// Train BCQ (or UWAC, with `uwac`) on `ctx`'s demonstrations.
 pub fn train(
     p: &BcqParams,
@@ -137,123 +374,18 @@ pub fn train(
          have none"
     );
     let k = data.samples.num_classes;
-    let shape = data.state_shape;
-    let hidden = p.hidden_for(shape);
-    let arch =
-        |dropout: f32| Architecture::for_observations(p.torso, shape, hidden.clone(), k, dropout);
-    let build = |dropout: f32, part: &str| {
-        Network::build(&arch(dropout), derive_seed(seed, &["bcq", part]))
-            .map_err(|e| anyhow::anyhow!("{name} (torso = {:?}): {e}", p.torso))
-    };
-    let mut q = build(q_dropout, "q")?;
-    let mut g = build(p.dropout, "g")?;
-    let mut target = TargetNetwork::new(&q, p.target_update);
-    let mut icm = Icm::new(shape, k, p.icm(), derive_seed(seed, &["bcq", "icm"]))
-        .map_err(|e| anyhow::anyhow!("{name}'s ICM: {e}"))?;
-    let mut adam = Adam::for_sets(
-        &[&q, &g],
-        AdamConfig {
-            lr: p.lr as f32,
-            ..AdamConfig::default()
-        },
-    );
+    let mut trainer = Trainer::new(p, q_dropout, uwac, data.state_shape, k, seed)?;
     let mut sample_rng = derived_rng(seed, &["bcq", "batches"]);
-    let mut loss_rng = derived_rng(seed, &["bcq", "loss"]);
-    let log_tau = (p.tau as f32).ln();
-    let (gamma, penalty) = (p.gamma as f32, p.imitation_penalty as f32);
-    let b = p.batch_size;
-    let mut batch = Sampled::default();
+    let mut batch = TransitionBatch::default();
     let mut epochs = Vec::new();
     let (mut acc, mut extras) = (EpochAccumulator::default(), Extras::default());
     for step in 1..=p.updates {
-        batch.draw(data, b, &mut sample_rng);
-        // 1. The intrinsic reward, from the ICM before its step on this batch.
-        let icm_out = icm.step(&batch.states, &batch.labels, &batch.next, b);
-        let rewards = &icm_out.rewards;
-        // 2. The bootstrap action and the TD targets (no gradient).
-        let q_next = q.logits(&batch.next, b, false);
-        let allowed = allowed_actions(&g.logits(&batch.next, b, false), k, log_tau);
-        let (targets, weights) = match uwac {
-            None => {
-                let next_q = target.get().logits(&batch.next, b, false);
-                let choice = NextAction::MaskedArgmaxOf {
-                    values: &q_next,
-                    allowed: &allowed,
-                };
-                (
-                    td_targets(rewards, &batch.terminated, &next_q, k, gamma, choice),
-                    None,
-                )
-            }
-            Some(u) => {
-                let a_star: Vec<u32> = q_next
-                    .chunks(k)
-                    .zip(allowed.chunks(k))
-                    .map(|(v, m)| masked_argmax(v, m).expect("G's top action is allowed") as u32)
-                    .collect();
-                let passes: Vec<Vec<f32>> = (0..u.passes)
-                    .map(|_| target.get().logits(&batch.next, b, true))
-                    .collect();
-                let (means, vars) = uwac::pass_moments(&passes, &a_star, k);
-                // The mean pass as the target's values at a* (a one-column matrix).
-                let y = td_targets(
-                    rewards,
-                    &batch.terminated,
-                    &means,
-                    1,
-                    gamma,
-                    NextAction::Given(&vec![0; b]),
-                );
-                let w = uwac::weights(&vars, &batch.terminated, u.beta, u.clip);
-                (y, Some(w))
-            }
-        };
-        // 3. One Adam step on the Q loss plus G's loss.
-        let q_taped = q.forward_taped(&batch.states, b, true);
-        let q_loss = match &weights {
-            None => td_huber_loss(q_taped, &batch.labels, &targets),
-            Some(w) => td_huber_loss_weighted(q_taped, &batch.labels, &targets, w),
-        };
-        let (g_logits, g_again) = g.forward_taped(&batch.states, b, true).fork();
-        let loss_batch = LossBatch {
-            samples: Labelled {
-                states: &batch.states,
-                state_dim: data.samples.state_dim,
-                labels: &batch.labels,
-                num_classes: k,
-            },
-            clean_labels: data.clean_labels.map(|_| batch.clean.as_slice()),
-        };
-        let (g_loss, diag) = ctx
-            .loss
-            .batch_loss(g_logits, &loss_batch, &g, &mut loss_rng);
-        let pen = square_penalty(g_again);
-        extras.n += 1;
-        extras.q_loss += q_loss.value();
-        extras.penalty += pen.value();
-        extras.icm_loss += icm_out.loss;
-        extras.icm_inverse_accuracy += icm_out.inverse_accuracy;
-        extras.intrinsic_reward += rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / b as f64;
-        extras.allowed += allowed.iter().filter(|&&a| a).count() as f64 / (b * k) as f64;
-        if let (Some(w), Some(u)) = (&weights, uwac) {
-            extras.weight += w.iter().map(|&x| f64::from(x)).sum::<f64>() / b as f64;
-            let at_bound = |x: f32| {
-                let x = f64::from(x);
-                x <= u.clip[0] || x >= u.clip[1]
-            };
-            extras.clipped += w.iter().filter(|&&x| at_bound(x)).count() as f64 / b as f64;
-        }
-        let total = q_loss + g_loss + penalty * pen;
-        anyhow::ensure!(
-            total.value().is_finite(),
-            "{name}: the loss became {} at update {step}",
-            total.value()
-        );
-        let grads = total.backward();
-        adam.step_sets(&mut [&mut q, &mut g], &grads);
-        acc.add(&diag);
-        // 4. The target copy.
-        target.after_step(step, &q);
+        batch.draw(data, p.batch_size, &mut sample_rng);
+        let report = trainer
+            .update(&batch, ctx.loss)
+            .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        acc.add(&report.g);
+        extras.add(&report);
         if step % p.log_every == 0 || step == p.updates {
             let mut m = acc.finish(epochs.len() + 1);
             m.extra = extras.finish(uwac.is_some());
@@ -263,7 +395,11 @@ pub fn train(
             ctx.progress.update(step as u64, p.updates as u64);
         }
     }
-    Ok(BcqOutcome { q, g, epochs })
+    Ok(BcqOutcome {
+        q: trainer.q,
+        g: trainer.g,
+        epochs,
+    })
 }
 
 impl BcqOutcome {

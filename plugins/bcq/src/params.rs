@@ -152,6 +152,12 @@ impl Default for BcqParams {
     }
 }
 
+impl Default for UwacParams {
+    fn default() -> Self {
+        usn_core::params::params_from_table(&toml::Table::new()).expect("the defaults")
+    }
+}
+
 fn positive_finite(key: &str, v: f64) -> Result<(), ParamError> {
     if v > 0.0 && v.is_finite() {
         Ok(())
