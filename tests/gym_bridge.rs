@@ -588,3 +588,75 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
         assert_eq!(t["returns"].as_array().unwrap().len(), 1);
     }
 }
+
+/// Offline imitation on Atari at tiny scale, as `examples/recipes/atari-bcq-tiny.toml` but
+/// smaller: BCQ's Q-network, G and the ICM's feature net all get the Nature-DQN torso, and the
+/// four offline methods train on 4 × 84 × 84 transitions and are evaluated. Also: the
+/// LunarLander BCQ recipe validates through the bridge.
+#[test]
+fn atari_bcq_recipe_runs_end_to_end_with_cnn_torsos() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = with_cache_dir(
+        include_str!("../examples/recipes/atari-bcq-tiny.toml"),
+        dir.path(),
+    )
+    .replacen(
+        "output = \"runs/atari-bcq-tiny\"",
+        &format!("output = \"{}\"", dir.path().join("out").display()),
+        1,
+    )
+    .replacen("train_steps = 1000", "train_steps = 240", 1)
+    .replacen("learning_starts = 500", "learning_starts = 200", 1)
+    .replacen("steps = 500", "steps = 64", 1)
+    .replace(
+        "updates = 40, batch_size = 32, log_every = 20",
+        "updates = 2, batch_size = 8, log_every = 1",
+    )
+    .replacen(
+        "rates = [0.45]\n\n[[noise]]\nkind = \"state-dependent\"\nrates = [0.45]",
+        "rates = [0.45]",
+        1,
+    )
+    .replacen("episodes = 2\n", "episodes = 1\n", 1);
+    assert!(text.contains("updates = 2, batch_size = 8") && !text.contains("state-dependent"));
+    let path = dir.path().join("r.toml");
+    std::fs::write(&path, &text).unwrap();
+    let r = usn::registry();
+    let recipe = usn_experiment::recipe::Recipe::load(&path, &r).unwrap();
+    let report = usn_experiment::runner::run(
+        &recipe,
+        &usn_experiment::runner::RunOptions {
+            threads: Some(1),
+            max_trials: None,
+            progress: false,
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        (report.executed, report.failed),
+        (4, 0),
+        "{}",
+        report.summary
+    );
+    let trials = std::fs::read_to_string(dir.path().join("out/trials.jsonl")).unwrap();
+    for line in trials.lines() {
+        let t: serde_json::Value = serde_json::from_str(line).unwrap();
+        let epochs = t["epochs"].as_array().unwrap();
+        assert_eq!(epochs.len(), 2);
+        assert!(epochs
+            .iter()
+            .all(|e| e["q_loss"].as_f64().unwrap().is_finite()));
+        assert_eq!(t["returns"].as_array().unwrap().len(), 1);
+    }
+    let lunar = dir.path().join("lunar.toml");
+    std::fs::write(
+        &lunar,
+        with_cache_dir(
+            include_str!("../examples/recipes/lunarlander-bcq.toml"),
+            dir.path(),
+        ),
+    )
+    .unwrap();
+    let recipe = usn_experiment::recipe::Recipe::load(&lunar, &r).unwrap();
+    assert_eq!(recipe.trial_count(), 120);
+}

@@ -43,6 +43,8 @@ fn config(cases: u32) -> Config {
 fn registry() -> Registry {
     let mut r = Registry::builtin();
     r.register_learner(usn_bc::BcPlugin);
+    r.register_learner(usn_bcq::BcqPlugin);
+    r.register_learner(usn_bcq::UwacPlugin);
     usn_wasm_noise::register(&mut r);
     r.register_env_prefix("gym:", "refused in the fuzz test", |id, _| {
         anyhow::bail!("`{id}` needs the gymnasium bridge")
