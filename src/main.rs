@@ -2,6 +2,9 @@
 //!
 //! - `usn run recipe.toml` — run every trial of a recipe not yet recorded, then print and write
 //!   the summary table;
+//! - `usn run recipe.toml --shard K/N` (or `--shards N` under Slurm / Kubernetes) — one shard
+//!   of a sweep; `usn prepare recipe.toml` collects its demonstrations (and trains its expert)
+//!   once beforehand, and `usn merge OUT DIR…` combines the shards' results;
 //! - `usn validate recipe.toml` — check a recipe without running it;
 //! - `usn study recipe.toml` — the correlation study of the uncertainty estimators;
 //! - `usn report <output dir>` — rebuild the tables and figures from `trials.jsonl`;
@@ -13,6 +16,7 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use usn_experiment::recipe::{Recipe, RecipeError};
+use usn_experiment::runner::shard::Shard;
 use usn_experiment::runner::{self, RunOptions};
 
 #[derive(Parser)]
@@ -41,6 +45,40 @@ enum Command {
         /// Hide the progress bar.
         #[arg(long)]
         no_progress: bool,
+        /// Run only shard K of N (shards numbered 1..=N; a trial's shard follows from its
+        /// stable key). Output: <output>/shards/shard-K-of-N unless --output is given.
+        #[arg(long, value_parser = shard, conflicts_with = "shards", value_name = "K/N")]
+        shard: Option<Shard>,
+        /// Run this process's shard of N, read from the scheduler: $JOB_COMPLETION_INDEX
+        /// (Kubernetes Indexed Job, 0-based) or $SLURM_ARRAY_TASK_ID (Slurm job array, offset
+        /// by $SLURM_ARRAY_TASK_MIN).
+        #[arg(long, value_name = "N")]
+        shards: Option<usize>,
+        /// Write the results here instead of the recipe's `experiment.output`.
+        #[arg(long)]
+        output: Option<PathBuf>,
+    },
+    /// Collect a recipe's demonstrations (training its expert if it must) into its cache_dir,
+    /// once, before the shards of a sweep start (they then only read the cache).
+    Prepare {
+        /// The recipe file.
+        recipe: PathBuf,
+    },
+    /// Merge the output folders of a recipe's shards (or of any runs of it) into OUT and
+    /// report it: identical records of a trial are kept once, conflicting ones are refused,
+    /// missing trials are listed (and make the exit status 1 unless --allow-missing).
+    Merge {
+        /// The merged output folder (its own trials.jsonl, if any, is merged too).
+        out: PathBuf,
+        /// The folders to merge (e.g. runs/x/shards/*).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// The recipe whose trials are merged (default: the first folder's recipe.toml).
+        #[arg(long)]
+        recipe: Option<PathBuf>,
+        /// Succeed even when trials are missing (the report shows those finished).
+        #[arg(long)]
+        allow_missing: bool,
     },
     /// Check a recipe (keys, types, names, ranges) without running anything.
     Validate {
@@ -115,6 +153,11 @@ fn threads(text: &str) -> Result<usize, String> {
     usn_experiment::recipe::limits::check_threads(n)
 }
 
+/// `--shard K/N`.
+fn shard(text: &str) -> Result<Shard, String> {
+    Shard::parse(text)
+}
+
 fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
@@ -154,8 +197,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             threads,
             max_trials,
             no_progress,
+            shard,
+            shards,
+            output,
         } => {
-            let r = Recipe::load(&recipe, &registry)?;
+            let mut r = Recipe::load(&recipe, &registry)?;
+            let shard = match shards {
+                Some(n) => Some(
+                    Shard::from_env(n, |v| std::env::var(v).ok()).map_err(anyhow::Error::msg)?,
+                ),
+                None => shard,
+            };
+            match (output, shard) {
+                (Some(o), _) => r.output = o,
+                (None, Some(s)) => r.output = r.output.join("shards").join(s.dir_name()),
+                (None, None) => {}
+            }
             let start = std::time::Instant::now();
             // Every finished trial is already on disk (trials.jsonl is synced per trial), so an
             // interrupted run only has to say so; a line being written is dropped on resume.
@@ -176,10 +233,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 threads,
                 max_trials,
                 progress: !no_progress,
+                shard,
             };
             let report =
                 runner::run(&r, &opts).with_context(|| format!("running {}", recipe.display()))?;
             out(&report.summary);
+            if let Some(s) = shard {
+                eprintln!(
+                    "shard {s}: {} of the recipe's {} trials",
+                    report.trials,
+                    r.trial_count()
+                );
+                if !report.demos_cached {
+                    eprintln!(
+                        "note: this shard collected the demonstrations itself; run `usn prepare \
+                         {}` once before starting the shards so that they only read {}",
+                        recipe.display(),
+                        r.cache_dir.display()
+                    );
+                }
+            }
             eprintln!(
                 "{} trials run ({} failed), {} already recorded, {} left; demonstrations {}; {:.1} s. Results in {}",
                 report.executed,
@@ -196,6 +269,99 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     report.failed,
                     report.output.display()
                 );
+            }
+        }
+        Command::Prepare { recipe } => {
+            let r = Recipe::load(&recipe, &registry)?;
+            let start = std::time::Instant::now();
+            let (demos, origin, dir) = runner::demonstrations_at(&r)
+                .with_context(|| format!("preparing {}", recipe.display()))?;
+            println!(
+                "{}: {} demonstration steps of expert `{}` {} {} ({:.1} s); shards of this \
+                 recipe now only read them",
+                recipe.display(),
+                demos.meta.steps,
+                demos.meta.expert_id,
+                match origin {
+                    usn_core::demos::cache::DemosOrigin::Cached => "already in",
+                    usn_core::demos::cache::DemosOrigin::Collected => "collected into",
+                },
+                dir.display(),
+                start.elapsed().as_secs_f64()
+            );
+        }
+        Command::Merge {
+            out: dest,
+            dirs,
+            recipe,
+            allow_missing,
+        } => {
+            let path = recipe.unwrap_or_else(|| dirs[0].join("recipe.toml"));
+            let r = Recipe::load(&path, &registry)
+                .context("reading the recipe to merge by (pass --recipe)")?;
+            let m = runner::merge::merge(&dest, &dirs, &r)
+                .with_context(|| format!("merging into {}", dest.display()))?;
+            out(&m.summary);
+            for (dir, n) in &m.sources {
+                eprintln!(
+                    "read {n} records from {}",
+                    dir.join("trials.jsonl").display()
+                );
+            }
+            if m.foreign > 0 {
+                eprintln!(
+                    "note: {} record(s) are not trials of {} and were left out",
+                    m.foreign,
+                    path.display()
+                );
+            }
+            eprintln!(
+                "merged {} of the recipe's {} trials ({} repeated record(s) dropped) into {}",
+                m.merged,
+                m.trials,
+                m.duplicates,
+                dest.display()
+            );
+            if !m.missing.is_empty() {
+                eprintln!("{} trial(s) missing:", m.missing.len());
+                for t in m.missing.iter().take(20) {
+                    eprintln!(
+                        "  {} ε={} {} seed {}{}{}",
+                        t.noise,
+                        t.epsilon,
+                        t.method,
+                        t.seed,
+                        t.shard.map(|s| format!(" (shard {s})")).unwrap_or_default(),
+                        t.error
+                            .as_ref()
+                            .map(|e| format!(": failed: {e}"))
+                            .unwrap_or_default()
+                    );
+                }
+                if m.missing.len() > 20 {
+                    eprintln!("  … and {} more", m.missing.len() - 20);
+                }
+                let shards: std::collections::BTreeSet<String> = m
+                    .missing
+                    .iter()
+                    .filter_map(|t| t.shard.map(|s| s.to_string()))
+                    .collect();
+                if !shards.is_empty() {
+                    eprintln!(
+                        "re-run (it resumes) with `usn run {} --shard K/N` for K/N in: {}",
+                        path.display(),
+                        shards.into_iter().collect::<Vec<_>>().join(", ")
+                    );
+                }
+                if !allow_missing {
+                    anyhow::bail!(
+                        "{} of {} trials are missing (the report in {} shows the others; \
+                         --allow-missing accepts that)",
+                        m.missing.len(),
+                        m.trials,
+                        dest.display()
+                    );
+                }
             }
         }
         Command::Study { recipe } => {

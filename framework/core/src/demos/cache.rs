@@ -59,7 +59,12 @@ pub fn load_or_collect(
              them again",
             dir.display()
         );
-        std::fs::remove_dir_all(&dir).with_context(|| {
+        // Another process may have removed it first (and be collecting it again).
+        match std::fs::remove_dir_all(&dir) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+            other => other,
+        }
+        .with_context(|| {
             format!(
                 "removing the unusable cache entry {} (delete that folder by hand)",
                 dir.display()
@@ -91,20 +96,27 @@ pub fn load_or_collect(
     Ok((demos, DemosOrigin::Collected, dir))
 }
 
-/// Remove the temporary folders (`.tmp-<pid>-<i>`) that processes no longer running left in
-/// `parent` (a kill during collection); those of running processes are left alone.
+/// Remove the temporary folders (`.tmp-<pid>-<i>-<host>`) that processes of this host no
+/// longer running left in `parent` (a kill during collection). Those of running processes are
+/// left alone, and so are other hosts' (a cache shared by a cluster's nodes: their process ids
+/// mean nothing here). Names without a host (written before hosts were named) count as this
+/// host's.
 fn remove_stale_temporaries(parent: &Path) {
     let Ok(entries) = std::fs::read_dir(parent) else {
         return;
     };
+    let host = host_name();
     for entry in entries.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
-        let pid = name
-            .strip_prefix(".tmp-")
-            .and_then(|rest| rest.split('-').next())
-            .and_then(|p| p.parse::<u32>().ok());
+        let Some(rest) = name.strip_prefix(".tmp-") else {
+            continue;
+        };
+        let mut parts = rest.splitn(3, '-');
+        let pid = parts.next().and_then(|p| p.parse::<u32>().ok());
+        let _index = parts.next();
+        let mine = parts.next().is_none_or(|h| h == host);
         if let Some(pid) = pid {
-            if pid != std::process::id() && !process_is_running(pid) {
+            if mine && pid != std::process::id() && !process_is_running(pid) {
                 std::fs::remove_dir_all(entry.path()).ok();
             }
         }
@@ -118,9 +130,49 @@ fn process_is_running(pid: u32) -> bool {
     !proc.is_dir() || proc.join(pid.to_string()).exists()
 }
 
+/// This machine's host name as temporary names carry it (`[A-Za-z0-9._]` only; Linux:
+/// `/proc/sys/kernel/hostname`, else `$HOSTNAME`, else `host`). Process ids are unique only
+/// on one host (every Kubernetes pod may be pid 1), so a cache that several machines share
+/// names its temporaries by host and pid.
+pub fn host_name() -> String {
+    let raw = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    let clean: String = raw
+        .trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if clean.is_empty() {
+        "host".into()
+    } else {
+        clean
+    }
+}
+
+/// A suffix no other writer of a shared cache uses at the same time: host, process and a
+/// per-process counter (`<host>-<pid>-<n>`).
+pub fn unique_suffix() -> String {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    format!(
+        "{}-{}-{}",
+        host_name(),
+        std::process::id(),
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    )
+}
+
 fn tempdir_in(parent: &Path) -> anyhow::Result<PathBuf> {
+    let host = host_name();
     for i in 0..1000u32 {
-        let p = parent.join(format!(".tmp-{}-{i}", std::process::id()));
+        let p = parent.join(format!(".tmp-{}-{i}-{host}", std::process::id()));
         if std::fs::create_dir(&p).is_ok() {
             return Ok(p);
         }
@@ -239,20 +291,50 @@ mod tests {
         }
     }
 
+    /// The race of two writers, made deterministic: while this call collects, "another
+    /// process" (the nested call) stores the same entry. The rename of ours then fails, ours
+    /// is dropped, and one whole entry is left, with no temporary folder.
+    #[test]
+    fn a_writer_that_loses_the_race_leaves_the_winners_entry() {
+        let dir = tempfile::tempdir().unwrap();
+        let desc = serde_json::json!({"env": "CartPole-v1", "steps": 300, "seed": 1});
+        let (ours, src, entry) = load_or_collect(dir.path(), &desc, || {
+            let (theirs, src, _) = load_or_collect(dir.path(), &desc, || Ok(clean_set()))?;
+            assert_eq!(src, DemosOrigin::Collected);
+            Ok(theirs)
+        })
+        .unwrap();
+        assert_eq!(src, DemosOrigin::Collected);
+        let names: Vec<String> = std::fs::read_dir(dir.path().join("demos"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, [key(&desc)], "temporaries left: {names:?}");
+        assert_eq!(Demonstrations::load(&entry).unwrap(), ours);
+    }
+
     #[test]
     fn temporaries_of_dead_processes_are_removed() {
         let dir = tempfile::tempdir().unwrap();
         let demos = dir.path().join("demos");
         // No process has a pid this large (Linux caps pids at 2^22).
         let stale = demos.join(".tmp-4294967-0");
-        let mine = demos.join(format!(".tmp-{}-7", std::process::id()));
-        std::fs::create_dir_all(&stale).unwrap();
-        std::fs::create_dir_all(&mine).unwrap();
+        let stale_here = demos.join(format!(".tmp-4294967-1-{}", host_name()));
+        // Another host's collection in progress on a shared cache: its pid means nothing here.
+        let other_host = demos.join(".tmp-4294967-2-another.node");
+        let mine = demos.join(format!(".tmp-{}-7-{}", std::process::id(), host_name()));
+        for d in [&stale, &stale_here, &other_host, &mine] {
+            std::fs::create_dir_all(d).unwrap();
+        }
         let desc = serde_json::json!({"env": "CartPole-v1", "steps": 300, "seed": 1});
         load_or_collect(dir.path(), &desc, || Ok(clean_set())).unwrap();
         assert!(
-            !stale.exists(),
+            !stale.exists() && !stale_here.exists(),
             "a dead process's temporary folder was kept"
+        );
+        assert!(
+            other_host.exists(),
+            "another host's temporary folder was removed"
         );
         assert!(
             mine.exists(),

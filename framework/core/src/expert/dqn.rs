@@ -397,23 +397,38 @@ pub fn load_or_train(
     }
     std::fs::create_dir_all(cache_dir)
         .with_context(|| format!("creating {}", cache_dir.display()))?;
+    // Temporary names unique across the hosts and processes that may share this cache, then
+    // renames: a reader sees no entry or a whole one (both writers' entries are identical).
+    let suffix = crate::demos::cache::unique_suffix();
     let tmp = |p: &Path| {
         let mut name = p.file_name().expect("a file name").to_os_string();
-        name.push(format!(".tmp-{}", std::process::id()));
+        name.push(format!(".tmp-{suffix}"));
         p.with_file_name(name)
     };
-    q.save(&tmp(&weights))?;
-    let meta = CacheMeta {
-        env: env_id.into(),
-        env_params: env_params.clone(),
-        params: params.clone(),
-        mean_return,
-        train_seconds: Some(train_seconds),
-    };
-    std::fs::write(tmp(&meta_path), serde_json::to_string_pretty(&meta)? + "\n")?;
-    // Weights first: an entry counts once its JSON exists.
-    std::fs::rename(tmp(&weights), &weights)?;
-    std::fs::rename(tmp(&meta_path), &meta_path)?;
+    let (tmp_weights, tmp_meta) = (tmp(&weights), tmp(&meta_path));
+    let stored = (|| -> anyhow::Result<()> {
+        q.save(&tmp_weights)?;
+        let meta = CacheMeta {
+            env: env_id.into(),
+            env_params: env_params.clone(),
+            params: params.clone(),
+            mean_return,
+            train_seconds: Some(train_seconds),
+        };
+        std::fs::write(&tmp_meta, serde_json::to_string_pretty(&meta)? + "\n")?;
+        // Weights first: an entry counts once its JSON exists.
+        std::fs::rename(&tmp_weights, &weights)?;
+        std::fs::rename(&tmp_meta, &meta_path)?;
+        Ok(())
+    })();
+    if let Err(e) = stored {
+        std::fs::remove_file(&tmp_weights).ok();
+        std::fs::remove_file(&tmp_meta).ok();
+        return Err(e.context(format!(
+            "storing the trained DQN in {}",
+            cache_dir.display()
+        )));
+    }
     Ok(TrainedDqn {
         q,
         mean_return,

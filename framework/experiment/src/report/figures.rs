@@ -1,6 +1,7 @@
 //! SVG figures (plotters): per noise entry, box plots of the trials' returns per method across
 //! noise rates (the paper's Figures 13–14) and grouped bar charts of the mean with ± std error
-//! bars (Figures 16–21). Axis labels, a legend and a title naming the recipe.
+//! bars (Figures 16–21), and the learning curves of [`super::curves`]. Axis labels, a legend
+//! and a title naming the recipe.
 
 use super::ResultSet;
 use crate::plot::{box_shape, colour, draw_err, slug, value_range};
@@ -29,6 +30,12 @@ pub fn write_all(dir: &Path, r: &ResultSet) -> anyhow::Result<Vec<PathBuf>> {
         let bars = dir.join(format!("bars_{slug}.svg"));
         bar_chart(&bars, r, ni).with_context(|| format!("drawing {}", bars.display()))?;
         out.extend([boxes, bars]);
+        if super::curves::any(&r.noise[ni].curves) {
+            let curves = dir.join(format!("curves_{slug}.svg"));
+            super::curves::figure(&curves, r, ni)
+                .with_context(|| format!("drawing {}", curves.display()))?;
+            out.push(curves);
+        }
     }
     Ok(out)
 }

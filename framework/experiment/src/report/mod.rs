@@ -2,6 +2,7 @@
 //! them without re-training: the mean ± std table (Markdown and CSV), the significance tests
 //! of SPEC §7 and SVG figures (box plots and bar charts like the paper's).
 
+pub mod curves;
 pub mod figures;
 pub mod significance;
 pub mod table;
@@ -44,6 +45,9 @@ pub struct NoiseResults {
     pub returns: Vec<Vec<Vec<f64>>>,
     /// Mean realised flip rate per rate.
     pub flip_rates: Vec<f64>,
+    /// The learning curves (`[rate][method][metric]`, see [`curves::METRICS`]): mean ± std
+    /// over seeds of each epoch's training metrics.
+    pub curves: curves::Curves,
 }
 
 /// Everything a report shows.
@@ -111,6 +115,8 @@ impl ResultSet {
                 rates.sort_by(f64::total_cmp);
                 let mut returns = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut flips = vec![Vec::new(); rates.len()];
+                let mut trained: Vec<Vec<Vec<&TrialRecord>>> =
+                    vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut mine: Vec<&&TrialRecord> = recs
                     .iter()
                     .filter(|r| r.noise == label && r.status == Status::Ok)
@@ -127,7 +133,19 @@ impl ResultSet {
                         .expect("method collected above");
                     returns[ri][mi].push(r.score.unwrap_or(f64::NAN));
                     flips[ri].push(r.flip_rate);
+                    trained[ri][mi].push(r);
                 }
+                let curves = trained
+                    .iter()
+                    .map(|per| {
+                        per.iter()
+                            .map(|rs| {
+                                curves::METRICS
+                                    .map(|(name, _)| curves::Curve::of(rs.iter().copied(), name))
+                            })
+                            .collect()
+                    })
+                    .collect();
                 let flip_rates = flips
                     .iter()
                     .map(|f| {
@@ -143,6 +161,7 @@ impl ResultSet {
                     rates,
                     returns,
                     flip_rates,
+                    curves,
                 }
             })
             .collect();

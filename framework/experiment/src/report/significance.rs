@@ -269,6 +269,7 @@ mod tests {
                 label: "symmetric".into(),
                 rates,
                 flip_rates: vec![0.0; returns.len()],
+                curves: vec![vec![Default::default(); 3]; returns.len()],
                 returns,
             }],
             failed: 0,

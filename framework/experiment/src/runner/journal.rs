@@ -24,6 +24,42 @@ pub fn read(path: &Path) -> anyhow::Result<Vec<TrialRecord>> {
     Ok(parse(path, &text[..complete]))
 }
 
+/// Every complete, readable record of a journal with its 1-based line number, repeats
+/// included (what `usn merge` compares). Unreadable lines are skipped with a warning, as
+/// [`read`] does.
+pub fn read_numbered(path: &Path) -> anyhow::Result<Vec<(usize, TrialRecord)>> {
+    let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let complete = complete_len(&text);
+    if complete < text.len() {
+        eprintln!(
+            "warning: {}: ignoring an incomplete last line ({} bytes) left by an interrupted run",
+            path.display(),
+            text.len() - complete
+        );
+    }
+    let mut out = Vec::new();
+    for (i, line) in String::from_utf8_lossy(&text[..complete])
+        .lines()
+        .enumerate()
+    {
+        if line.trim().is_empty() {
+            continue;
+        }
+        match serde_json::from_str::<TrialRecord>(line) {
+            Ok(mut r) => {
+                r.upgrade();
+                out.push((i + 1, r));
+            }
+            Err(e) => eprintln!(
+                "warning: {}:{}: ignoring an unreadable record ({e})",
+                path.display(),
+                i + 1
+            ),
+        }
+    }
+    Ok(out)
+}
+
 /// The length of the complete lines at the start of `text` (up to its last newline).
 fn complete_len(text: &[u8]) -> usize {
     text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
@@ -66,7 +102,7 @@ fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
 }
 
 /// Whether two records of a trial hold the same result (only the wall-clock time may differ).
-fn same_result(a: &TrialRecord, b: &TrialRecord) -> bool {
+pub fn same_result(a: &TrialRecord, b: &TrialRecord) -> bool {
     TrialRecord {
         seconds: b.seconds,
         ..a.clone()

@@ -7,6 +7,8 @@
 //! differently), hence a parallel run gives bit-identical numbers to a serial one.
 
 pub mod journal;
+pub mod merge;
+pub mod shard;
 pub mod trial;
 
 use crate::files::{write_atomic, DirLock};
@@ -32,6 +34,8 @@ pub struct RunOptions {
     pub max_trials: Option<usize>,
     /// Show a progress bar on the terminal.
     pub progress: bool,
+    /// Run only this shard of the recipe's trials (`--shard K/N`; see [`shard`]).
+    pub shard: Option<shard::Shard>,
 }
 
 /// What a run did.
@@ -47,6 +51,8 @@ pub struct RunReport {
     pub remaining: usize,
     /// Whether the demonstrations came from the cache.
     pub demos_cached: bool,
+    /// The trials of this run: the recipe's, or its shard's.
+    pub trials: usize,
     /// The Markdown summary.
     pub summary: String,
     /// The output directory.
@@ -69,8 +75,17 @@ impl usn_core::learner::Progress for TrialProgress<'_> {
 /// Load (or collect and cache) the recipe's demonstrations. The expert is built only on a
 /// cache miss (building it may train it, e.g. `dqn`).
 pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache::DemosOrigin)> {
+    let (demos, source, _) = demonstrations_at(recipe)?;
+    Ok((demos, source))
+}
+
+/// [`demonstrations`], and the cache entry they are stored in (what `usn prepare` does: the
+/// expert trained and the demonstrations collected once, so that shards only read them).
+pub fn demonstrations_at(
+    recipe: &Recipe,
+) -> anyhow::Result<(Demonstrations, cache::DemosOrigin, PathBuf)> {
     let description = recipe.demos_description();
-    let (demos, source, _) = cache::load_or_collect(&recipe.cache_dir, &description, || {
+    cache::load_or_collect(&recipe.cache_dir, &description, || {
         let mut env = recipe.env.build()?;
         let mut expert = recipe.build_expert()?;
         Demonstrations::collect(
@@ -80,8 +95,7 @@ pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache:
             recipe.demos.budget,
             recipe.demos.seed,
         )
-    })?;
-    Ok((demos, source))
+    })
 }
 
 /// The report's title and context line.
@@ -158,13 +172,37 @@ pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<
     crate::report::write(out, &results, &header)
 }
 
-/// Run `recipe`: every trial not yet in `<output>/trials.jsonl`.
+/// Run `recipe`: every trial (of `opts.shard`, when set) not yet in `<output>/trials.jsonl`.
+/// A sharded run also writes `<output>/shard.json` (`{"index": K, "count": N}`), which
+/// `usn merge` reads to say which shard to re-run for a missing trial.
 pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     let out = &recipe.output;
+    let all = trial::expand(recipe);
+    let trials: Vec<trial::Trial> = match opts.shard {
+        None => all,
+        Some(s) => {
+            anyhow::ensure!(
+                s.count <= all.len(),
+                "--shard {s}: {} has {} trials, so it can be split into at most {} shards \
+                 (N = {} would leave shards without trials)",
+                recipe.file.display(),
+                all.len(),
+                all.len(),
+                s.count
+            );
+            s.select(&all).into_iter().cloned().collect()
+        }
+    };
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     // One run per output folder: a second one fails here, before it writes anything.
     let _lock = DirLock::acquire(out)?;
     write_atomic(&out.join("recipe.toml"), &recipe.source)?;
+    if let Some(s) = opts.shard {
+        write_atomic(
+            &out.join(merge::SHARD_FILE),
+            serde_json::to_string(&s)? + "\n",
+        )?;
+    }
     let (demos, source) = demonstrations(recipe)?;
     write_atomic(
         &out.join("demonstrations.json"),
@@ -177,7 +215,6 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         .filter(|r| r.status == Status::Ok)
         .map(|r| r.key.clone())
         .collect();
-    let trials = trial::expand(recipe);
     let missing: Vec<&trial::Trial> = trials.iter().filter(|t| !done.contains(&t.key)).collect();
     let skipped = trials.len() - missing.len();
     let todo = &missing[..opts.max_trials.unwrap_or(usize::MAX).min(missing.len())];
@@ -288,6 +325,7 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         failed,
         remaining: missing.len() - todo.len(),
         demos_cached: source == cache::DemosOrigin::Cached,
+        trials: trials.len(),
         summary: md,
         output: out.clone(),
     })
