@@ -18,3 +18,8 @@ export VIRTUAL_ENV="$PWD/.venv"
 export PYO3_PYTHON="$VIRTUAL_ENV/bin/python"
 cargo test --workspace --release
 cargo test --release --features gym --test gym_bridge
+# The Ray launcher (examples/cluster/ray_sweep.py) on a local Ray instance with 2 workers
+# against a single-process run: identical merged report. `ray` is optional for users
+# (examples/cluster/requirements-ray.txt); the tests install it.
+.venv/bin/pip install -q --disable-pip-version-check -r examples/cluster/requirements-ray.txt
+.venv/bin/python tests/ray_sweep.py target/release/usn

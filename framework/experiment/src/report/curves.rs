@@ -134,6 +134,7 @@ fn draw(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
                 .configure_mesh()
                 .x_desc("epoch")
                 .x_labels(6)
+                .x_label_formatter(&|x| format!("{x:.0}"))
                 .y_labels(5)
                 .label_style(("sans-serif", 11))
                 .axis_desc_style(("sans-serif", 12))
