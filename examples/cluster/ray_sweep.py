@@ -23,6 +23,7 @@ its own cache; with one, run `usn prepare RECIPE` first so that the shards only 
 
 import argparse
 import os
+import re
 import shutil
 import socket
 import stat
@@ -134,13 +135,17 @@ def main():
     check = subprocess.run([args.usn, "validate", args.recipe], capture_output=True, text=True)
     if check.returncode != 0:
         sys.exit(check.stderr.strip() or f"{args.usn} validate failed")
+    found = re.search(r"ok — (\d+) trials", check.stdout)
+    trials = int(found.group(1)) if found else None
+    if args.shards is not None and not 1 <= args.shards <= (trials or args.shards):
+        sys.exit(f"--shards {args.shards}: expected 1 to {trials} (the recipe's trials)")
 
     if args.address:
         ray.init(address=args.address, include_dashboard=False, log_to_driver=False)
     else:
         ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
     cpus = int(ray.cluster_resources().get("CPU", 1))
-    n = args.shards or max(1, cpus // args.threads)
+    n = args.shards or min(max(1, cpus // args.threads), trials or cpus)
     binary = None
     if args.ship_binary:
         with open(args.usn, "rb") as f:

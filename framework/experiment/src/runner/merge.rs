@@ -141,8 +141,11 @@ pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<Me
         match std::fs::read_to_string(dir.join(SHARD_FILE)) {
             _ if !named => {}
             Ok(text) => {
+                let file = dir.join(SHARD_FILE);
                 let s: Shard = serde_json::from_str(&text)
-                    .with_context(|| format!("reading {}", dir.join(SHARD_FILE).display()))?;
+                    .map_err(|e| e.to_string())
+                    .and_then(|s: Shard| Shard::new(s.index, s.count))
+                    .map_err(|e| anyhow::anyhow!("reading {}: {e}", file.display()))?;
                 shard_counts.insert(Some(s.count));
             }
             Err(_) => {
