@@ -132,6 +132,7 @@ fn draw(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<()> {
                 .map_err(draw_err)?;
             chart
                 .configure_mesh()
+                .max_light_lines(0)
                 .x_desc("epoch")
                 .x_labels(6)
                 .x_label_formatter(&|x| format!("{x:.0}"))
