@@ -163,6 +163,17 @@ fn merged_shards_report_exactly_what_a_single_run_does() {
     );
     assert!(m.missing.is_empty());
     assert_eq!(report_files(&merged), report_files(&single));
+    // Every report draws the learning curves of each noise entry.
+    let summary = std::fs::read_to_string(single.join("summary.md")).unwrap();
+    for noise in ["symmetric", "state-dependent"] {
+        let figure = format!("figures/curves_{noise}.svg");
+        assert!(
+            summary.contains(&format!("]({figure})")),
+            "{figure} not in summary.md"
+        );
+        let svg = std::fs::read_to_string(single.join(&figure)).unwrap();
+        assert!(svg.contains("selection precision") && svg.contains("BC-USN"));
+    }
     assert_eq!(records(&merged), records(&single));
     assert_eq!(
         std::fs::read(merged.join("demonstrations.json")).unwrap(),

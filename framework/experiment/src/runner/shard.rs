@@ -78,6 +78,7 @@ impl Shard {
     /// when set, must equal `count`). `var` looks a variable up (`std::env::var(..).ok()` in
     /// the CLI; a map in tests).
     pub fn from_env(count: usize, var: impl Fn(&str) -> Option<String>) -> Result<Self, String> {
+        Self::new(1, count).map_err(|e| format!("--shards {count}: {e}"))?;
         let number = |name: &str| -> Result<Option<usize>, String> {
             match var(name) {
                 None => Ok(None),
@@ -256,6 +257,9 @@ mod tests {
 
     #[test]
     fn no_scheduler_or_two_is_an_error() {
+        assert!(Shard::from_env(0, env(&[("JOB_COMPLETION_INDEX", "0")]))
+            .unwrap_err()
+            .starts_with("--shards 0: expected a shard count N in 1..="));
         assert!(Shard::from_env(2, env(&[]))
             .unwrap_err()
             .contains("neither $JOB_COMPLETION_INDEX"));
