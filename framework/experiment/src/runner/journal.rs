@@ -12,23 +12,19 @@ use std::path::{Path, PathBuf};
 /// by a crash), unreadable lines and repeated records of one trial (two runs on one folder)
 /// are skipped with a warning.
 pub fn read(path: &Path) -> anyhow::Result<Vec<TrialRecord>> {
-    let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let complete = complete_len(&text);
-    if complete < text.len() {
-        eprintln!(
-            "warning: {}: ignoring an incomplete last line ({} bytes) left by an interrupted run",
-            path.display(),
-            text.len() - complete
-        );
-    }
-    Ok(parse(path, &text[..complete]))
+    Ok(parse(path, &complete_text(path)?))
 }
 
 /// Every complete, readable record of a journal with its 1-based line number, repeats
-/// included (what `usn merge` compares). Unreadable lines are skipped with a warning, as
-/// [`read`] does.
+/// included (what `usn merge` compares). An incomplete last line and unreadable lines are
+/// skipped with a warning, as [`read`] does.
 pub fn read_numbered(path: &Path) -> anyhow::Result<Vec<(usize, TrialRecord)>> {
-    let text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(parse_numbered(path, &complete_text(path)?))
+}
+
+/// The complete lines of the journal at `path` (warning about an incomplete last one).
+fn complete_text(path: &Path) -> anyhow::Result<Vec<u8>> {
+    let mut text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     let complete = complete_len(&text);
     if complete < text.len() {
         eprintln!(
@@ -36,12 +32,21 @@ pub fn read_numbered(path: &Path) -> anyhow::Result<Vec<(usize, TrialRecord)>> {
             path.display(),
             text.len() - complete
         );
+        text.truncate(complete);
     }
+    Ok(text)
+}
+
+/// The length of the complete lines at the start of `text` (up to its last newline).
+fn complete_len(text: &[u8]) -> usize {
+    text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
+}
+
+/// The readable records of `text` with their 1-based line numbers (unreadable lines are
+/// skipped with a warning naming `path` and the line).
+fn parse_numbered(path: &Path, text: &[u8]) -> Vec<(usize, TrialRecord)> {
     let mut out = Vec::new();
-    for (i, line) in String::from_utf8_lossy(&text[..complete])
-        .lines()
-        .enumerate()
-    {
+    for (i, line) in String::from_utf8_lossy(text).lines().enumerate() {
         if line.trim().is_empty() {
             continue;
         }
@@ -57,38 +62,21 @@ pub fn read_numbered(path: &Path) -> anyhow::Result<Vec<(usize, TrialRecord)>> {
             ),
         }
     }
-    Ok(out)
+    out
 }
 
-/// The length of the complete lines at the start of `text` (up to its last newline).
-fn complete_len(text: &[u8]) -> usize {
-    text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
-}
-
+/// The readable records of `text`, each result of a trial once.
 fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
     let mut records: Vec<TrialRecord> = Vec::new();
     let mut seen: std::collections::HashMap<String, Vec<usize>> = Default::default();
     let mut duplicates = 0usize;
-    for (i, line) in String::from_utf8_lossy(text).lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        match serde_json::from_str::<TrialRecord>(line) {
-            Ok(mut r) => {
-                r.upgrade();
-                let same_key = seen.entry(r.key.clone()).or_default();
-                if same_key.iter().any(|&j| same_result(&records[j], &r)) {
-                    duplicates += 1;
-                } else {
-                    same_key.push(records.len());
-                    records.push(r);
-                }
-            }
-            Err(e) => eprintln!(
-                "warning: {}:{}: ignoring an unreadable record ({e})",
-                path.display(),
-                i + 1
-            ),
+    for (_, r) in parse_numbered(path, text) {
+        let same_key = seen.entry(r.key.clone()).or_default();
+        if same_key.iter().any(|&j| same_result(&records[j], &r)) {
+            duplicates += 1;
+        } else {
+            same_key.push(records.len());
+            records.push(r);
         }
     }
     if duplicates > 0 {
