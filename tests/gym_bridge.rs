@@ -554,6 +554,7 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
             threads: Some(1),
             max_trials: None,
             progress: false,
+            ..Default::default()
         },
     )
     .unwrap();
@@ -629,6 +630,7 @@ fn atari_bcq_recipe_runs_end_to_end_with_cnn_torsos() {
             threads: Some(1),
             max_trials: None,
             progress: false,
+            ..Default::default()
         },
     )
     .unwrap();
