@@ -111,6 +111,47 @@ mod tests {
         assert_eq!(allowed_actions(&shifted, 3, 0.3f32.ln()), [true; 3]);
     }
 
+    /// Known answer: BCQ's constrained double-DQN target on a hand-made batch of three
+    /// transitions, |A| = 3, τ = 0.3, γ = 0.9. Row 1: G allows actions 0 and 1 (ratios 1 and
+    /// 0.5), the online Q prefers 1 among them (2 > 1; action 2's 9 is masked), the target
+    /// values it at 4: y = 0.5 + 0.9·4 = 4.1. Row 2: only action 2 is allowed; target 10:
+    /// y = 1 + 9 = 10. Row 3 is terminal: y = r = −1 whatever the networks say.
+    #[test]
+    fn constrained_double_dqn_target_known_answer() {
+        let ln = |p: f32| p.ln();
+        let g = [
+            ln(0.6),
+            ln(0.3),
+            ln(0.1),
+            ln(0.05),
+            ln(0.05),
+            ln(0.9),
+            0.0,
+            0.0,
+            0.0,
+        ];
+        let allowed = allowed_actions(&g, 3, 0.3f32.ln());
+        assert_eq!(
+            allowed,
+            [true, true, false, false, false, true, true, true, true]
+        );
+        let q_online = [1.0, 2.0, 9.0, 5.0, 6.0, 0.0, 0.0, 0.0, 0.0];
+        let q_target = [3.0, 4.0, 100.0, 7.0, 8.0, 10.0, 50.0, 50.0, 50.0];
+        let y = usn_core::rl::td_targets(
+            &[0.5, 1.0, -1.0],
+            &[false, false, true],
+            &q_target,
+            3,
+            0.9,
+            usn_core::rl::NextAction::MaskedArgmaxOf {
+                values: &q_online,
+                allowed: &allowed,
+            },
+        );
+        assert!((y[0] - 4.1).abs() < 1e-6, "{y:?}");
+        assert_eq!(&y[1..], &[10.0, -1.0]);
+    }
+
     /// The policy picks the best allowed Q-value, not the best Q-value.
     #[test]
     fn policy_maximises_q_over_the_allowed_actions() {

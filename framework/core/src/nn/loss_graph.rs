@@ -702,6 +702,28 @@ mod tests {
         }
     }
 
+    /// UWAC's weighted TD loss through an MLP (both Huber branches, a zero weight included)
+    /// against finite differences.
+    #[test]
+    fn td_huber_weighted_gradient_matches_finite_differences() {
+        let mlp = Network::new(&[2, 4, 3], 0.0, 9);
+        let states = [0.5f32, -1.0, 1.5, 0.25, -0.3, 0.8];
+        check_gradients(
+            &mlp,
+            |m| {
+                td_huber_loss_weighted(
+                    m.forward_taped(&states, 3, false),
+                    &[2, 0, 1],
+                    &[0.1, 3.0, -2.5],
+                    &[1.5, 0.0, 0.4],
+                )
+            },
+            1e-3,
+            2e-3,
+            all,
+        );
+    }
+
     fn leaf(values: Vec<f32>, shape: (usize, usize)) -> (crate::nn::Matrix, Logits) {
         let dev = crate::nn::Device::default();
         let t: crate::nn::Matrix = dev.tensor_from_vec(values, shape);
