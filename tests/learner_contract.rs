@@ -133,6 +133,7 @@ impl Learner for CentroidLearner {
             selected_frac: None,
             l_neg: None,
             precision: None,
+            recall: None,
             extra: Default::default(),
         };
         epoch.extra.insert("centroid_spread".into(), spread);

@@ -222,3 +222,70 @@ fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
     );
     assert!((usn - ce).abs() < 0.03, "USN π(true) = {usn}, CE {ce}");
 }
+
+/// The README's one-state check for the selection rules (`usn_core::loss::selection`): one
+/// state, expert action 0, symmetric noise at ε = 0.4 over 4 actions. CE's optimum is π(true)
+/// = 0.6; the oracle rule takes the flipped share of each batch out of the positive term,
+/// and pushes down a uniform ā ≠ ã (optimum ≈ (1−ε)/(1−ε+λc) = 0.82) or the observed label
+/// itself (optimum → 1). Also checks the selection diagnostics there: nearly every flipped
+/// label is selected, and nearly every selected label is flipped.
+#[test]
+fn selection_rules_on_one_state() {
+    use usn_core::loss::{NegativeLabel, Selection};
+    let n = 4000;
+    let states: Vec<f32> = [1.0f32, -0.5].repeat(n);
+    let clean = vec![0u32; n];
+    let (noisy, _) = corrupt(
+        &Symmetric,
+        &NoiseInput {
+            samples: Labelled {
+                states: &states,
+                state_dim: 2,
+                labels: &clean,
+                num_classes: 4,
+            },
+            epsilon: 0.4,
+            seed: 3,
+        },
+    )
+    .unwrap();
+    let set = TrainingSet::labelled(&states, &[2], 4, &noisy, Some(&clean));
+    let learner = BcParams {
+        epochs: 20,
+        hidden: Some(vec![8]),
+        ..BcParams::default()
+    }
+    .check()
+    .unwrap();
+    let run = |selection, negative| {
+        let loss = ActionLoss::Usn {
+            config: UsnConfig {
+                selection,
+                negative,
+                ..UsnConfig::default()
+            },
+            estimator: Arc::new(usn_core::uncertainty::Ece::default()),
+        };
+        let trained = learner.train(&TrainContext::new(&set, &loss, 5)).unwrap();
+        let last = trained.epochs.last().unwrap().clone();
+        (trained.target.unwrap().probs(&[1.0, -0.5], 1)[0], last)
+    };
+    let (uniform, du) = run(Selection::Oracle, NegativeLabel::Uniform);
+    let (observed, dobs) = run(Selection::Oracle, NegativeLabel::Observed);
+    eprintln!(
+        "π(true): oracle + uniform {uniform}, oracle + observed {observed}; last epoch: \
+         precision {:?} / {:?}, recall {:?} / {:?}",
+        du.precision, dobs.precision, du.recall, dobs.recall
+    );
+    assert!(
+        (0.75..0.9).contains(&uniform),
+        "oracle + uniform: {uniform}"
+    );
+    assert!(observed > 0.9, "oracle + observed: {observed}");
+    for d in [&du, &dobs] {
+        assert!(
+            d.precision.unwrap() > 0.85 && d.recall.unwrap() > 0.85,
+            "{d:?}"
+        );
+    }
+}

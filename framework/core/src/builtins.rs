@@ -6,7 +6,9 @@ use crate::expert::{dqn, AcrobotHeuristic, CartPoleHeuristic, MountainCarHeurist
 use crate::noise::{PairFlip, StateDependent, Symmetric};
 use crate::params::{no_params, params_from_table, ParamError};
 use crate::registry::{Registry, ANY_ENV};
-use crate::uncertainty::{Ece, Entropy, MaxProb, McDropout};
+use crate::uncertainty::{
+    Ece, EceDebiased, EceMass, EceParams, EceSweep, Entropy, MaxProb, McDropout,
+};
 use std::sync::Arc;
 
 /// The most stochastic forward passes MC dropout may make per batch.
@@ -82,10 +84,34 @@ impl Registry {
         });
         r.register_estimator(
             "ece",
-            "expected calibration error, 15 bins (SPEC §3; default)",
+            "expected calibration error, 15 equal-width bins (SPEC §3; default); params: bins, scope = batch|window|epoch, window",
             |p| {
-                no_params("ece", p)?;
-                Ok(Arc::new(Ece::default()))
+                let (scope, bins) = params_from_table::<EceParams>(p)?.check(Some(15))?;
+                Ok(Arc::new(Ece { bins, scope }))
+            },
+        );
+        r.register_estimator(
+            "ece-mass",
+            "ECE with equal-mass bins (15); params: bins, scope, window",
+            |p| {
+                let (scope, bins) = params_from_table::<EceParams>(p)?.check(Some(15))?;
+                Ok(Arc::new(EceMass { bins, scope }))
+            },
+        );
+        r.register_estimator(
+            "ece-sweep",
+            "ECE_sweep (Roelofs et al. 2022): the most equal-mass bins that keep accuracy monotone; params: scope, window",
+            |p| {
+                let (scope, _) = params_from_table::<EceParams>(p)?.check(None)?;
+                Ok(Arc::new(EceSweep { scope }))
+            },
+        );
+        r.register_estimator(
+            "ece-debiased",
+            "debiased squared calibration error (Kumar et al. 2019; Bröcker 2012), equal-mass bins (15); params: bins, scope, window",
+            |p| {
+                let (scope, bins) = params_from_table::<EceParams>(p)?.check(Some(15))?;
+                Ok(Arc::new(EceDebiased { bins, scope }))
             },
         );
         r.register_estimator(
@@ -145,8 +171,34 @@ mod tests {
         );
         assert_eq!(
             r.names(Category::Estimator),
-            vec!["ece", "entropy", "max-prob", "mc-dropout"]
+            vec![
+                "ece",
+                "ece-debiased",
+                "ece-mass",
+                "ece-sweep",
+                "entropy",
+                "max-prob",
+                "mc-dropout"
+            ]
         );
+        let scoped = |name: &str, t: &str| {
+            (r.estimator(name).unwrap().make)(&t.parse::<toml::Table>().unwrap()).map(|e| e.scope())
+        };
+        use crate::uncertainty::Scope;
+        assert_eq!(scoped("ece", "").unwrap(), Scope::Batch);
+        assert_eq!(
+            scoped("ece-mass", "scope = \"window\"\nwindow = 8").unwrap(),
+            Scope::Window { batches: 8 }
+        );
+        assert_eq!(
+            scoped("ece-debiased", "scope = \"epoch\"").unwrap(),
+            Scope::Epoch
+        );
+        assert_eq!(
+            scoped("ece-sweep", "bins = 4").unwrap_err().key.to_string(),
+            "params.bins"
+        );
+        assert!(scoped("entropy", "scope = \"epoch\"").is_err());
         assert!(r.expert("heuristic", "CartPole-v1").is_some());
         assert!(r.expert("heuristic", "Other-v0").is_none());
         assert!(r.expert("dqn", "CartPole-v1").is_some());

@@ -195,12 +195,14 @@ impl BcLearner {
         );
         let mut shuffle = derived_rng(seed, &["bc", "shuffle"]);
         let mut loss_rng = derived_rng(seed, &["bc", "loss"]);
+        let mut session = loss.session(data);
         let d = data.samples.state_dim;
         let mut order: Vec<usize> = (0..data.len()).collect();
         let (mut states, mut labels, mut clean) = (Vec::new(), Vec::new(), Vec::new());
         let mut epochs = Vec::new();
         for epoch in 1..=p.epochs {
             order.shuffle(&mut shuffle);
+            session.start_epoch(epoch, &model);
             let mut acc = EpochAccumulator::default();
             for chunk in order.chunks(p.batch_size) {
                 states.clear();
@@ -223,7 +225,7 @@ impl BcLearner {
                     },
                     clean_labels: data.clean_labels.map(|_| clean.as_slice()),
                 };
-                let (value, diag) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);
+                let (value, diag) = session.batch_loss(logits, &batch, &model, &mut loss_rng);
                 anyhow::ensure!(
                     diag.loss.is_finite(),
                     "BC: the loss became {} in epoch {epoch}",
@@ -243,6 +245,10 @@ impl BcLearner {
 impl Learner for BcLearner {
     fn target_has_dropout(&self) -> bool {
         self.params.dropout > 0.0
+    }
+
+    fn uses_loss_session(&self) -> bool {
+        true
     }
 
     fn train(&self, ctx: &TrainContext<'_>) -> anyhow::Result<Trained> {

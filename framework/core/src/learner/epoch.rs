@@ -22,9 +22,15 @@ pub struct EpochMetrics {
     /// USN: mean `L_neg` over the selected samples.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub l_neg: Option<f64>,
-    /// USN: mean selection precision (steps where it is defined).
+    /// USN: mean selection precision — the fraction of the selected samples whose label is
+    /// flipped — over the steps where it is defined (clean labels known, ≥ 1 selected).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub precision: Option<f64>,
+    /// USN: mean selection recall — the fraction of the batch's flipped labels that are
+    /// selected — over the steps where it is defined (clean labels known, ≥ 1 flipped label
+    /// in the batch). Absent in records written before it existed.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub recall: Option<f64>,
     /// The learner's own per-epoch metrics (e.g. a discriminator's accuracy), by name;
     /// flattened into the epoch's record next to the fields above.
     #[serde(flatten, default)]
@@ -43,6 +49,8 @@ pub struct EpochAccumulator {
     l_neg: f64,
     precision_steps: usize,
     precision: f64,
+    recall_steps: usize,
+    recall: f64,
 }
 
 impl EpochAccumulator {
@@ -60,6 +68,10 @@ impl EpochAccumulator {
                 self.precision_steps += 1;
                 self.precision += p;
             }
+            if let Some(r) = u.recall {
+                self.recall_steps += 1;
+                self.recall += r;
+            }
         }
     }
 
@@ -74,7 +86,41 @@ impl EpochAccumulator {
             selected_frac: per(self.selected_frac, self.usn_steps),
             l_neg: per(self.l_neg, self.usn_steps),
             precision: per(self.precision, self.precision_steps),
+            recall: per(self.recall, self.recall_steps),
             extra: BTreeMap::new(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::loss::usn::UsnDiagnostics;
+
+    #[test]
+    fn precision_and_recall_average_over_the_steps_that_define_them() {
+        let step = |precision, recall| StepDiagnostics {
+            loss: 1.0,
+            mean_l_pos: 1.0,
+            usn: Some(UsnDiagnostics {
+                u: 0.1,
+                selected: 4,
+                batch: 8,
+                mean_l_neg: 0.5,
+                precision,
+                recall,
+            }),
+        };
+        let mut acc = EpochAccumulator::default();
+        acc.add(&step(Some(0.5), Some(1.0)));
+        acc.add(&step(Some(0.25), None));
+        let m = acc.finish(1);
+        assert_eq!((m.precision, m.recall), (Some(0.375), Some(1.0)));
+        // Old records (no `recall`) load; new ones round-trip.
+        let old: EpochMetrics =
+            serde_json::from_str(r#"{"epoch":1,"loss":1.0,"l_pos":1.0,"precision":0.4}"#).unwrap();
+        assert_eq!((old.precision, old.recall), (Some(0.4), None));
+        let back: EpochMetrics = serde_json::from_str(&serde_json::to_string(&m).unwrap()).unwrap();
+        assert_eq!(back, m);
     }
 }

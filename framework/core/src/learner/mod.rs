@@ -174,6 +174,14 @@ pub trait Learner: Send + Sync {
     fn metrics(&self) -> Vec<String> {
         vec![RETURN.to_string()]
     }
+    /// Whether it trains through a [`crate::loss::LossSession`] (from
+    /// `ctx.loss.session(ctx.data)`, calling `start_epoch` at every epoch): losses that need
+    /// one ([`ActionLoss::needs_session`]: a windowed or per-epoch estimator, the small-loss
+    /// or oracle selection) are refused at validation for learners that do not (default
+    /// `false`).
+    fn uses_loss_session(&self) -> bool {
+        false
+    }
     /// Train; every random choice is derived from `ctx.seed`.
     fn train(&self, ctx: &TrainContext<'_>) -> anyhow::Result<Trained>;
 }

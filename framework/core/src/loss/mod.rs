@@ -1,10 +1,15 @@
 //! Action losses (SPEC §4–§5): CE, GCE and USN, as one [`ActionLoss`] a learner applies to
 //! its target model's logits without knowing how the loss is made.
 
+mod exclude;
 pub mod positive;
+pub mod selection;
+mod session;
 pub mod usn;
 
 pub use crate::nn::PositiveKind;
+pub use selection::{NegativeLabel, Selection};
+pub use session::LossSession;
 pub use usn::UsnConfig;
 
 use crate::batch::Labelled;
@@ -138,6 +143,10 @@ impl ActionLoss {
 
     /// The loss of one mini-batch from the target model's logits, and its diagnostics.
     /// `rng` draws USN's complementary actions (fresh at every step, SPEC §4.6).
+    ///
+    /// Stateless: a loss that [needs a session](ActionLoss::needs_session) gets the fallbacks
+    /// of a throw-away [`LossSession`] (see its module documentation); learners that keep a
+    /// session call [`LossSession::batch_loss`] instead.
     pub fn batch_loss(
         &self,
         logits: Logits,
@@ -145,25 +154,74 @@ impl ActionLoss {
         model: &dyn TargetModel,
         rng: &mut Rng,
     ) -> (Loss, StepDiagnostics) {
+        self.transient().batch_loss(logits, batch, model, rng)
+    }
+
+    /// CE or GCE alone.
+    fn positive_step(&self, logits: Logits, batch: &LossBatch<'_>) -> (Loss, StepDiagnostics) {
         let graph = LossGraph::new(logits, batch.samples.labels, self.positive());
         let mean_l_pos = mean(graph.per_sample_positive());
-        match self {
-            Self::Positive(_) => {
-                let loss = graph.finish(None);
-                let diag = loss_with(&loss, mean_l_pos, None);
-                (loss, diag)
-            }
-            Self::Usn { config, estimator } => {
-                let (targets, mut diag) =
-                    usn::negative_targets(config, estimator.as_ref(), &graph, batch, model, rng);
-                let loss = graph.finish(Some((&targets, config.lambda_neg)));
-                if diag.selected > 0 {
-                    diag.mean_l_neg = loss.negative_sum() / diag.selected as f64;
-                }
-                let diag = loss_with(&loss, mean_l_pos, Some(diag));
-                (loss, diag)
-            }
+        let loss = graph.finish(None);
+        let diag = loss_with(&loss, mean_l_pos, None);
+        (loss, diag)
+    }
+
+    /// The positive term's graph, and a second handle on the logits when selected samples
+    /// are to leave the positive term.
+    fn positive_graph(
+        &self,
+        logits: Logits,
+        batch: &LossBatch<'_>,
+        excludes: bool,
+    ) -> (LossGraph, Option<Logits>) {
+        let (logits, fork) = if excludes {
+            let (a, b) = logits.fork();
+            (a, Some(b))
+        } else {
+            (logits, None)
+        };
+        (
+            LossGraph::new(logits, batch.samples.labels, self.positive()),
+            fork,
+        )
+    }
+
+    /// USN's step once `U` and `B_N` are known (SPEC §4.5–§4.8, with the selection rule and
+    /// the choice of complementary label of `config`).
+    #[allow(clippy::too_many_arguments)]
+    fn usn_step(
+        &self,
+        config: &UsnConfig,
+        graph: LossGraph,
+        fork: Option<Logits>,
+        batch: &LossBatch<'_>,
+        u: f64,
+        count: usize,
+        rng: &mut Rng,
+    ) -> (Loss, StepDiagnostics) {
+        let mean_l_pos = mean(graph.per_sample_positive());
+        let (selected, targets, mut diag) =
+            usn::negative_targets(config, u, count, &graph, batch, rng);
+        let correction = fork.map(|logits| {
+            exclude::positive_correction(
+                logits,
+                graph.probs(),
+                graph.per_sample_positive(),
+                batch.samples.labels,
+                &selected,
+                config.positive,
+            )
+        });
+        let loss = graph.finish(Some((&targets, config.lambda_neg)));
+        if diag.selected > 0 {
+            diag.mean_l_neg = loss.negative_sum() / diag.selected as f64;
         }
+        let loss = match correction {
+            Some(c) => loss + c,
+            None => loss,
+        };
+        let diag = loss_with(&loss, mean_l_pos, Some(diag));
+        (loss, diag)
     }
 }
 

@@ -4,12 +4,15 @@
 //! `A \ {ã_i}` and the soft target `y_i = (1 − α)·onehot(ā_i) + (α/|A|)·1`;
 //! `L_neg,i = −Σ_k y_ik ln max(1 − p_ik, 1e-7)`;
 //! `L_USN = (Σ_{i∈M} L_pos,i + λ_neg·Σ_{i∈I_N} L_neg,i) / B`.
+//!
+//! Beyond the paper, [`UsnConfig::selection`] picks how many samples are selected and whether
+//! they leave the positive term (then `Σ_{i∈M}` becomes `Σ_{i∉I_N}`), and
+//! [`UsnConfig::negative`] the complementary label ([`super::selection`]).
 
+use super::selection::{NegativeLabel, Selection};
 use super::LossBatch;
-use crate::model::TargetModel;
 use crate::nn::{LossGraph, PositiveKind};
 use crate::rng::{uniform_other, Rng};
-use crate::uncertainty::{EstimatorBatch, UncertaintyEstimator};
 
 /// USN's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -20,6 +23,10 @@ pub struct UsnConfig {
     pub lambda_neg: f32,
     /// Smooth rate α of the soft negative targets (0.01 by default).
     pub alpha: f32,
+    /// Which samples are selected (`paper`, SPEC §4, by default).
+    pub selection: Selection,
+    /// The complementary label of a selected sample (`uniform`, SPEC §4.6, by default).
+    pub negative: NegativeLabel,
 }
 
 impl Default for UsnConfig {
@@ -28,6 +35,8 @@ impl Default for UsnConfig {
             positive: PositiveKind::Ce,
             lambda_neg: 1.0,
             alpha: 0.01,
+            selection: Selection::Paper,
+            negative: NegativeLabel::Uniform,
         }
     }
 }
@@ -46,6 +55,9 @@ pub struct UsnDiagnostics {
     /// Fraction of the selected samples whose label is really noisy (clean labels known
     /// and at least one sample selected).
     pub precision: Option<f64>,
+    /// Fraction of the batch's noisy labels that are selected (clean labels known and at
+    /// least one noisy label in the batch).
+    pub recall: Option<f64>,
 }
 
 /// `B_N = ⌊B·(1 − U)⌋`.
@@ -87,49 +99,50 @@ pub fn negative_loss(probs: &[f32], complementary: u32, alpha: f32) -> f64 {
         .sum::<f64>()
 }
 
-/// Decide USN's negative term for a batch: the row-major soft targets (zero rows for samples
-/// not selected) and the step's diagnostics (`mean_l_neg` is filled in by the caller from the
-/// loss, which computes `Σ L_neg` anyway).
+/// Decide USN's negative term for a batch whose estimate is `u` and whose selection holds
+/// `count` samples: the selected indices (the `count` largest positive losses), the row-major
+/// soft targets (zero rows for samples not selected) and the step's diagnostics
+/// (`mean_l_neg` is filled in by the caller from the loss, which computes `Σ L_neg` anyway).
 pub(crate) fn negative_targets(
     config: &UsnConfig,
-    estimator: &dyn UncertaintyEstimator,
+    u: f64,
+    count: usize,
     graph: &LossGraph,
     batch: &LossBatch<'_>,
-    model: &dyn TargetModel,
     rng: &mut Rng,
-) -> (Vec<f32>, UsnDiagnostics) {
+) -> (Vec<usize>, Vec<f32>, UsnDiagnostics) {
     let (b, k) = (graph.batch_size(), graph.num_actions());
-    let eb = EstimatorBatch {
-        samples: batch.samples,
-        probs: graph.probs(),
-    };
-    let u = estimator.estimate(&eb, model);
-    let selected = select_largest(graph.per_sample_positive(), selected_count(b, u));
+    let selected = select_largest(graph.per_sample_positive(), count);
     let mut targets = vec![0.0f32; b * k];
     for &i in &selected {
-        let bar = uniform_other(rng, batch.samples.labels[i], k);
+        let label = batch.samples.labels[i];
+        let bar = match config.negative {
+            NegativeLabel::Uniform => uniform_other(rng, label, k),
+            NegativeLabel::Observed => label,
+        };
         soft_target(&mut targets[i * k..(i + 1) * k], bar, config.alpha);
     }
-    let precision = batch
-        .clean_labels
-        .filter(|_| !selected.is_empty())
-        .map(|clean| {
-            selected
-                .iter()
-                .filter(|&&i| clean[i] != batch.samples.labels[i])
-                .count() as f64
-                / selected.len() as f64
-        });
-    (
-        targets,
-        UsnDiagnostics {
-            u,
-            selected: selected.len(),
-            batch: b,
-            mean_l_neg: 0.0,
-            precision,
-        },
-    )
+    let (precision, recall) = match batch.clean_labels {
+        None => (None, None),
+        Some(clean) => {
+            let noisy = |i: usize| clean[i] != batch.samples.labels[i];
+            let hits = selected.iter().filter(|&&i| noisy(i)).count() as f64;
+            let flipped = (0..b).filter(|&i| noisy(i)).count();
+            (
+                (!selected.is_empty()).then(|| hits / selected.len() as f64),
+                (flipped > 0).then(|| hits / flipped as f64),
+            )
+        }
+    };
+    let diag = UsnDiagnostics {
+        u,
+        selected: selected.len(),
+        batch: b,
+        mean_l_neg: 0.0,
+        precision,
+        recall,
+    };
+    (selected, targets, diag)
 }
 
 #[cfg(test)]
@@ -138,7 +151,7 @@ mod tests {
     use crate::batch::Labelled;
     use crate::loss::{ActionLoss, LossBatch};
     use crate::nn::Network;
-    use crate::uncertainty::{MaxProb, UncertaintyEstimator};
+    use crate::uncertainty::{EstimatorBatch, MaxProb, UncertaintyEstimator};
     use std::sync::Arc;
 
     #[test]
@@ -181,6 +194,7 @@ mod tests {
             positive: PositiveKind::Ce,
             lambda_neg: 2.0,
             alpha: 0.1,
+            ..UsnConfig::default()
         };
         let loss = ActionLoss::Usn {
             config,
@@ -234,6 +248,8 @@ mod tests {
         assert!((d.mean_l_neg - neg / sel.len() as f64).abs() < 1e-6);
         let noisy_selected = sel.iter().filter(|&&i| clean[i] != labels[i]).count() as f64;
         assert_eq!(d.precision, Some(noisy_selected / sel.len() as f64));
+        let noisy = (0..8).filter(|&i| clean[i] != labels[i]).count() as f64;
+        assert_eq!(d.recall, Some(noisy_selected / noisy));
         drop(value);
     }
 

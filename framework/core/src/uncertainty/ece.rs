@@ -1,9 +1,9 @@
 //! Expected calibration error (Guo et al. 2017), the default estimator (SPEC §3): 15
 //! equal-width bins on `conf_i = max_k p_ik`, bin `b` holding `conf ∈ ((b−1)/15, b/15]`;
 //! `ECE = Σ_b (n_b/B)·|acc_b − conf_b|` with `acc_b` the fraction of the bin whose argmax is
-//! the label and `conf_b` its mean confidence.
+//! the label and `conf_b` its mean confidence. Computable on a [`Scope`] other than the batch.
 
-use super::{EstimatorBatch, UncertaintyEstimator};
+use super::{EstimatorBatch, Scope, UncertaintyEstimator};
 use crate::model::TargetModel;
 
 /// ECE with a number of equal-width bins (15 by default).
@@ -11,11 +11,16 @@ use crate::model::TargetModel;
 pub struct Ece {
     /// Number of bins.
     pub bins: usize,
+    /// Where it is computed ([`Scope::Batch`], SPEC §3, by default).
+    pub scope: Scope,
 }
 
 impl Default for Ece {
     fn default() -> Self {
-        Self { bins: 15 }
+        Self {
+            bins: 15,
+            scope: Scope::Batch,
+        }
     }
 }
 
@@ -30,6 +35,10 @@ impl Ece {
 impl UncertaintyEstimator for Ece {
     fn name(&self) -> &str {
         "ece"
+    }
+
+    fn scope(&self) -> Scope {
+        self.scope
     }
 
     fn raw_estimate(&self, batch: &EstimatorBatch<'_>, _model: &dyn TargetModel) -> f64 {
@@ -99,7 +108,10 @@ mod tests {
 
     #[test]
     fn bins_are_closed_on_the_right() {
-        let e = Ece { bins: 4 };
+        let e = Ece {
+            bins: 4,
+            ..Ece::default()
+        };
         assert_eq!(e.bin_of(0.25), 0);
         assert_eq!(e.bin_of(0.2500001), 1);
         assert_eq!(e.bin_of(1.0), 3);

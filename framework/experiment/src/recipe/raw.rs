@@ -102,6 +102,9 @@ pub struct RawMethod {
     pub estimator_params: Option<Spanned<toml::Table>>,
     pub lambda_neg: Option<Spanned<f64>>,
     pub alpha: Option<Spanned<f64>>,
+    pub selection: Option<Spanned<String>>,
+    pub negative: Option<Spanned<String>>,
+    pub forget_epochs: Option<Spanned<u64>>,
     pub params: Option<Spanned<toml::Table>>,
     /// A key was given but unreadable (reported): the method is not built.
     pub broken: bool,
@@ -703,6 +706,9 @@ impl Reader<'_, '_> {
                 "estimator_params",
                 "lambda_neg",
                 "alpha",
+                "selection",
+                "negative",
+                "forget_epochs",
                 "params",
             ],
         );
@@ -729,6 +735,9 @@ impl Reader<'_, '_> {
             estimator_params: self.params(t, "estimator_params", &mut broken),
             lambda_neg: self.float(t, "lambda_neg", &mut broken),
             alpha: self.float(t, "alpha", &mut broken),
+            selection: self.string(t, "selection", &mut broken),
+            negative: self.string(t, "negative", &mut broken),
+            forget_epochs: self.uint(t, "forget_epochs", &mut broken),
             params: self.params(t, "params", &mut broken),
             broken,
         }

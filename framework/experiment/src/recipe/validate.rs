@@ -11,7 +11,8 @@ use usn_core::demos::Budget;
 use usn_core::env::EnvBuilder;
 use usn_core::expert::ExpertArgs;
 use usn_core::learner::{LabelKind, Offer, RETURN};
-use usn_core::loss::{ActionLoss, LossKind, PositiveKind, UsnConfig};
+use usn_core::loss::selection::{DEFAULT_FORGET_EPOCHS, MAX_FORGET_EPOCHS};
+use usn_core::loss::{ActionLoss, LossKind, NegativeLabel, PositiveKind, Selection, UsnConfig};
 use usn_core::params::{clip, ParamKey};
 use usn_core::registry::{Category, NoiseArgs, Registry};
 
@@ -847,6 +848,9 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         ),
         ("lambda_neg", m.lambda_neg.as_ref().map(|s| s.span())),
         ("alpha", m.alpha.as_ref().map(|s| s.span())),
+        ("selection", m.selection.as_ref().map(|s| s.span())),
+        ("negative", m.negative.as_ref().map(|s| s.span())),
+        ("forget_epochs", m.forget_epochs.as_ref().map(|s| s.span())),
     ] {
         if let (Some(span), false) = (span, is_usn) {
             v.at(
@@ -920,6 +924,11 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         }
         x
     });
+    let selection = if is_usn {
+        selection_of(v, m, &key)
+    } else {
+        None
+    };
 
     let learner_name = learner_at.get_ref();
     let params = table(&m.params);
@@ -990,6 +999,22 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
                 }
                 Ok(est) => {
                     if let Some(l) = &learner {
+                        let needs_session = est.scope() != usn_core::uncertainty::Scope::Batch
+                            || selection.is_some_and(|(s, _)| s.needs_session());
+                        if needs_session && !l.uses_loss_session() {
+                            v.at(
+                                &span,
+                                key("estimator"),
+                                format!(
+                                    "learner `{learner_name}` computes its loss batch by batch \
+                                     (it keeps no loss session), so it cannot serve `scope = \"{}\"` \
+                                     or `selection = \"{}\"`; use `scope = \"batch\"` with the \
+                                     `paper` or `suspected` rule",
+                                    est.scope().name(),
+                                    selection.map_or("paper", |(s, _)| s.name())
+                                ),
+                            );
+                        }
                         if est.needs_dropout() && !l.target_has_dropout() {
                             v.at(
                                 &span,
@@ -1020,12 +1045,14 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
                 positive,
                 lambda_neg: lambda_neg as f32,
                 alpha: alpha as f32,
+                selection: selection.map_or(Selection::Paper, |(s, _)| s),
+                negative: selection.map_or(NegativeLabel::Uniform, |(_, n)| n),
             },
             estimator,
         },
         None => ActionLoss::Positive(positive),
     };
-    let description = serde_json::json!({
+    let mut description = serde_json::json!({
         "learner": learner_name,
         "params": params,
         "loss": loss_name,
@@ -1036,6 +1063,16 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         "lambda_neg": if is_usn { Some(lambda_neg) } else { None },
         "alpha": if is_usn { Some(alpha) } else { None },
     });
+    // Added only when given, so that methods without them keep their trial keys.
+    if let Some(s) = &m.selection {
+        description["selection"] = s.get_ref().clone().into();
+    }
+    if let Some(n) = &m.negative {
+        description["negative"] = n.get_ref().clone().into();
+    }
+    if let Some(t) = &m.forget_epochs {
+        description["forget_epochs"] = (*t.get_ref()).into();
+    }
     Some(MethodSpec {
         name,
         learner_name: learner_name.clone(),
@@ -1044,4 +1081,88 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         loss_kind: loss_kind.expect("no issue ⇒ a known loss"),
         description,
     })
+}
+
+/// The method's selection rule and choice of complementary label (`selection`, `negative`,
+/// `forget_epochs`), each problem reported; `None` when one is wrong.
+fn selection_of(
+    v: &mut Issues<'_>,
+    m: &RawMethod,
+    key: &dyn Fn(&str) -> String,
+) -> Option<(Selection, NegativeLabel)> {
+    let start = v.list.len();
+    let name = m
+        .selection
+        .as_ref()
+        .map_or("paper", |s| s.get_ref().as_str());
+    let forget_epochs = m.forget_epochs.as_ref().map(|t| {
+        let x = *t.get_ref();
+        if name != "small-loss" {
+            v.at(
+                &t.span(),
+                key("forget_epochs"),
+                "`forget_epochs` applies only to `selection = \"small-loss\"`",
+            );
+        } else if !(1..=MAX_FORGET_EPOCHS as u64).contains(&x) {
+            v.at(
+                &t.span(),
+                key("forget_epochs"),
+                format!("expected `forget_epochs` in 1..={MAX_FORGET_EPOCHS}, got {x}"),
+            );
+        }
+        x as usize
+    });
+    let selection = match name {
+        "paper" => Selection::Paper,
+        "suspected" => Selection::Suspected,
+        "small-loss" => Selection::SmallLoss {
+            forget_epochs: forget_epochs.unwrap_or(DEFAULT_FORGET_EPOCHS),
+        },
+        "oracle" => Selection::Oracle,
+        other => {
+            let span = m
+                .selection
+                .as_ref()
+                .map(|s| s.span())
+                .unwrap_or(m.span.clone());
+            v.at(
+                &span,
+                key("selection"),
+                format!(
+                    "unknown selection rule `{}`; expected {}",
+                    clip(other),
+                    one_of(&Selection::NAMES.map(String::from))
+                ),
+            );
+            Selection::Paper
+        }
+    };
+    let negative = match &m.negative {
+        None => NegativeLabel::Uniform,
+        Some(n) => match NegativeLabel::parse(n.get_ref()) {
+            None => {
+                v.at(
+                    &n.span(),
+                    key("negative"),
+                    format!(
+                        "unknown complementary label `{}`; expected `uniform` or `observed`",
+                        clip(n.get_ref())
+                    ),
+                );
+                NegativeLabel::Uniform
+            }
+            Some(NegativeLabel::Observed) if !selection.excludes_positive() => {
+                v.at(
+                    &n.span(),
+                    key("negative"),
+                    "`negative = \"observed\"` needs a rule that takes the selected samples out of \
+                     the positive term (`suspected`, `small-loss` or `oracle`): with `paper` it \
+                     would pull p(ã) towards 1/(1 + λ_neg)",
+                );
+                NegativeLabel::Observed
+            }
+            Some(x) => x,
+        },
+    };
+    (v.list.len() == start).then_some((selection, negative))
 }
