@@ -359,4 +359,28 @@ fn validation_rejects_what_a_learner_cannot_be_served() {
     );
     let err = Recipe::load(&path, &r).err().unwrap().to_string();
     assert!(err.contains("methods[0].params.episodes"), "{err}");
+    // A loss that needs a session (a per-epoch estimator, the oracle rule), for a learner
+    // that keeps none; the paper's and the suspected-noisy rule on batches are fine.
+    for (extra, refused) in [
+        ("estimator_params = { scope = \"epoch\" }", true),
+        ("selection = \"oracle\"", true),
+        ("selection = \"suspected\"\nnegative = \"observed\"", false),
+    ] {
+        let methods =
+            CENTROID_METHODS.replace("loss = \"usn\"\n", &format!("loss = \"usn\"\n{extra}\n"));
+        let path = write_recipe(
+            dir.path(),
+            &recipe(dir.path(), "metric = \"accuracy\"", &methods),
+        );
+        let result = Recipe::load(&path, &r);
+        if refused {
+            let err = result.err().unwrap().to_string();
+            assert!(
+                err.contains("methods[1].estimator") && err.contains("keeps no loss session"),
+                "{err}"
+            );
+        } else {
+            assert!(result.is_ok(), "{extra}: {:?}", result.err());
+        }
+    }
 }

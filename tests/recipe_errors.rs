@@ -141,6 +141,74 @@ fn keys_that_do_not_fit_the_method_are_rejected() {
 }
 
 #[test]
+fn selection_keys_are_checked() {
+    let usn = "estimator = \"entropy\"";
+    let e = error_of(usn, &format!("{usn}\nselection = \"co-teaching\""));
+    assert!(
+        e.contains("`methods[1].selection`: unknown selection rule `co-teaching`; expected `paper`, `suspected`, `small-loss`, `oracle`"),
+        "{e}"
+    );
+    let e = error_of(usn, &format!("{usn}\nnegative = \"observed\""));
+    assert!(
+        e.contains("`methods[1].negative`: `negative = \"observed\"` needs a rule that takes"),
+        "{e}"
+    );
+    let e = error_of(usn, &format!("{usn}\nnegative = \"true\""));
+    assert!(e.contains("unknown complementary label `true`"), "{e}");
+    let e = error_of(
+        usn,
+        &format!("{usn}\nselection = \"suspected\"\nforget_epochs = 5"),
+    );
+    assert!(
+        e.contains("`forget_epochs` applies only to `selection = \"small-loss\"`"),
+        "{e}"
+    );
+    let e = error_of(
+        usn,
+        &format!("{usn}\nselection = \"small-loss\"\nforget_epochs = 0"),
+    );
+    assert!(
+        e.contains("expected `forget_epochs` in 1..=100000, got 0"),
+        "{e}"
+    );
+    let e = error_of("loss = \"ce\"", "loss = \"ce\"\nselection = \"oracle\"");
+    assert!(
+        e.contains("`selection` applies only to `loss = \"usn\"`"),
+        "{e}"
+    );
+    let e = error_of(
+        usn,
+        "estimator = \"ece\"\nestimator_params = { scope = \"trial\" }",
+    );
+    assert!(
+        e.contains("`methods[1].estimator_params.scope`: unknown scope `trial`"),
+        "{e}"
+    );
+    let e = error_of(
+        usn,
+        "estimator = \"ece-sweep\"\nestimator_params = { bins = 3 }",
+    );
+    assert!(e.contains("`methods[1].estimator_params.bins`"), "{e}");
+    // Every rule, choice and scope BC can serve is accepted.
+    let dir = tempfile::tempdir().unwrap();
+    for extra in [
+        "selection = \"small-loss\"\nforget_epochs = 3\nnegative = \"observed\"",
+        "selection = \"oracle\"",
+        "estimator = \"ece-debiased\"\nestimator_params = { scope = \"epoch\", bins = 10 }",
+        "estimator = \"ece-sweep\"\nestimator_params = { scope = \"window\", window = 4 }",
+    ] {
+        let text = small_recipe(dir.path(), "").replacen(usn, &format!("{usn}\n{extra}"), 1);
+        let text = if extra.starts_with("estimator") {
+            text.replacen(&format!("{usn}\n"), "", 1)
+        } else {
+            text
+        };
+        let r = Recipe::load(&write_recipe(dir.path(), &text), &usn::registry());
+        assert!(r.is_ok(), "{extra}: {:?}", r.err());
+    }
+}
+
+#[test]
 fn every_problem_is_reported_at_once() {
     let dir = tempfile::tempdir().unwrap();
     let text = small_recipe(dir.path(), "")

@@ -106,6 +106,12 @@ fn key() -> impl Strategy<Value = String> {
         "memory_mib",
         "passes",
         "shared_weights",
+        "selection",
+        "negative",
+        "forget_epochs",
+        "scope",
+        "window",
+        "bins",
     ];
     prop_oneof![
         4 => proptest::sample::select(known.to_vec()).prop_map(str::to_string),
