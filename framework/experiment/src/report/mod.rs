@@ -3,6 +3,7 @@
 //! of SPEC §7 and SVG figures (box plots and bar charts like the paper's).
 
 pub mod figures;
+pub mod selection;
 pub mod significance;
 pub mod table;
 
@@ -44,6 +45,9 @@ pub struct NoiseResults {
     pub returns: Vec<Vec<Vec<f64>>>,
     /// Mean realised flip rate per rate.
     pub flip_rates: Vec<f64>,
+    /// `last_epochs[r][m]`: the last epoch's metrics of each finished trial (ordered by seed)
+    /// that recorded epochs, at rate `rates[r]` for method `m` (USN's selection diagnostics).
+    pub last_epochs: Vec<Vec<Vec<usn_core::learner::EpochMetrics>>>,
 }
 
 /// Everything a report shows.
@@ -111,6 +115,7 @@ impl ResultSet {
                 rates.sort_by(f64::total_cmp);
                 let mut returns = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut flips = vec![Vec::new(); rates.len()];
+                let mut last_epochs = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut mine: Vec<&&TrialRecord> = recs
                     .iter()
                     .filter(|r| r.noise == label && r.status == Status::Ok)
@@ -126,6 +131,9 @@ impl ResultSet {
                         .position(|m| m.name == r.method)
                         .expect("method collected above");
                     returns[ri][mi].push(r.score.unwrap_or(f64::NAN));
+                    if let Some(last) = r.epochs.last() {
+                        last_epochs[ri][mi].push(last.clone());
+                    }
                     flips[ri].push(r.flip_rate);
                 }
                 let flip_rates = flips
@@ -143,6 +151,7 @@ impl ResultSet {
                     rates,
                     returns,
                     flip_rates,
+                    last_epochs,
                 }
             })
             .collect();
@@ -183,6 +192,7 @@ pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<St
     let tests = significance::tests(results);
     let mut md = table::markdown(results, header);
     md.push_str(&significance::markdown_improvements(results, &tests));
+    md.push_str(&selection::markdown(results));
     if results.methods.len() > 1 {
         md.push_str("## Significance per setting (SPEC §7)\n\n");
         for ni in 0..results.noise.len() {

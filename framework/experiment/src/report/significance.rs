@@ -269,6 +269,7 @@ mod tests {
                 label: "symmetric".into(),
                 rates,
                 flip_rates: vec![0.0; returns.len()],
+                last_epochs: vec![Vec::new(); returns.len()],
                 returns,
             }],
             failed: 0,
