@@ -223,12 +223,12 @@ pub fn csv(r: &ResultSet, tests: &[SettingTests]) -> String {
             let _ = writeln!(
                 s,
                 "{},{},{},{},{},{},{},{},{},{},{},{}",
-                n.label,
+                super::table::quote(&n.label),
                 n.rates[t.rate],
                 num(t.anova.f),
                 num(t.anova.p),
-                r.methods[p.i].name,
-                r.methods[p.j].name,
+                super::table::quote(&r.methods[p.i].name),
+                super::table::quote(&r.methods[p.j].name),
                 mean(p.i),
                 mean(p.j),
                 num(p.mean_diff),
@@ -320,6 +320,20 @@ mod tests {
         );
         let per = markdown_for_noise(&r, &t, 0);
         assert!(per.contains("| 0 | BC − BC-USN | -100.0 |"), "{per}");
+    }
+
+    #[test]
+    fn method_names_with_commas_are_quoted_in_the_csv() {
+        let mut r = results(vec![vec![
+            vec![0.0, 1.0, 2.0],
+            vec![1.0, 2.0, 3.0],
+            vec![2.0, 3.0, 4.0],
+        ]]);
+        r.methods[1].name = "suspected ECE, observed".into();
+        let csv = csv(&r, &tests(&r));
+        let row = csv.lines().nth(1).unwrap();
+        assert!(row.contains(",BC,\"suspected ECE, observed\","), "{row}");
+        assert!(csv.lines().skip(1).all(|l| !l.contains(",suspected ECE, observed,")));
     }
 
     #[test]

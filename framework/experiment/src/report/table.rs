@@ -80,7 +80,8 @@ pub fn csv(r: &ResultSet) -> String {
     s
 }
 
-fn quote(s: &str) -> String {
+/// A CSV field: quoted (with `"` doubled) when it holds a comma, a quote or a line break.
+pub(crate) fn quote(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {
