@@ -333,7 +333,10 @@ mod tests {
         let csv = csv(&r, &tests(&r));
         let row = csv.lines().nth(1).unwrap();
         assert!(row.contains(",BC,\"suspected ECE, observed\","), "{row}");
-        assert!(csv.lines().skip(1).all(|l| !l.contains(",suspected ECE, observed,")));
+        assert!(csv
+            .lines()
+            .skip(1)
+            .all(|l| !l.contains(",suspected ECE, observed,")));
     }
 
     #[test]
