@@ -85,9 +85,10 @@ pub enum ActionLoss {
     /// A plain positive loss (CE or GCE) on the noisy labels.
     Positive(PositiveKind),
     /// USN (SPEC §4): positive loss + soft negative learning on the `B·(1 − U)`
-    /// largest-loss samples, `U` from the estimator.
+    /// largest-loss samples, `U` from the estimator (or as `config.selection` says,
+    /// [`selection`]).
     Usn {
-        /// λ_neg, α and the positive loss.
+        /// λ_neg, α, the positive loss, the selection rule and the complementary label.
         config: UsnConfig,
         /// The uncertainty estimator giving `U`.
         estimator: Arc<dyn UncertaintyEstimator>,
