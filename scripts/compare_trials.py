@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """Compare two trials.jsonl files trial by trial (matched by key): every field both records
 have must be equal, bit for bit for numbers (JSON floats parse exactly), except `seconds`.
-Fields only one side has (added by a newer version) are listed, not compared. Exit 1 on any
-difference or on trials present on one side only."""
+Fields only one side has (added by a newer version) are listed, not compared — also inside the
+per-epoch records (`epochs[].recall`, say). Exit 1 on any difference or on trials present on one
+side only."""
 import json
 import sys
 
@@ -23,6 +24,17 @@ def main(a_path, b_path):
         ra, rb = a[key], b[key]
         only |= set(ra) ^ set(rb)
         for field in sorted((set(ra) & set(rb)) - {"seconds"}):
+            if field == "epochs" and len(ra[field]) == len(rb[field]):
+                for ea, eb in zip(ra[field], rb[field]):
+                    only |= {f"epochs[].{k}" for k in set(ea) ^ set(eb)}
+                shared = [
+                    ({k: ea[k] for k in set(ea) & set(eb)}, {k: eb[k] for k in set(ea) & set(eb)})
+                    for ea, eb in zip(ra[field], rb[field])
+                ]
+                if any(x != y for x, y in shared):
+                    print(f"  trial {key}: `epochs` differ in a shared field")
+                    bad += 1
+                continue
             if ra[field] != rb[field]:
                 print(f"  trial {key}: `{field}` differs: {str(ra[field])[:120]} vs {str(rb[field])[:120]}")
                 bad += 1
