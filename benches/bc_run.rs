@@ -23,8 +23,12 @@ use usn_core::uncertainty::Ece;
 /// each flipped to another action with probability `flip`; the same for every call.
 pub fn synthetic(n: usize, d: usize, k: usize, flip: f64) -> (Vec<f32>, Vec<u32>) {
     let mut rng = rng_from(7);
-    let w: Vec<f32> = (0..d * k).map(|_| StandardNormal.sample(&mut rng)).collect();
-    let states: Vec<f32> = (0..n * d).map(|_| StandardNormal.sample(&mut rng)).collect();
+    let w: Vec<f32> = (0..d * k)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect();
+    let states: Vec<f32> = (0..n * d)
+        .map(|_| StandardNormal.sample(&mut rng))
+        .collect();
     let labels = states
         .chunks(d)
         .map(|s| {

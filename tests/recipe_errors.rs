@@ -63,16 +63,16 @@ fn a_wrong_type_says_what_was_expected() {
 fn unknown_plugins_list_the_registered_ones() {
     let e = error_of("learner = \"bc\"", "learner = \"bcc\"");
     assert!(
-        e.contains("`methods[0].learner`: unknown learner `bcc`; registered: `bc`"),
+        e.contains("`methods[0].learner`: unknown learner `bcc`; registered: `bc`, `bcq`, `uwac`"),
         "{e}"
     );
     let e = error_of("kind = \"symmetric\"", "kind = \"symetric\"");
     assert!(e.contains("`noise[0].kind`: unknown noise model `symetric`; registered: `pair-flip`, `state-dependent`, `symmetric`"), "{e}");
     let e = error_of("estimator = \"entropy\"", "estimator = \"ecee\"");
     assert!(e.contains("unknown estimator `ecee`"), "{e}");
-    let e = error_of("id = \"CartPole-v1\"", "id = \"CartPole-v0\"");
+    let e = error_of("id = \"CartPole-v1\"", "id = \"CartPole-v2\"");
     assert!(
-        e.contains("`env.id`: unknown environment `CartPole-v0`"),
+        e.contains("`env.id`: unknown environment `CartPole-v2`"),
         "{e}"
     );
 }
@@ -138,6 +138,74 @@ fn keys_that_do_not_fit_the_method_are_rejected() {
         "estimator = \"mc-dropout\"\nparams = { dropout = 0.1, epochs = 2,",
     );
     assert!(Recipe::load(&write_recipe(dir.path(), &ok), &usn::registry()).is_ok());
+}
+
+#[test]
+fn selection_keys_are_checked() {
+    let usn = "estimator = \"entropy\"";
+    let e = error_of(usn, &format!("{usn}\nselection = \"co-teaching\""));
+    assert!(
+        e.contains("`methods[1].selection`: unknown selection rule `co-teaching`; expected `paper`, `suspected`, `small-loss`, `oracle`"),
+        "{e}"
+    );
+    let e = error_of(usn, &format!("{usn}\nnegative = \"observed\""));
+    assert!(
+        e.contains("`methods[1].negative`: `negative = \"observed\"` needs a rule that takes"),
+        "{e}"
+    );
+    let e = error_of(usn, &format!("{usn}\nnegative = \"true\""));
+    assert!(e.contains("unknown complementary label `true`"), "{e}");
+    let e = error_of(
+        usn,
+        &format!("{usn}\nselection = \"suspected\"\nforget_epochs = 5"),
+    );
+    assert!(
+        e.contains("`forget_epochs` applies only to `selection = \"small-loss\"`"),
+        "{e}"
+    );
+    let e = error_of(
+        usn,
+        &format!("{usn}\nselection = \"small-loss\"\nforget_epochs = 0"),
+    );
+    assert!(
+        e.contains("expected `forget_epochs` in 1..=100000, got 0"),
+        "{e}"
+    );
+    let e = error_of("loss = \"ce\"", "loss = \"ce\"\nselection = \"oracle\"");
+    assert!(
+        e.contains("`selection` applies only to `loss = \"usn\"`"),
+        "{e}"
+    );
+    let e = error_of(
+        usn,
+        "estimator = \"ece\"\nestimator_params = { scope = \"trial\" }",
+    );
+    assert!(
+        e.contains("`methods[1].estimator_params.scope`: unknown scope `trial`"),
+        "{e}"
+    );
+    let e = error_of(
+        usn,
+        "estimator = \"ece-sweep\"\nestimator_params = { bins = 3 }",
+    );
+    assert!(e.contains("`methods[1].estimator_params.bins`"), "{e}");
+    // Every rule, choice and scope BC can serve is accepted.
+    let dir = tempfile::tempdir().unwrap();
+    for extra in [
+        "selection = \"small-loss\"\nforget_epochs = 3\nnegative = \"observed\"",
+        "selection = \"oracle\"",
+        "estimator = \"ece-debiased\"\nestimator_params = { scope = \"epoch\", bins = 10 }",
+        "estimator = \"ece-sweep\"\nestimator_params = { scope = \"window\", window = 4 }",
+    ] {
+        let text = small_recipe(dir.path(), "").replacen(usn, &format!("{usn}\n{extra}"), 1);
+        let text = if extra.starts_with("estimator") {
+            text.replacen(&format!("{usn}\n"), "", 1)
+        } else {
+            text
+        };
+        let r = Recipe::load(&write_recipe(dir.path(), &text), &usn::registry());
+        assert!(r.is_ok(), "{extra}: {:?}", r.err());
+    }
 }
 
 #[test]

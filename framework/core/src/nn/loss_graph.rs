@@ -575,6 +575,25 @@ pub fn square_penalty(outputs: Logits) -> Loss {
     surrogate(outputs, grad, value)
 }
 
+/// A loss of value `value` whose gradient with respect to `outputs` is `grad` (row-major,
+/// computed outside, e.g. in closed form): the graph `Σ grad ⊙ outputs`, how
+/// [`td_huber_loss`], [`mse_loss`] and [`square_penalty`] enter the graph, and how a loss
+/// module outside `nn` adds a term of its own (USN's removal of selected samples from the
+/// positive term).
+///
+/// # Panics
+/// If `grad` does not have one value per output.
+pub fn surrogate_loss(outputs: Logits, grad: Vec<f32>, value: f64) -> Loss {
+    assert_eq!(
+        grad.len(),
+        outputs.shape().0 * outputs.shape().1,
+        "a gradient of {} values for {:?} outputs",
+        grad.len(),
+        outputs.shape()
+    );
+    surrogate(outputs, grad, value)
+}
+
 /// The loss with gradient `grad` (row-major, with respect to `outputs`) and value `value`:
 /// the graph `Σ grad ⊙ outputs`.
 fn surrogate(outputs: Logits, grad: Vec<f32>, value: f64) -> Loss {

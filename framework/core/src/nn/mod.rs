@@ -31,8 +31,8 @@ pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
 pub use inference::InferenceMlp;
 pub(crate) use loss_graph::TorsoGraph;
 pub use loss_graph::{
-    mse_loss, square_penalty, td_huber_loss, td_huber_loss_weighted, Grads, Logits, Loss,
-    LossGraph, MseWeights, PositiveKind,
+    mse_loss, square_penalty, surrogate_loss, td_huber_loss, td_huber_loss_weighted, Grads, Logits,
+    Loss, LossGraph, MseWeights, PositiveKind,
 };
 pub use multihead::{HeadOutputs, HeadSpec, MultiHead, MultiHeadArchitecture};
 pub use network::{Activation, Architecture, Network, TorsoKind};

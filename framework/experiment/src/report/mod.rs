@@ -4,6 +4,7 @@
 
 pub mod curves;
 pub mod figures;
+pub mod selection;
 pub mod significance;
 pub mod table;
 
@@ -48,6 +49,9 @@ pub struct NoiseResults {
     /// The learning curves (`[rate][method][metric]`, see [`curves::METRICS`]): mean ± std
     /// over seeds of each epoch's training metrics.
     pub curves: curves::Curves,
+    /// `last_epochs[r][m]`: the last epoch's metrics of each finished trial (ordered by seed)
+    /// that recorded epochs, at rate `rates[r]` for method `m` (USN's selection diagnostics).
+    pub last_epochs: Vec<Vec<Vec<usn_core::learner::EpochMetrics>>>,
 }
 
 /// Everything a report shows.
@@ -117,6 +121,7 @@ impl ResultSet {
                 let mut flips = vec![Vec::new(); rates.len()];
                 let mut trained: Vec<Vec<Vec<&TrialRecord>>> =
                     vec![vec![Vec::new(); methods.len()]; rates.len()];
+                let mut last_epochs = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut mine: Vec<&&TrialRecord> = recs
                     .iter()
                     .filter(|r| r.noise == label && r.status == Status::Ok)
@@ -132,6 +137,9 @@ impl ResultSet {
                         .position(|m| m.name == r.method)
                         .expect("method collected above");
                     returns[ri][mi].push(r.score.unwrap_or(f64::NAN));
+                    if let Some(last) = r.epochs.last() {
+                        last_epochs[ri][mi].push(last.clone());
+                    }
                     flips[ri].push(r.flip_rate);
                     trained[ri][mi].push(r);
                 }
@@ -162,6 +170,7 @@ impl ResultSet {
                     returns,
                     flip_rates,
                     curves,
+                    last_epochs,
                 }
             })
             .collect();
@@ -202,6 +211,7 @@ pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<St
     let tests = significance::tests(results);
     let mut md = table::markdown(results, header);
     md.push_str(&significance::markdown_improvements(results, &tests));
+    md.push_str(&selection::markdown(results));
     if results.methods.len() > 1 {
         md.push_str("## Significance per setting (SPEC §7)\n\n");
         for ni in 0..results.noise.len() {
