@@ -14,6 +14,7 @@ use rand::Rng;
 use std::sync::Arc;
 use usn_bcq::learner::{Trainer, TransitionBatch, UwacSettings};
 use usn_bcq::params::BcqParams;
+use usn_core::learner::TrainingSet;
 use usn_core::loss::{ActionLoss, PositiveKind, UsnConfig};
 use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
@@ -55,17 +56,22 @@ fn update(c: &mut Criterion) {
         config: UsnConfig::default(),
         estimator: Arc::new(Ece::default()),
     };
+    // The loss sessions' training set: the batch itself (only windowed or whole-set
+    // estimators would read it; these do not).
+    let shape = [d];
+    let set = TrainingSet::labelled(&batch.states, &shape, k, &batch.labels, None);
     let mut group = c.benchmark_group("bcq_update");
     for (name, trainer, loss) in [
         ("ce", &bcq, &ce),
         ("usn_ece", &bcq, &usn),
         ("uwac", &uwac, &ce),
     ] {
+        let mut session = loss.session(&set);
         group.bench_function(name, |bench| {
             bench.iter_batched(
                 || trainer.clone(),
                 |mut t| {
-                    t.update(&batch, loss).unwrap();
+                    t.update(&batch, &mut session).unwrap();
                     t
                 },
                 BatchSize::SmallInput,

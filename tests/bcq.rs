@@ -301,3 +301,30 @@ fn bcq_needs_transitions() {
         .to_string();
     assert!(err.contains("needs transitions"), "{err}");
 }
+
+/// BCQ keeps a loss session: a USN method on G with a whole-set estimator and the oracle
+/// selection rule validates and runs, and its selection diagnostics are recorded.
+#[test]
+fn a_bcq_method_may_use_a_loss_that_needs_a_session() {
+    let registry = usn::registry();
+    let dir = tempfile::tempdir().unwrap();
+    let text = recipe_text(dir.path(), "").replace(
+        "loss = \"usn\"\n",
+        "loss = \"usn\"\nestimator = \"ece\"\nestimator_params = { scope = \"epoch\" }\nselection = \"oracle\"\n",
+    );
+    assert!(text.contains("selection = \"oracle\""));
+    let recipe = Recipe::load(&common::write_recipe(dir.path(), &text), &registry).unwrap();
+    let report = run(&recipe, &RunOptions::default()).unwrap();
+    assert_eq!((report.executed, report.failed), (8, 0));
+    let usn: Vec<TrialRecord> = records(&recipe.output)
+        .into_iter()
+        .filter(|r| r.method == "BCQ_ICM-USN")
+        .collect();
+    assert_eq!(usn.len(), 2);
+    for r in &usn {
+        // The oracle selects ⌊B·ε̂⌋ of 64 at ε ≈ 0.4; the selection is recorded.
+        let e = &r.epochs[0];
+        assert!(e.selected_frac.unwrap() > 0.2, "{e:?}");
+        assert!(e.precision.is_some() && e.recall.is_some(), "{e:?}");
+    }
+}

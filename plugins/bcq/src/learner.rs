@@ -15,6 +15,11 @@
 //!    Q-network and `G` together (as tianshou's one optimiser over both);
 //! 4. the target network is copied every `target_update` updates.
 //!
+//! `G`'s loss runs through a [`LossSession`], so windowed and whole-set estimators and the
+//! epoch-scheduled selection rules work as for BC; an *epoch* is `⌈n / batch_size⌉` updates
+//! (as many samples as the demonstrations hold), the session's epoch `e` starting at update
+//! `(e − 1)·⌈n/B⌉ + 1`.
+//!
 //! Terminated transitions do not bootstrap; truncated ones (a time limit) do.
 
 use crate::params::BcqParams;
@@ -24,7 +29,7 @@ use rand::Rng as _;
 use std::collections::BTreeMap;
 use usn_core::batch::Labelled;
 use usn_core::learner::{EpochAccumulator, EpochMetrics, TrainContext, TrainingSet};
-use usn_core::loss::LossBatch;
+use usn_core::loss::{LossBatch, LossSession};
 use usn_core::nn::{
     square_penalty, td_huber_loss, td_huber_loss_weighted, Adam, AdamConfig, Architecture, Network,
 };
@@ -255,11 +260,12 @@ impl Trainer {
         &self.g
     }
 
-    /// One update on `batch` with `loss` on `G` (the module documentation's steps 1–4).
+    /// One update on `batch`, `G` trained through the recipe's loss `session` (the module
+    /// documentation's steps 1–4).
     pub fn update(
         &mut self,
         batch: &TransitionBatch,
-        loss: &usn_core::loss::ActionLoss,
+        session: &mut LossSession<'_>,
     ) -> anyhow::Result<UpdateReport> {
         let (b, k) = (batch.len(), self.num_actions);
         // 1. The intrinsic reward, from the ICM before its step on this batch.
@@ -317,7 +323,7 @@ impl Trainer {
             },
             clean_labels: (!batch.clean.is_empty()).then_some(batch.clean.as_slice()),
         };
-        let (g_loss, diag) = loss.batch_loss(g_logits, &loss_batch, &self.g, &mut self.loss_rng);
+        let (g_loss, diag) = session.batch_loss(g_logits, &loss_batch, &self.g, &mut self.loss_rng);
         let pen = square_penalty(g_again);
         let uwac = match (&weights, self.uwac) {
             (Some(w), Some(u)) => {
@@ -375,14 +381,19 @@ pub fn train(
     );
     let k = data.samples.num_classes;
     let mut trainer = Trainer::new(p, q_dropout, uwac, data.state_shape, k, seed)?;
+    let mut session = ctx.loss.session(data);
+    let per_epoch = n.div_ceil(p.batch_size);
     let mut sample_rng = derived_rng(seed, &["bcq", "batches"]);
     let mut batch = TransitionBatch::default();
     let mut epochs = Vec::new();
     let (mut acc, mut extras) = (EpochAccumulator::default(), Extras::default());
     for step in 1..=p.updates {
+        if (step - 1) % per_epoch == 0 {
+            session.start_epoch((step - 1) / per_epoch + 1, &trainer.g);
+        }
         batch.draw(data, p.batch_size, &mut sample_rng);
         let report = trainer
-            .update(&batch, ctx.loss)
+            .update(&batch, &mut session)
             .map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
         acc.add(&report.g);
         extras.add(&report);

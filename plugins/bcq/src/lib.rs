@@ -139,6 +139,10 @@ impl Learner for BcqLearner {
         self.params.dropout > 0.0
     }
 
+    fn uses_loss_session(&self) -> bool {
+        true
+    }
+
     fn train(&self, ctx: &TrainContext<'_>) -> anyhow::Result<Trained> {
         let out = self.train_networks(ctx)?;
         Ok(Trained {
