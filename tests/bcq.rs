@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::sorted_records as records;
+
 use usn_bcq::params::{BcqParams, UwacParams};
 use usn_bcq::BcqLearner;
 use usn_core::demos::{Budget, Demonstrations};
@@ -182,17 +184,6 @@ episodes = 2
         out = dir.join("out").display(),
         cache = dir.join("cache").display()
     )
-}
-
-fn records(out: &std::path::Path) -> Vec<TrialRecord> {
-    let text = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
-    let mut rs: Vec<TrialRecord> = text
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    rs.iter_mut().for_each(|r| r.seconds = 0.0);
-    rs.sort_by(|a, b| a.key.cmp(&b.key));
-    rs
 }
 
 #[test]

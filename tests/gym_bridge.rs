@@ -373,6 +373,44 @@ fn with_cache_dir(recipe: &str, dir: &Path) -> String {
     )
 }
 
+/// Runs a tiny Atari recipe (`text`, writing to `output`) smaller still, in `dir`: its
+/// 1 000-step DQN expert trained for 240 steps, 64 demonstration steps, one evaluation
+/// episode, then `adjust` for the recipe's own keys; one thread.
+fn run_tiny_atari(
+    text: &str,
+    output: &str,
+    dir: &Path,
+    adjust: impl FnOnce(String) -> String,
+) -> (
+    usn_experiment::recipe::Recipe,
+    usn_experiment::runner::RunReport,
+) {
+    let text = with_cache_dir(text, dir)
+        .replacen(
+            &format!("output = \"{output}\""),
+            &format!("output = \"{}\"", dir.join("out").display()),
+            1,
+        )
+        .replacen("train_steps = 1000", "train_steps = 240", 1)
+        .replacen("learning_starts = 500", "learning_starts = 200", 1)
+        .replacen("steps = 500", "steps = 64", 1)
+        .replacen("episodes = 2\n", "episodes = 1\n", 1);
+    assert!(text.contains("train_steps = 240") && text.contains("steps = 64"));
+    let text = adjust(text);
+    let path = dir.join("r.toml");
+    std::fs::write(&path, &text).unwrap();
+    let recipe = usn_experiment::recipe::Recipe::load(&path, &usn::registry()).unwrap();
+    let report = usn_experiment::runner::run(
+        &recipe,
+        &usn_experiment::runner::RunOptions {
+            threads: Some(1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    (recipe, report)
+}
+
 /// `[expert] kind = "dqn"` on `gym:LunarLander-v3`: validation trains nothing, and a few hundred
 /// training steps through the bridge (the recipe's env params reach the environment) build a
 /// policy and cache it under the recipe's `cache_dir/experts/`.
@@ -530,34 +568,12 @@ fn dqn_expert_vs_heuristic() {
 #[test]
 fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
     let dir = tempfile::tempdir().unwrap();
-    let text = with_cache_dir(
+    let (recipe, report) = run_tiny_atari(
         include_str!("../examples/recipes/atari-qbert-bc-tiny.toml"),
+        "runs/atari-qbert-bc-tiny",
         dir.path(),
-    )
-    .replacen(
-        "output = \"runs/atari-qbert-bc-tiny\"",
-        &format!("output = \"{}\"", dir.path().join("out").display()),
-        1,
-    )
-    .replacen("train_steps = 1000", "train_steps = 240", 1)
-    .replacen("learning_starts = 500", "learning_starts = 200", 1)
-    .replacen("steps = 500", "steps = 64", 1)
-    .replacen("episodes = 2\n", "episodes = 1\n", 1);
-    assert!(text.contains("train_steps = 240") && text.contains("steps = 64"));
-    let path = dir.path().join("r.toml");
-    std::fs::write(&path, &text).unwrap();
-    let r = usn::registry();
-    let recipe = usn_experiment::recipe::Recipe::load(&path, &r).unwrap();
-    let report = usn_experiment::runner::run(
-        &recipe,
-        &usn_experiment::runner::RunOptions {
-            threads: Some(1),
-            max_trials: None,
-            progress: false,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+        |text| text,
+    );
     assert_eq!(
         (report.executed, report.failed),
         (2, 0),
@@ -597,43 +613,27 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
 #[test]
 fn atari_bcq_recipe_runs_end_to_end_with_cnn_torsos() {
     let dir = tempfile::tempdir().unwrap();
-    let text = with_cache_dir(
+    let (_, report) = run_tiny_atari(
         include_str!("../examples/recipes/atari-bcq-tiny.toml"),
+        "runs/atari-bcq-tiny",
         dir.path(),
-    )
-    .replacen(
-        "output = \"runs/atari-bcq-tiny\"",
-        &format!("output = \"{}\"", dir.path().join("out").display()),
-        1,
-    )
-    .replacen("train_steps = 1000", "train_steps = 240", 1)
-    .replacen("learning_starts = 500", "learning_starts = 200", 1)
-    .replacen("steps = 500", "steps = 64", 1)
-    .replace(
-        "updates = 40, batch_size = 32, log_every = 20",
-        "updates = 2, batch_size = 8, log_every = 1",
-    )
-    .replacen(
-        "rates = [0.45]\n\n[[noise]]\nkind = \"state-dependent\"\nrates = [0.45]",
-        "rates = [0.45]",
-        1,
-    )
-    .replacen("episodes = 2\n", "episodes = 1\n", 1);
-    assert!(text.contains("updates = 2, batch_size = 8") && !text.contains("state-dependent"));
-    let path = dir.path().join("r.toml");
-    std::fs::write(&path, &text).unwrap();
-    let r = usn::registry();
-    let recipe = usn_experiment::recipe::Recipe::load(&path, &r).unwrap();
-    let report = usn_experiment::runner::run(
-        &recipe,
-        &usn_experiment::runner::RunOptions {
-            threads: Some(1),
-            max_trials: None,
-            progress: false,
-            ..Default::default()
+        |text| {
+            let text = text
+                .replace(
+                    "updates = 40, batch_size = 32, log_every = 20",
+                    "updates = 2, batch_size = 8, log_every = 1",
+                )
+                .replacen(
+                    "rates = [0.45]\n\n[[noise]]\nkind = \"state-dependent\"\nrates = [0.45]",
+                    "rates = [0.45]",
+                    1,
+                );
+            assert!(text.contains("updates = 2, batch_size = 8"));
+            assert!(!text.contains("state-dependent"));
+            text
         },
-    )
-    .unwrap();
+    );
+    let r = usn::registry();
     assert_eq!(
         (report.executed, report.failed),
         (4, 0),

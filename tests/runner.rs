@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{small_recipe, write_recipe};
+use common::{comparable, records, small_recipe, write_recipe};
 use std::path::Path;
 use std::sync::Arc;
 use usn_core::noise::{NoiseInput, NoiseModel, Symmetric};
@@ -11,21 +11,6 @@ use usn_core::registry::Registry;
 use usn_experiment::recipe::Recipe;
 use usn_experiment::record::{Status, TrialRecord};
 use usn_experiment::runner::{run, RunOptions};
-
-fn records(out: &Path) -> Vec<TrialRecord> {
-    let text = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
-    assert!(text.ends_with('\n'));
-    text.lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect()
-}
-
-/// Records without their wall-clock time, sorted by key.
-fn comparable(mut rs: Vec<TrialRecord>) -> Vec<TrialRecord> {
-    rs.iter_mut().for_each(|r| r.seconds = 0.0);
-    rs.sort_by(|a, b| a.key.cmp(&b.key));
-    rs
-}
 
 fn load(dir: &Path, extra: &str, registry: &Registry) -> Recipe {
     Recipe::load(&write_recipe(dir, &small_recipe(dir, extra)), registry).unwrap()

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{small_recipe, write_recipe};
+use common::{small_recipe, sorted_records as records, write_recipe};
 use proptest::prelude::*;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -120,17 +120,6 @@ fn report_files(dir: &Path) -> Vec<(String, Vec<u8>)> {
             (n, bytes)
         })
         .collect()
-}
-
-fn records(dir: &Path) -> Vec<TrialRecord> {
-    let mut rs: Vec<TrialRecord> = std::fs::read_to_string(dir.join("trials.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
-    rs.iter_mut().for_each(|r| r.seconds = 0.0);
-    rs.sort_by(|a, b| a.key.cmp(&b.key));
-    rs
 }
 
 #[test]

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 use std::path::Path;
+use usn_experiment::record::TrialRecord;
 
 /// A small recipe (16 trials of a few epochs each) writing into `dir`.
 pub fn small_recipe(dir: &Path, extra_noise: &str) -> String {
@@ -75,4 +76,26 @@ pub fn floats(v: &serde_json::Value) -> Vec<f64> {
         .iter()
         .map(|x| x.as_f64().unwrap())
         .collect()
+}
+
+/// Every record of `out/trials.jsonl`, in file order (the journal ends with a newline).
+pub fn records(out: &Path) -> Vec<TrialRecord> {
+    let text = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
+    assert!(text.ends_with('\n'));
+    text.lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// Records without their wall-clock time, sorted by key: what two runs of the same trials
+/// must agree on.
+pub fn comparable(mut rs: Vec<TrialRecord>) -> Vec<TrialRecord> {
+    rs.iter_mut().for_each(|r| r.seconds = 0.0);
+    rs.sort_by(|a, b| a.key.cmp(&b.key));
+    rs
+}
+
+/// [`comparable`] of [`records`].
+pub fn sorted_records(out: &Path) -> Vec<TrialRecord> {
+    comparable(records(out))
 }
