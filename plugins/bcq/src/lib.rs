@@ -47,12 +47,7 @@ impl LearnerPlugin for BcqPlugin {
     }
 
     fn build(&self, params: &toml::Table) -> Result<Box<dyn Learner>, ParamError> {
-        let p: BcqParams = params_from_table(params)?;
-        p.check()?;
-        Ok(Box::new(BcqLearner {
-            params: p,
-            uwac: None,
-        }))
+        Ok(Box::new(BcqLearner::bcq(params_from_table(params)?)?))
     }
 }
 
@@ -66,16 +61,7 @@ impl LearnerPlugin for UwacPlugin {
     }
 
     fn build(&self, params: &toml::Table) -> Result<Box<dyn Learner>, ParamError> {
-        let p: UwacParams = params_from_table(params)?;
-        p.check()?;
-        Ok(Box::new(BcqLearner {
-            uwac: Some(UwacSettings {
-                beta: p.uwac_beta,
-                passes: p.uwac_passes,
-                clip: p.uwac_clip,
-            }),
-            params: p.bcq,
-        }))
+        Ok(Box::new(BcqLearner::uwac(params_from_table(params)?)?))
     }
 }
 

@@ -557,7 +557,7 @@ pub fn mse_loss(outputs: Logits, targets: &[f32], weights: MseWeights<'_>) -> Lo
             g[j] = (2.0 * w * d * scale) as f32;
         }
     }
-    surrogate(outputs, grad, value * scale)
+    surrogate_loss(outputs, grad, value * scale)
 }
 
 /// The penalty `mean(z²) = (1/(B·K))·Σ_ij z_ij²` of outputs `z` (`B × K`, e.g. BCQ's
@@ -572,7 +572,7 @@ pub fn square_penalty(outputs: Logits) -> Loss {
         .iter()
         .map(|&z| (2.0 * f64::from(z) * scale) as f32)
         .collect();
-    surrogate(outputs, grad, value)
+    surrogate_loss(outputs, grad, value)
 }
 
 /// A loss of value `value` whose gradient with respect to `outputs` is `grad` (row-major,
@@ -584,20 +584,13 @@ pub fn square_penalty(outputs: Logits) -> Loss {
 /// # Panics
 /// If `grad` does not have one value per output.
 pub fn surrogate_loss(outputs: Logits, grad: Vec<f32>, value: f64) -> Loss {
+    let shape = outputs.shape();
     assert_eq!(
         grad.len(),
-        outputs.shape().0 * outputs.shape().1,
-        "a gradient of {} values for {:?} outputs",
-        grad.len(),
-        outputs.shape()
+        shape.0 * shape.1,
+        "a gradient of {} values for {shape:?} outputs",
+        grad.len()
     );
-    surrogate(outputs, grad, value)
-}
-
-/// The loss with gradient `grad` (row-major, with respect to `outputs`) and value `value`:
-/// the graph `Σ grad ⊙ outputs`.
-fn surrogate(outputs: Logits, grad: Vec<f32>, value: f64) -> Loss {
-    let shape = outputs.shape();
     let Logits { t, pending } = outputs;
     let g = t.device().clone().tensor_from_vec(grad, shape);
     Loss::from_graph((t * g).sum::<Rank0, _>(), value, pending)

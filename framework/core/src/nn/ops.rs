@@ -6,7 +6,7 @@
 //! of every loss flows back into the feature net.
 
 use super::Logits;
-use dfdx::shapes::{Axis, HasShape};
+use dfdx::shapes::Axis;
 use dfdx::tensor::TensorFromVec;
 use dfdx::tensor_ops::TryConcatAlong;
 
@@ -69,7 +69,6 @@ impl std::ops::Sub for Logits {
         );
         let Logits { t: a, pending: pa } = self;
         let Logits { t: b, pending: pb } = rhs;
-        debug_assert_eq!(a.shape(), b.shape());
         Logits {
             t: a - b,
             pending: pa.merge(pb),
