@@ -411,6 +411,21 @@ fn run_tiny_atari(
     (recipe, report)
 }
 
+/// Every trial in `out` of a [`run_tiny_atari`] run: two epoch records, each with a finite
+/// `field`, and one evaluation return.
+fn check_tiny_trials(out: &Path, field: &str) {
+    let trials = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
+    for line in trials.lines() {
+        let t: serde_json::Value = serde_json::from_str(line).unwrap();
+        let epochs = t["epochs"].as_array().unwrap();
+        assert_eq!(epochs.len(), 2);
+        assert!(epochs
+            .iter()
+            .all(|e| e[field].as_f64().unwrap().is_finite()));
+        assert_eq!(t["returns"].as_array().unwrap().len(), 1);
+    }
+}
+
 /// `[expert] kind = "dqn"` on `gym:LunarLander-v3`: validation trains nothing, and a few hundred
 /// training steps through the bridge (the recipe's env params reach the environment) build a
 /// policy and cache it under the recipe's `cache_dir/experts/`.
@@ -594,16 +609,7 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
     assert_eq!(q.sizes(), &[3136, 512, 6]);
     let (demos, _) = usn_experiment::runner::demonstrations(&recipe).unwrap();
     assert_eq!(demos.meta.shape(), vec![4, 84, 84]);
-    let trials = std::fs::read_to_string(dir.path().join("out/trials.jsonl")).unwrap();
-    for line in trials.lines() {
-        let t: serde_json::Value = serde_json::from_str(line).unwrap();
-        let epochs = t["epochs"].as_array().unwrap();
-        assert_eq!(epochs.len(), 2);
-        assert!(epochs
-            .iter()
-            .all(|e| e["loss"].as_f64().unwrap().is_finite()));
-        assert_eq!(t["returns"].as_array().unwrap().len(), 1);
-    }
+    check_tiny_trials(&dir.path().join("out"), "loss");
 }
 
 /// Offline imitation on Atari at tiny scale, as `examples/recipes/atari-bcq-tiny.toml` but
@@ -640,16 +646,7 @@ fn atari_bcq_recipe_runs_end_to_end_with_cnn_torsos() {
         "{}",
         report.summary
     );
-    let trials = std::fs::read_to_string(dir.path().join("out/trials.jsonl")).unwrap();
-    for line in trials.lines() {
-        let t: serde_json::Value = serde_json::from_str(line).unwrap();
-        let epochs = t["epochs"].as_array().unwrap();
-        assert_eq!(epochs.len(), 2);
-        assert!(epochs
-            .iter()
-            .all(|e| e["q_loss"].as_f64().unwrap().is_finite()));
-        assert_eq!(t["returns"].as_array().unwrap().len(), 1);
-    }
+    check_tiny_trials(&dir.path().join("out"), "q_loss");
     let lunar = dir.path().join("lunar.toml");
     std::fs::write(
         &lunar,

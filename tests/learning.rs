@@ -172,6 +172,58 @@ fn bc_learns_from_images_through_the_cnn_torso() {
     assert!(last.u.is_some() && last.precision.is_some(), "{last:?}");
 }
 
+/// The one-state data of the two tests below: 4 000 copies of one state whose expert action
+/// is 0 among 4, corrupted by symmetric noise at ε = 0.4 (seed 3), and the small BC learner
+/// (one hidden layer of 8, 20 epochs) they train.
+struct OneState {
+    states: Vec<f32>,
+    clean: Vec<u32>,
+    noisy: Vec<u32>,
+    flip_rate: f64,
+}
+
+impl OneState {
+    fn new() -> Self {
+        let n = 4000;
+        let states: Vec<f32> = [1.0f32, -0.5].repeat(n);
+        let clean = vec![0u32; n];
+        let (noisy, report) = corrupt(
+            &Symmetric,
+            &NoiseInput {
+                samples: Labelled {
+                    states: &states,
+                    state_dim: 2,
+                    labels: &clean,
+                    num_classes: 4,
+                },
+                epsilon: 0.4,
+                seed: 3,
+            },
+        )
+        .unwrap();
+        Self {
+            states,
+            clean,
+            noisy,
+            flip_rate: report.flip_rate,
+        }
+    }
+
+    fn set(&self) -> TrainingSet<'_> {
+        TrainingSet::labelled(&self.states, &[2], 4, &self.noisy, Some(&self.clean))
+    }
+
+    fn learner() -> usn_bc::BcLearner {
+        BcParams {
+            epochs: 20,
+            hidden: Some(vec![8]),
+            ..BcParams::default()
+        }
+        .check()
+        .unwrap()
+    }
+}
+
 /// Why BC-USN does not beat BC under symmetric noise (README, "The paper's Table 5"): on a
 /// single state with |A| = 4 and ε = 0.4, CE converges to the label frequencies
 /// (π(true) ≈ 0.6), and USN's soft negative learning on the ≈ 90 % largest-loss samples
@@ -179,31 +231,9 @@ fn bc_learns_from_images_through_the_cnn_torso() {
 /// neither the argmax nor the sampling distribution changes. Trained with the real learner.
 #[test]
 fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
-    let n = 4000;
-    let states: Vec<f32> = [1.0f32, -0.5].repeat(n);
-    let clean = vec![0u32; n];
-    let (noisy, report) = corrupt(
-        &Symmetric,
-        &NoiseInput {
-            samples: Labelled {
-                states: &states,
-                state_dim: 2,
-                labels: &clean,
-                num_classes: 4,
-            },
-            epsilon: 0.4,
-            seed: 3,
-        },
-    )
-    .unwrap();
-    let set = TrainingSet::labelled(&states, &[2], 4, &noisy, Some(&clean));
-    let learner = BcParams {
-        epochs: 20,
-        hidden: Some(vec![8]),
-        ..BcParams::default()
-    }
-    .check()
-    .unwrap();
+    let one = OneState::new();
+    let set = one.set();
+    let learner = OneState::learner();
     let p_true = |loss: ActionLoss| {
         let trained = learner.train(&TrainContext::new(&set, &loss, 5)).unwrap();
         let model = trained.target.unwrap();
@@ -214,7 +244,7 @@ fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
         config: UsnConfig::default(),
         estimator: Arc::new(usn_core::uncertainty::Ece::default()),
     });
-    let kept = 1.0 - report.flip_rate;
+    let kept = 1.0 - one.flip_rate;
     eprintln!("π(true): CE {ce}, USN {usn}, clean-label share {kept}");
     assert!(
         (f64::from(ce) - kept).abs() < 0.02,
@@ -232,31 +262,9 @@ fn usn_keeps_the_ce_optimum_on_one_state_under_symmetric_noise() {
 #[test]
 fn selection_rules_on_one_state() {
     use usn_core::loss::{NegativeLabel, Selection};
-    let n = 4000;
-    let states: Vec<f32> = [1.0f32, -0.5].repeat(n);
-    let clean = vec![0u32; n];
-    let (noisy, _) = corrupt(
-        &Symmetric,
-        &NoiseInput {
-            samples: Labelled {
-                states: &states,
-                state_dim: 2,
-                labels: &clean,
-                num_classes: 4,
-            },
-            epsilon: 0.4,
-            seed: 3,
-        },
-    )
-    .unwrap();
-    let set = TrainingSet::labelled(&states, &[2], 4, &noisy, Some(&clean));
-    let learner = BcParams {
-        epochs: 20,
-        hidden: Some(vec![8]),
-        ..BcParams::default()
-    }
-    .check()
-    .unwrap();
+    let one = OneState::new();
+    let set = one.set();
+    let learner = OneState::learner();
     let run = |selection, negative| {
         let loss = ActionLoss::Usn {
             config: UsnConfig {

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{comparable, records, small_recipe, write_recipe};
+use common::{comparable, journal_lines, records, run_until_recorded, small_recipe, write_recipe};
 use std::path::Path;
 use std::sync::Arc;
 use usn_core::noise::{NoiseInput, NoiseModel, Symmetric};
@@ -14,33 +14,6 @@ use usn_experiment::runner::{run, RunOptions};
 
 fn load(dir: &Path, extra: &str, registry: &Registry) -> Recipe {
     Recipe::load(&write_recipe(dir, &small_recipe(dir, extra)), registry).unwrap()
-}
-
-/// Start `usn run` on `recipe` (one thread, stderr to `stderr`) and return once `lines`
-/// trials are recorded in `journal`.
-fn run_until_recorded(
-    recipe: &Path,
-    journal: &Path,
-    lines: usize,
-    stderr: std::process::Stdio,
-) -> std::process::Child {
-    let child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
-        .args(["run", "--no-progress", "--threads", "1"])
-        .arg(recipe)
-        .stdout(std::process::Stdio::null())
-        .stderr(stderr)
-        .spawn()
-        .unwrap();
-    let start = std::time::Instant::now();
-    while std::fs::read_to_string(journal)
-        .map(|t| t.matches('\n').count())
-        .unwrap_or(0)
-        < lines
-    {
-        assert!(start.elapsed().as_secs() < 120, "no trial finished");
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
-    child
 }
 
 #[test]
@@ -164,14 +137,11 @@ fn a_killed_process_keeps_its_finished_trials_and_the_rerun_does_the_rest() {
         &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 150"),
     );
     let journal = dir.path().join("out/trials.jsonl");
-    let mut child = run_until_recorded(&path, &journal, 3, std::process::Stdio::null());
+    let mut child = run_until_recorded(&path, &[], &journal, 3, std::process::Stdio::null());
     child.kill().unwrap();
     child.wait().unwrap();
     // Complete lines only: the kill may land in the middle of writing one (the resume drops it).
-    let recorded = std::fs::read_to_string(&journal)
-        .unwrap()
-        .matches('\n')
-        .count();
+    let recorded = journal_lines(&journal);
     assert!(
         (3..16).contains(&recorded),
         "{recorded} trials recorded before the kill"
@@ -334,7 +304,7 @@ fn a_terminated_run_says_what_was_kept_and_how_to_resume() {
         &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 150"),
     );
     let journal = dir.path().join("out/trials.jsonl");
-    let child = run_until_recorded(&path, &journal, 2, std::process::Stdio::piped());
+    let child = run_until_recorded(&path, &[], &journal, 2, std::process::Stdio::piped());
     let killed = std::process::Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()

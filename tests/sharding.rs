@@ -4,7 +4,9 @@
 
 mod common;
 
-use common::{small_recipe, sorted_records as records, write_recipe};
+use common::{
+    journal_lines, run_until_recorded, small_recipe, sorted_records as records, write_recipe,
+};
 use proptest::prelude::*;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -341,28 +343,10 @@ fn a_killed_shard_resumes_with_exactly_its_missing_trials() {
         &small_recipe(dir.path(), "").replace("epochs = 2", "epochs = 150"),
     );
     let journal = dir.path().join("out/shards/shard-2-of-2/trials.jsonl");
-    let mut child = usn()
-        .args(["run", "--no-progress", "--threads", "1", "--shard", "2/2"])
-        .arg(&path)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let start = std::time::Instant::now();
-    while std::fs::read_to_string(&journal)
-        .map(|t| t.matches('\n').count())
-        .unwrap_or(0)
-        < 2
-    {
-        assert!(start.elapsed().as_secs() < 120, "no trial finished");
-        std::thread::sleep(std::time::Duration::from_millis(2));
-    }
+    let mut child = run_until_recorded(&path, &["--shard", "2/2"], &journal, 2, Stdio::null());
     child.kill().unwrap();
     child.wait().unwrap();
-    let recorded = std::fs::read_to_string(&journal)
-        .unwrap()
-        .matches('\n')
-        .count();
+    let recorded = journal_lines(&journal);
     assert!(
         (2..8).contains(&recorded),
         "{recorded} recorded before the kill"

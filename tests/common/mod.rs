@@ -99,3 +99,35 @@ pub fn comparable(mut rs: Vec<TrialRecord>) -> Vec<TrialRecord> {
 pub fn sorted_records(out: &Path) -> Vec<TrialRecord> {
     comparable(records(out))
 }
+
+/// The complete lines of a journal (`trials.jsonl`) so far: 0 before it exists.
+pub fn journal_lines(journal: &Path) -> usize {
+    std::fs::read_to_string(journal)
+        .map(|t| t.matches('\n').count())
+        .unwrap_or(0)
+}
+
+/// Start `usn run` on `recipe` with `extra` arguments (one thread, stderr to `stderr`) and
+/// return once `lines` trials are recorded in `journal`.
+pub fn run_until_recorded(
+    recipe: &Path,
+    extra: &[&str],
+    journal: &Path,
+    lines: usize,
+    stderr: std::process::Stdio,
+) -> std::process::Child {
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
+        .args(["run", "--no-progress", "--threads", "1"])
+        .args(extra)
+        .arg(recipe)
+        .stdout(std::process::Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .unwrap();
+    let start = std::time::Instant::now();
+    while journal_lines(journal) < lines {
+        assert!(start.elapsed().as_secs() < 120, "no trial finished");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child
+}
