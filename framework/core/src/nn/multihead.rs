@@ -502,18 +502,7 @@ mod tests {
     fn torso_gradients_through_two_heads_match_finite_differences() {
         let arch = MultiHeadArchitecture {
             input_shape: vec![2, 8, 8],
-            conv: vec![
-                ConvSpec {
-                    out_channels: 4,
-                    kernel: 3,
-                    stride: 2,
-                },
-                ConvSpec {
-                    out_channels: 3,
-                    kernel: 2,
-                    stride: 1,
-                },
-            ],
+            conv: crate::nn::testutil::small_torso(),
             trunk: vec![6],
             heads: vec![
                 HeadSpec::new("q", vec![], 3),

@@ -511,6 +511,7 @@ impl Policy for Network {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::testutil::small_cnn;
 
     #[test]
     fn inference_copy_matches_the_tensor_forward() {
@@ -523,27 +524,6 @@ mod tests {
             for c in 0..2 {
                 assert!((got[c] - logits[r * 2 + c]).abs() < 1e-5);
             }
-        }
-    }
-
-    fn small_cnn() -> Architecture {
-        Architecture {
-            input_shape: vec![2, 8, 8],
-            conv: vec![
-                ConvSpec {
-                    out_channels: 4,
-                    kernel: 3,
-                    stride: 2,
-                },
-                ConvSpec {
-                    out_channels: 3,
-                    kernel: 2,
-                    stride: 1,
-                },
-            ],
-            hidden: vec![6],
-            outputs: 3,
-            dropout: 0.0,
         }
     }
 

@@ -9,7 +9,7 @@
 //! another instruction set may round differently.
 
 use super::PositiveKind;
-use super::{td_huber_loss, Adam, AdamConfig, Architecture, ConvSpec, LossGraph, Network};
+use super::{td_huber_loss, Adam, AdamConfig, LossGraph, Network};
 use rand::Rng;
 
 /// FNV-1a over the bits of every parameter, in `named_parameters` order.
@@ -83,24 +83,7 @@ fn mlp_run() -> (Vec<u64>, u64, Vec<u32>, Vec<u32>) {
 
 /// Runs three CE steps of a small torso network; returns the loss bits and parameter hash.
 fn cnn_run() -> (Vec<u64>, u64) {
-    let arch = Architecture {
-        input_shape: vec![2, 8, 8],
-        conv: vec![
-            ConvSpec {
-                out_channels: 4,
-                kernel: 3,
-                stride: 2,
-            },
-            ConvSpec {
-                out_channels: 3,
-                kernel: 2,
-                stride: 1,
-            },
-        ],
-        hidden: vec![6],
-        outputs: 3,
-        dropout: 0.0,
-    };
+    let arch = super::testutil::small_cnn();
     let mut net = Network::build(&arch, 4).unwrap();
     let mut adam = Adam::new(&net, AdamConfig::default());
     let mut rng = crate::rng::derived_rng(5, &["pinned-cnn"]);

@@ -2,7 +2,7 @@
 //! against central finite differences of a loss.
 
 use super::adam::sealed::ParameterSet;
-use super::{Grads, Loss, MultiHead, Network};
+use super::{Architecture, ConvSpec, Grads, Loss, MultiHead, Network};
 
 /// A parameter set whose values tests can read and replace.
 pub(crate) trait TestParams: ParameterSet + Clone {
@@ -83,4 +83,32 @@ pub(crate) fn all(len: usize) -> Vec<usize> {
 /// About five indices spread over a tensor of `len` values.
 pub(crate) fn some(len: usize) -> Vec<usize> {
     (0..len).step_by(len.div_ceil(5)).collect()
+}
+
+/// The small convolutional torso the tests use on `2 × 8 × 8` inputs: 4 filters 3×3 with
+/// stride 2, then 3 filters 2×2 with stride 1 (a `3 × 2 × 2` output, 12 features).
+pub(crate) fn small_torso() -> Vec<ConvSpec> {
+    vec![
+        ConvSpec {
+            out_channels: 4,
+            kernel: 3,
+            stride: 2,
+        },
+        ConvSpec {
+            out_channels: 3,
+            kernel: 2,
+            stride: 1,
+        },
+    ]
+}
+
+/// [`small_torso`] on `2 × 8 × 8` inputs, a hidden layer of 6 and 3 outputs.
+pub(crate) fn small_cnn() -> Architecture {
+    Architecture {
+        input_shape: vec![2, 8, 8],
+        conv: small_torso(),
+        hidden: vec![6],
+        outputs: 3,
+        dropout: 0.0,
+    }
 }
