@@ -5,6 +5,7 @@
 //! A rule finds the noisy labels when its precision is well above the flip rate (the
 //! precision of a random selection).
 
+use super::table::rate_header;
 use super::ResultSet;
 use std::fmt::Write;
 use usn_core::learner::EpochMetrics;
@@ -39,13 +40,7 @@ pub fn markdown(r: &ResultSet) -> String {
     );
     for n in &r.noise {
         let _ = writeln!(s, "### Noise: {}\n", n.label);
-        let _ = write!(s, "| method |");
-        for eps in &n.rates {
-            let _ = write!(s, " ε = {eps} |");
-        }
-        let _ = write!(s, "\n|---|");
-        n.rates.iter().for_each(|_| s.push_str("---|"));
-        s.push('\n');
+        rate_header(&mut s, &n.rates);
         for &mi in &methods {
             let _ = write!(s, "| {} |", r.methods[mi].name);
             for per in &n.last_epochs {

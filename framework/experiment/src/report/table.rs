@@ -26,13 +26,7 @@ pub fn markdown(r: &ResultSet, header: &str) -> String {
     }
     for n in &r.noise {
         let _ = writeln!(s, "## Noise: {}\n", n.label);
-        let _ = write!(s, "| method |");
-        for eps in &n.rates {
-            let _ = write!(s, " ε = {eps} |");
-        }
-        let _ = write!(s, "\n|---|");
-        n.rates.iter().for_each(|_| s.push_str("---|"));
-        s.push('\n');
+        rate_header(&mut s, &n.rates);
         for (mi, m) in r.methods.iter().enumerate() {
             let _ = write!(s, "| {} |", m.name);
             for per_rate in &n.returns {
@@ -87,4 +81,15 @@ pub(crate) fn quote(s: &str) -> String {
     } else {
         s.to_string()
     }
+}
+
+/// A per-rate table's header: `| method | ε = … |` and its separator row.
+pub(super) fn rate_header(s: &mut String, rates: &[f64]) {
+    let _ = write!(s, "| method |");
+    for eps in rates {
+        let _ = write!(s, " ε = {eps} |");
+    }
+    let _ = write!(s, "\n|---|");
+    rates.iter().for_each(|_| s.push_str("---|"));
+    s.push('\n');
 }
