@@ -171,8 +171,8 @@ pub(crate) fn update_dense<S: Shape>(
     grads: &Grads,
     update: &mut dyn FnMut(&mut [f32], &[f32]),
 ) {
-    let g = grads.dense.get(p).as_vec();
-    let mut w = p.as_vec();
+    let g = super::dense::values(&grads.dense.get(p));
+    let mut w = super::dense::values(p);
     update(&mut w, &g);
     p.copy_from(&w);
 }

@@ -50,7 +50,7 @@ pub(crate) struct TorsoGraph {
 impl TorsoGraph {
     /// The torso's gradients from those of the dense graph.
     fn backward(self, dense: &Gradients<f32, Cpu>) -> Vec<(Vec<f32>, Vec<f32>)> {
-        let d_features = dense.get(&self.features).as_vec();
+        let d_features = super::dense::values(&dense.get(&self.features));
         self.torso.backward(&self.tape, &d_features)
     }
 }
@@ -130,7 +130,7 @@ impl Logits {
 
     /// The values, row-major.
     pub fn values(&self) -> Vec<f32> {
-        self.t.as_vec()
+        super::dense::values(&self.t)
     }
 
     /// Two handles on these outputs, for two losses on them (e.g. a head's CE and
@@ -365,7 +365,7 @@ impl LossGraph {
             // ∞·0 = NaN once p underflows to 0 (a confidently wrong label, e.g. on LunarLander).
             PositiveKind::Gce { q } => ((log_p_label * q).exp().negate() + 1.0) * (1.0 / q),
         };
-        let per_sample = per.as_vec();
+        let per_sample = super::dense::values(&per);
         let positive_sum = per.sum::<Rank0, Axis<0>>();
         Self {
             for_negative,

@@ -14,9 +14,9 @@
 //! optimiser applies to the original as well.
 
 mod adam;
-mod bias;
 mod checkpoint;
 mod conv;
+mod dense;
 mod inference;
 mod loss_graph;
 mod multihead;

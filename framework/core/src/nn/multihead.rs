@@ -12,6 +12,7 @@
 //! and the gradients of all heads flow into the trunk.
 
 use super::conv::{ConvSpec, Torso};
+use super::dense::values;
 use super::loss_graph::{Pending, SharedPass};
 use super::network::check_batch;
 use super::network::torso_parameters;
@@ -293,7 +294,13 @@ impl MultiHead {
             }
         };
         let dropout = self.dropout(train_dropout);
-        let h = dense_forward(x.leaky_traced(), &self.trunk, true, dropout);
+        let h = dense_forward(
+            x.leaky_traced(),
+            &self.trunk,
+            true,
+            dropout,
+            torso.is_some(),
+        );
         let (h, mut tape) = h.split_tape();
         // Every head parameter gets a gradient, zero where the head's outputs reach no loss
         // (allocating is a no-op for those that got one).
@@ -313,7 +320,7 @@ impl MultiHead {
             .heads
             .iter()
             .map(|head| {
-                let y = dense_forward(h.clone().leaky_traced(), &head.layers, false, dropout);
+                let y = dense_forward(h.clone().leaky_traced(), &head.layers, false, dropout, true);
                 Some(Logits {
                     t: y,
                     pending: Pending::shared(&pass),
@@ -337,7 +344,15 @@ impl MultiHead {
         let dropout = self.dropout(stochastic);
         self.heads
             .iter()
-            .map(|head| dense_forward(h.clone(), &head.layers, false, dropout).as_vec())
+            .map(|head| {
+                values(&dense_forward(
+                    h.clone(),
+                    &head.layers,
+                    false,
+                    dropout,
+                    false,
+                ))
+            })
             .collect()
     }
 
@@ -349,7 +364,13 @@ impl MultiHead {
     pub fn head_outputs(&self, name: &str, states: &[f32], n: usize, stochastic: bool) -> Vec<f32> {
         let head = &self.heads[self.index(name)];
         let h = self.trunk_features(states, n, stochastic);
-        dense_forward(h, &head.layers, false, self.dropout(stochastic)).as_vec()
+        values(&dense_forward(
+            h,
+            &head.layers,
+            false,
+            self.dropout(stochastic),
+            false,
+        ))
     }
 
     fn trunk_features(&self, states: &[f32], n: usize, stochastic: bool) -> Matrix {
@@ -358,7 +379,7 @@ impl MultiHead {
             None => self.matrix(states.to_vec(), n),
             Some(torso) => self.matrix(torso.forward(states, n), n),
         };
-        dense_forward(x, &self.trunk, true, self.dropout(stochastic))
+        dense_forward(x, &self.trunk, true, self.dropout(stochastic), false)
     }
 
     /// `n` rows of the trunk's input width.

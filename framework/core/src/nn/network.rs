@@ -4,12 +4,13 @@
 //! torso it is a multi-layer perceptron (the paper's 3 × 32 MLP).
 
 use super::conv::{ConvSpec, Torso};
+use super::dense::values;
+pub(crate) use super::dense::{dense_forward, Dense};
 use super::loss_graph::Pending;
-use super::{Device, Matrix, Vector};
+use super::{Device, Matrix};
 use crate::policy::Policy;
 use dfdx::shapes::HasShape;
 use dfdx::tensor::{Tape, Tensor, TensorFromVec, Trace};
-use dfdx::tensor_ops::TryMatMul;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -181,60 +182,6 @@ pub(crate) fn feature_len(input_shape: &[usize], conv: &[ConvSpec]) -> Result<us
     }
 }
 
-/// One fully connected layer: `y = x·W + b`, `W: in × out`.
-#[derive(Clone, Debug)]
-pub(crate) struct Dense {
-    pub(crate) w: Matrix,
-    pub(crate) b: Vector,
-}
-
-impl Dense {
-    /// A `fan_in → fan_out` layer, weights then biases drawn by `draw(count, 1/√fan_in)`.
-    pub(crate) fn new(
-        dev: &Device,
-        (fan_in, fan_out): (usize, usize),
-        draw: &mut impl FnMut(usize, f32) -> Vec<f32>,
-    ) -> Self {
-        let bound = 1.0 / (fan_in as f32).sqrt();
-        Dense {
-            w: dev.tensor_from_vec(draw(fan_in * fan_out, bound), (fan_in, fan_out)),
-            b: dev.tensor_from_vec(draw(fan_out, bound), (fan_out,)),
-        }
-    }
-
-    /// Replace the values (same shapes).
-    pub(crate) fn set(&mut self, dev: &Device, w: Vec<f32>, b: Vec<f32>) {
-        let (fi, fo) = *self.w.shape();
-        self.w = dev.tensor_from_vec(w, (fi, fo));
-        self.b = dev.tensor_from_vec(b, (fo,));
-    }
-}
-
-/// `x` through `layers` (`x·W + b` each), with a ReLU (then dropout of probability `p` when
-/// `dropout = Some(p)`) after every layer but the last, and after the last too when
-/// `activate_last`.
-pub(crate) fn dense_forward<T>(
-    mut x: Tensor<(usize, usize), f32, Device, T>,
-    layers: &[Dense],
-    activate_last: bool,
-    dropout: Option<f32>,
-) -> Tensor<(usize, usize), f32, Device, T>
-where
-    T: Tape<f32, Device> + dfdx::tensor::Merge<dfdx::tensor::NoneTape>,
-{
-    let last = layers.len().saturating_sub(1);
-    for (i, layer) in layers.iter().enumerate() {
-        x = super::bias::add_bias(x.matmul(layer.w.clone()), &layer.b);
-        if i < last || activate_last {
-            x = x.relu();
-            if let Some(p) = dropout {
-                x = x.dropout(p);
-            }
-        }
-    }
-    x
-}
-
 /// Every parameter of a torso as `(name, shape, values)`: `conv{i}.weight`, `conv{i}.bias`.
 pub(crate) fn torso_parameters(torso: &Torso, out: &mut Vec<(String, Vec<usize>, Vec<f32>)>) {
     for (i, c) in torso.layers.iter().enumerate() {
@@ -252,8 +199,8 @@ pub(crate) fn dense_parameters(
 ) {
     for (i, l) in layers.iter().enumerate() {
         let (fi, fo) = *l.w.shape();
-        out.push((format!("{prefix}{i}.weight"), vec![fi, fo], l.w.as_vec()));
-        out.push((format!("{prefix}{i}.bias"), vec![fo], l.b.as_vec()));
+        out.push((format!("{prefix}{i}.weight"), vec![fi, fo], values(&l.w)));
+        out.push((format!("{prefix}{i}.bias"), vec![fo], values(&l.b)));
     }
 }
 
@@ -355,14 +302,14 @@ impl Network {
             None => {
                 let x = self.matrix(states.to_vec(), n).leaky_traced();
                 super::Logits {
-                    t: self.forward_dense(x, train_dropout),
+                    t: self.forward_dense(x, train_dropout, false),
                     pending: Pending::network(self.key, None),
                 }
             }
             Some(torso) => {
                 let (features, tape) = torso.forward_taped(states, n);
                 let leaf = self.matrix(features, n);
-                let logits = self.forward_dense(leaf.clone().leaky_traced(), train_dropout);
+                let logits = self.forward_dense(leaf.clone().leaky_traced(), train_dropout, true);
                 let graph = super::TorsoGraph {
                     torso: torso.clone(),
                     tape,
@@ -398,7 +345,7 @@ impl Network {
         );
         let super::Logits { t, pending } = input;
         super::Logits {
-            t: self.forward_dense(t, train_dropout),
+            t: self.forward_dense(t, train_dropout, true),
             pending: pending.merge(Pending::network(self.key, None)),
         }
     }
@@ -410,7 +357,7 @@ impl Network {
             None => self.matrix(states.to_vec(), n),
             Some(torso) => self.matrix(torso.forward(states, n), n),
         };
-        self.forward_dense(x, stochastic).as_vec()
+        super::dense::values(&self.forward_dense(x, stochastic, false))
     }
 
     /// `n` rows of the dense part's input width.
@@ -422,12 +369,14 @@ impl Network {
         &self,
         x: Tensor<(usize, usize), f32, Device, T>,
         dropout: bool,
+        input_gradient: bool,
     ) -> Tensor<(usize, usize), f32, Device, T>
     where
-        T: Tape<f32, Device> + dfdx::tensor::Merge<dfdx::tensor::NoneTape>,
+        T: Tape<f32, Device>,
     {
         let p = self.arch.dropout;
-        dense_forward(x, &self.layers, false, (dropout && p > 0.0).then_some(p))
+        let dropout = (dropout && p > 0.0).then_some(p);
+        dense_forward(x, &self.layers, false, dropout, input_gradient)
     }
 
     /// A plain-Rust copy of a dense-only network for fast greedy inference (no dropout).
@@ -442,7 +391,7 @@ impl Network {
         super::InferenceMlp::new(
             self.layers
                 .iter()
-                .map(|l| (l.w.as_vec(), l.b.as_vec()))
+                .map(|l| (values(&l.w), values(&l.b)))
                 .collect(),
             self.sizes.clone(),
         )

@@ -1,0 +1,315 @@
+//! The dense layers: `Linear → ReLU (→ dropout)` per hidden layer, then a linear output
+//! layer, run forward and backward as **one** recorded operation per stack of layers.
+//!
+//! dfdx records every layer as three operations (matrix product, bias, ReLU; four with
+//! dropout), each allocating its output, a zeroed gradient buffer and a boxed backward closure,
+//! and its element-wise kernels walk generic strided indices. On the paper's small networks
+//! that bookkeeping cost more than the arithmetic (issue 14's profile). Here the whole stack is
+//! one tape entry: the forward pass keeps its activations in plain buffers, and the backward
+//! pass walks them in reverse, writing the parameters' gradients into dfdx's gradient store
+//! (so [`super::Grads`], [`super::Adam`] and every composition of graphs work unchanged).
+//!
+//! The arithmetic is dfdx's, operation for operation and in the same order, so results are
+//! bit-identical to the op-by-op graph (`nn/pinned.rs` pins them):
+//! - the products call `gemm` with the arguments dfdx's matmul kernel passes (the same
+//!   operand strides, accumulation into zeroed buffers, `Parallelism::Rayon(threads)`);
+//! - ReLU is `max(x, 0)` forward and `0 + [x > 0]·g` backward;
+//! - the bias is added row by row after the product, its gradient summed over rows in order;
+//! - dropout draws its seed from the device generator as dfdx's does and replays dfdx's mask
+//!   (`StdRng` from that seed, one Bernoulli draw per value in order): forward `x / (1 − p)`
+//!   or 0, backward `0 + (1/(1 − p) or 0)·g`.
+
+use super::Device;
+use dfdx::shapes::HasShape;
+use dfdx::tensor::{Cpu, PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec};
+use rand::SeedableRng;
+use rand_distr::Distribution;
+
+/// One fully connected layer: `y = x·W + b`, `W: in × out`.
+#[derive(Clone, Debug)]
+pub(crate) struct Dense {
+    pub(crate) w: super::Matrix,
+    pub(crate) b: super::Vector,
+}
+
+impl Dense {
+    /// A `fan_in → fan_out` layer, weights then biases drawn by `draw(count, 1/√fan_in)`.
+    pub(crate) fn new(
+        dev: &Device,
+        (fan_in, fan_out): (usize, usize),
+        draw: &mut impl FnMut(usize, f32) -> Vec<f32>,
+    ) -> Self {
+        let bound = 1.0 / (fan_in as f32).sqrt();
+        Dense {
+            w: dev.tensor_from_vec(draw(fan_in * fan_out, bound), (fan_in, fan_out)),
+            b: dev.tensor_from_vec(draw(fan_out, bound), (fan_out,)),
+        }
+    }
+
+    /// Replace the values (same shapes).
+    pub(crate) fn set(&mut self, dev: &Device, w: Vec<f32>, b: Vec<f32>) {
+        let (fi, fo) = *self.w.shape();
+        self.w = dev.tensor_from_vec(w, (fi, fo));
+        self.b = dev.tensor_from_vec(b, (fo,));
+    }
+
+    /// `(fan_in, fan_out)`.
+    fn dims(&self) -> (usize, usize) {
+        *self.w.shape()
+    }
+}
+
+/// The values of a contiguous tensor (every tensor `nn` makes: leaves, parameters, the
+/// outputs of its operations), by one copy of its buffer; dfdx's `as_vec` walks strided
+/// indices one value at a time.
+pub(crate) fn values<S: dfdx::shapes::Shape, T>(t: &Tensor<S, f32, Cpu, T>) -> Vec<f32> {
+    let mut out = vec![0.0; t.shape().num_elements()];
+    t.copy_into(&mut out);
+    out
+}
+
+/// `c = a·b`, or `c += a·b` when `accumulate`: `(m, k, n)` with `a: m × k`, `b: k × n`,
+/// `c: m × n`, each given by its `[row, column]` strides, as dfdx's CPU matmul kernel calls
+/// `gemm` (which these arguments reproduce bit for bit).
+#[allow(clippy::too_many_arguments)]
+fn matmul(
+    (m, k, n): (usize, usize, usize),
+    accumulate: bool,
+    a: &[f32],
+    a_strides: [usize; 2],
+    b: &[f32],
+    b_strides: [usize; 2],
+    c: &mut [f32],
+    c_strides: [usize; 2],
+) {
+    let span = |rows: usize, cols: usize, s: [usize; 2]| {
+        if rows == 0 || cols == 0 {
+            0
+        } else {
+            (rows - 1) * s[0] + (cols - 1) * s[1] + 1
+        }
+    };
+    assert!(a.len() >= span(m, k, a_strides) && b.len() >= span(k, n, b_strides));
+    assert!(c.len() >= span(m, n, c_strides));
+    // SAFETY: the asserts keep every index gemm reads (a, b) and writes (c) inside the
+    // slices; c does not alias a or b (it is borrowed mutably).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            c_strides[1] as isize,
+            c_strides[0] as isize,
+            accumulate,
+            a.as_ptr(),
+            a_strides[1] as isize,
+            a_strides[0] as isize,
+            b.as_ptr(),
+            b_strides[1] as isize,
+            b_strides[0] as isize,
+            if accumulate { 1.0 } else { 0.0 },
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::Rayon(rayon::current_num_threads()),
+        );
+    }
+}
+
+/// Dropout of probability `p` with dfdx's mask for `seed`: each value in order is zeroed
+/// with probability `p` (one Bernoulli draw each).
+struct Mask {
+    seed: u64,
+    p: f64,
+}
+
+impl Mask {
+    fn draws(&self) -> impl FnMut() -> bool {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(self.seed);
+        let dist = rand_distr::Bernoulli::new(self.p).expect("dropout in [0, 1)");
+        move || dist.sample(&mut rng)
+    }
+
+    /// Forward, in place: `x / (1 − p)` or 0.
+    fn apply(&self, x: &mut [f32]) {
+        let keep = (1.0 - self.p) as f32;
+        let mut dropped = self.draws();
+        for v in x {
+            *v = if dropped() { 0.0 } else { *v / keep };
+        }
+    }
+
+    /// Backward, in place: `0 + (1/(1 − p) or 0)·g`.
+    fn backward(&self, g: &mut [f32]) {
+        let scale = (1.0 - self.p).recip() as f32;
+        let mut dropped = self.draws();
+        for v in g {
+            *v = 0.0 + if dropped() { 0.0 } else { scale } * *v;
+        }
+    }
+}
+
+/// What the backward pass needs of one layer: its input (after the previous layer's dropout),
+/// its weights, its output after ReLU (before dropout) when it has one, and its dropout mask.
+struct LayerTape {
+    input: Vec<f32>,
+    w: Vec<f32>,
+    dims: (usize, usize),
+    relu_output: Option<Vec<f32>>,
+    mask: Option<Mask>,
+}
+
+/// `x` through `layers` (`x·W + b` each), with a ReLU (then dropout of probability `p` when
+/// `dropout = Some(p)`) after every layer but the last, and after the last too when
+/// `activate_last`. Recorded as one operation on `x`'s tape; `input_gradient` says whether
+/// `x`'s gradient is wanted (another network's outputs, a torso's features), or `x` is a
+/// constant batch whose gradient nobody reads.
+pub(crate) fn dense_forward<T>(
+    x: Tensor<(usize, usize), f32, Device, T>,
+    layers: &[Dense],
+    activate_last: bool,
+    dropout: Option<f32>,
+    input_gradient: bool,
+) -> Tensor<(usize, usize), f32, Device, T>
+where
+    T: Tape<f32, Device>,
+{
+    if layers.is_empty() {
+        return x;
+    }
+    let (n, width) = *x.shape();
+    assert_eq!(
+        width,
+        layers[0].dims().0,
+        "{width} input columns for a layer of {}",
+        layers[0].dims().0
+    );
+    let (x, mut tape) = x.split_tape();
+    let dev = x.device().clone();
+    let record = T::OWNS_TAPE;
+    let last = layers.len() - 1;
+    let mut a = values(&x);
+    let mut saved = Vec::with_capacity(if record { layers.len() } else { 0 });
+    for (i, layer) in layers.iter().enumerate() {
+        let (fi, fo) = layer.dims();
+        let w = values(&layer.w);
+        let b = values(&layer.b);
+        let mut z = vec![0.0f32; n * fo];
+        matmul(
+            (n, fi, fo),
+            false,
+            &a,
+            [fi, 1],
+            &w,
+            [fo, 1],
+            &mut z,
+            [fo, 1],
+        );
+        for row in z.chunks_mut(fo) {
+            for (v, &bj) in row.iter_mut().zip(&b) {
+                *v += bj;
+            }
+        }
+        let activated = i < last || activate_last;
+        let mut relu_output = None;
+        let mut mask = None;
+        if activated {
+            z.iter_mut().for_each(|v| *v = v.max(0.0));
+            if let Some(p) = dropout {
+                let m = Mask {
+                    seed: dev.random_u64(),
+                    p: f64::from(p),
+                };
+                if record {
+                    relu_output = Some(z.clone());
+                }
+                m.apply(&mut z);
+                mask = Some(m);
+            } else if record {
+                relu_output = Some(z.clone());
+            }
+        }
+        let input = std::mem::replace(&mut a, z);
+        if record {
+            saved.push(LayerTape {
+                input,
+                w,
+                dims: (fi, fo),
+                relu_output,
+                mask,
+            });
+        }
+    }
+    let fo = layers[last].dims().1;
+    let out = dev.tensor_from_vec(a, (n, fo));
+    if record {
+        let x_ghost = x.ghost();
+        let out_ghost = out.ghost();
+        let params: Vec<_> = layers.iter().map(|l| (l.w.ghost(), l.b.ghost())).collect();
+        tape.add_backward_op(move |grads| {
+            let mut g: Vec<f32> = grads.get_or_alloc_mut(&out_ghost)?.to_vec();
+            for (i, (layer, (w_ghost, b_ghost))) in saved.iter().zip(&params).enumerate().rev() {
+                let (fi, fo) = layer.dims;
+                if let Some(m) = &layer.mask {
+                    m.backward(&mut g);
+                }
+                match &layer.relu_output {
+                    Some(r) => {
+                        for (gi, &ri) in g.iter_mut().zip(r) {
+                            *gi = 0.0 + if ri > 0.0 { 1.0 } else { 0.0 } * *gi;
+                        }
+                    }
+                    // The bias's input gradient, `0 + g`, as dfdx accumulates it.
+                    None => g.iter_mut().for_each(|gi| *gi += 0.0),
+                }
+                let gb = grads.get_or_alloc_mut(b_ghost)?;
+                for row in g.chunks(fo) {
+                    for (d, &gi) in gb.iter_mut().zip(row) {
+                        *d += gi;
+                    }
+                }
+                // dfdx's matmul backward: ∂x += g·Wᵀ, then ∂W += xᵀ·g.
+                let grad_input = |gx: &mut [f32]| {
+                    matmul(
+                        (n, fo, fi),
+                        true,
+                        &g,
+                        [fo, 1],
+                        &layer.w,
+                        [1, fo],
+                        gx,
+                        [fi, 1],
+                    )
+                };
+                let next = if i > 0 {
+                    let mut gx = vec![0.0f32; n * fi];
+                    grad_input(&mut gx);
+                    Some(gx)
+                } else {
+                    if input_gradient {
+                        grad_input(grads.get_or_alloc_mut(&x_ghost)?);
+                    }
+                    None
+                };
+                let gw = grads.get_or_alloc_mut(w_ghost)?;
+                matmul(
+                    (fi, n, fo),
+                    true,
+                    &layer.input,
+                    [1, fi],
+                    &g,
+                    [fo, 1],
+                    gw,
+                    [fo, 1],
+                );
+                if let Some(gx) = next {
+                    g = gx;
+                }
+            }
+            Ok(())
+        });
+    }
+    out.put_tape(tape)
+}
