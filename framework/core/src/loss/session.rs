@@ -417,7 +417,7 @@ mod tests {
             assert_eq!(d.recall, Some(hits / 3.0));
             // Gradient against finite differences of the loss value.
             let grads = value.backward();
-            let analytic = grads.dense.get(&mlp.layers[0].w).as_vec();
+            let analytic = grads.network(&mlp)[0].clone();
             let base = mlp.named_parameters();
             let h = 1e-2f32;
             for idx in 0..6 {

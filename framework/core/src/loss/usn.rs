@@ -277,7 +277,7 @@ mod tests {
         .finish(None);
         assert!((loss.value() - 1.0 / 0.7).abs() < 1e-5, "{}", loss.value());
         let grads = loss.backward();
-        let g = grads.dense.get(&mlp.layers[0].w).as_vec();
+        let g = grads.network(&mlp)[0].clone();
         assert!(g.iter().all(|x| x.is_finite()), "{g:?}");
     }
 
@@ -297,7 +297,7 @@ mod tests {
             .finish(Some((&targets, 1.5)))
         };
         let grads = loss_at(&mlp).backward();
-        let analytic = grads.dense.get(&mlp.layers[0].w).as_vec();
+        let analytic = grads.network(&mlp)[0].clone();
         let base = mlp.named_parameters();
         let h = 1e-2f32;
         for idx in 0..6 {

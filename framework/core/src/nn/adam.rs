@@ -8,8 +8,6 @@
 //! a 64-sample training step of the paper's MLP (see `benches/training_step.rs`).
 
 use super::{Grads, Network};
-use dfdx::shapes::{HasShape, Shape};
-use dfdx::tensor::{Cpu, Tensor};
 
 /// Adam's hyper-parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -165,18 +163,6 @@ struct Coefficients {
     v_scale: f32,
 }
 
-/// Calls `update(values, gradient)` on the dense parameter `p` and stores the new values.
-pub(crate) fn update_dense<S: Shape>(
-    p: &mut Tensor<S, f32, Cpu>,
-    grads: &Grads,
-    update: &mut dyn FnMut(&mut [f32], &[f32]),
-) {
-    let g = super::dense::values(&grads.dense.get(p));
-    let mut w = super::dense::values(p);
-    update(&mut w, &g);
-    p.copy_from(&w);
-}
-
 fn update_values(w: &mut [f32], g: &[f32], mo: &mut Moments, c: &Coefficients) {
     let (b1, b2) = c.cfg.betas;
     assert_eq!(w.len(), g.len());
@@ -196,11 +182,7 @@ impl sealed::ParameterSet for Network {
         let torso = self.torso.iter().flat_map(|t| &t.layers);
         torso
             .flat_map(|c| [c.w.len(), c.b.len()])
-            .chain(
-                self.layers
-                    .iter()
-                    .flat_map(|l| [l.w.shape().num_elements(), l.b.shape().num_elements()]),
-            )
+            .chain(self.layers.iter().flat_map(|l| [l.w.len(), l.b.len()]))
             .collect()
     }
 
@@ -209,8 +191,7 @@ impl sealed::ParameterSet for Network {
             update_torso(torso, self.key, grads, update);
         }
         for layer in &mut self.layers {
-            update_dense(&mut layer.w, grads, update);
-            update_dense(&mut layer.b, grads, update);
+            layer.update(grads, update);
         }
     }
 }
@@ -256,8 +237,8 @@ mod tests {
             .iter()
             .flat_map(|l| {
                 [
-                    grads.dense.get(&l.w).as_vec(),
-                    grads.dense.get(&l.b).as_vec(),
+                    grads.dense.get(&l.w_key).as_vec(),
+                    grads.dense.get(&l.b_key).as_vec(),
                 ]
             })
             .collect();

@@ -21,15 +21,25 @@
 
 use super::Device;
 use dfdx::shapes::HasShape;
-use dfdx::tensor::{Cpu, PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec};
+use dfdx::tensor::{Cpu, PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec, ZerosTensor};
 use rand::SeedableRng;
 use rand_distr::Distribution;
+use std::sync::Arc;
 
-/// One fully connected layer: `y = x·W + b`, `W: in × out`.
+/// One fully connected layer: `y = x·W + b`, `W: in × out` (row-major).
+///
+/// The values live in plain buffers, which the forward pass reads and its tape shares without
+/// copying; Adam writes them in place (copy-on-write while a recorded pass still holds them).
+/// Their gradients are stored in dfdx's gradient store under the identities of two tensors of
+/// the same shapes, `w_key` and `b_key`, whose values are never read. A clone shares them, so a
+/// loss computed through a clone gives gradients the original's optimiser applies.
 #[derive(Clone, Debug)]
 pub(crate) struct Dense {
-    pub(crate) w: super::Matrix,
-    pub(crate) b: super::Vector,
+    pub(crate) w: Arc<Vec<f32>>,
+    pub(crate) b: Arc<Vec<f32>>,
+    dims: (usize, usize),
+    pub(crate) w_key: super::Matrix,
+    pub(crate) b_key: super::Vector,
 }
 
 impl Dense {
@@ -40,22 +50,53 @@ impl Dense {
         draw: &mut impl FnMut(usize, f32) -> Vec<f32>,
     ) -> Self {
         let bound = 1.0 / (fan_in as f32).sqrt();
+        let w = draw(fan_in * fan_out, bound);
+        let b = draw(fan_out, bound);
         Dense {
-            w: dev.tensor_from_vec(draw(fan_in * fan_out, bound), (fan_in, fan_out)),
-            b: dev.tensor_from_vec(draw(fan_out, bound), (fan_out,)),
+            w: Arc::new(w),
+            b: Arc::new(b),
+            dims: (fan_in, fan_out),
+            w_key: dev.zeros_like(&(fan_in, fan_out)),
+            b_key: dev.zeros_like(&(fan_out,)),
         }
     }
 
-    /// Replace the values (same shapes).
+    /// Replace the values (same shapes), under new gradient identities: the layer no longer
+    /// shares them with its clones.
+    ///
+    /// # Panics
+    /// If a length differs.
     pub(crate) fn set(&mut self, dev: &Device, w: Vec<f32>, b: Vec<f32>) {
-        let (fi, fo) = *self.w.shape();
-        self.w = dev.tensor_from_vec(w, (fi, fo));
-        self.b = dev.tensor_from_vec(b, (fo,));
+        let (fi, fo) = self.dims;
+        assert_eq!(
+            w.len(),
+            fi * fo,
+            "{} weights for a {fi} × {fo} layer",
+            w.len()
+        );
+        assert_eq!(b.len(), fo, "{} biases for {fo} outputs", b.len());
+        self.w = Arc::new(w);
+        self.b = Arc::new(b);
+        self.w_key = dev.zeros_like(&(fi, fo));
+        self.b_key = dev.zeros_like(&(fo,));
     }
 
     /// `(fan_in, fan_out)`.
-    fn dims(&self) -> (usize, usize) {
-        *self.w.shape()
+    pub(crate) fn dims(&self) -> (usize, usize) {
+        self.dims
+    }
+
+    /// Calls `update(values, gradient)` on the weights, then the biases, with their gradients
+    /// in `grads` (Adam).
+    pub(crate) fn update(
+        &mut self,
+        grads: &super::Grads,
+        update: &mut dyn FnMut(&mut [f32], &[f32]),
+    ) {
+        let gw = values(&grads.dense.get(&self.w_key));
+        update(Arc::<Vec<f32>>::make_mut(&mut self.w), &gw);
+        let gb = values(&grads.dense.get(&self.b_key));
+        update(Arc::<Vec<f32>>::make_mut(&mut self.b), &gb);
     }
 }
 
@@ -155,7 +196,7 @@ impl Mask {
 /// its weights, its output after ReLU (before dropout) when it has one, and its dropout mask.
 struct LayerTape {
     input: Vec<f32>,
-    w: Vec<f32>,
+    w: Arc<Vec<f32>>,
     dims: (usize, usize),
     relu_output: Option<Vec<f32>>,
     mask: Option<Mask>,
@@ -194,21 +235,19 @@ where
     let mut saved = Vec::with_capacity(if record { layers.len() } else { 0 });
     for (i, layer) in layers.iter().enumerate() {
         let (fi, fo) = layer.dims();
-        let w = values(&layer.w);
-        let b = values(&layer.b);
         let mut z = vec![0.0f32; n * fo];
         matmul(
             (n, fi, fo),
             false,
             &a,
             [fi, 1],
-            &w,
+            &layer.w,
             [fo, 1],
             &mut z,
             [fo, 1],
         );
         for row in z.chunks_mut(fo) {
-            for (v, &bj) in row.iter_mut().zip(&b) {
+            for (v, &bj) in row.iter_mut().zip(layer.b.iter()) {
                 *v += bj;
             }
         }
@@ -235,7 +274,7 @@ where
         if record {
             saved.push(LayerTape {
                 input,
-                w,
+                w: layer.w.clone(),
                 dims: (fi, fo),
                 relu_output,
                 mask,
@@ -247,7 +286,10 @@ where
     if record {
         let x_ghost = x.ghost();
         let out_ghost = out.ghost();
-        let params: Vec<_> = layers.iter().map(|l| (l.w.ghost(), l.b.ghost())).collect();
+        let params: Vec<_> = layers
+            .iter()
+            .map(|l| (l.w_key.ghost(), l.b_key.ghost()))
+            .collect();
         tape.add_backward_op(move |grads| {
             let mut g: Vec<f32> = grads.get_or_alloc_mut(&out_ghost)?.to_vec();
             for (i, (layer, (w_ghost, b_ghost))) in saved.iter().zip(&params).enumerate().rev() {

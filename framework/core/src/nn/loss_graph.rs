@@ -708,9 +708,9 @@ mod tests {
             let analytic = grads
                 .dense
                 .get(if layer == 0 {
-                    &mlp.layers[0].w
+                    &mlp.layers[0].w_key
                 } else {
-                    &mlp.layers[1].w
+                    &mlp.layers[1].w_key
                 })
                 .as_vec();
             for idx in 0..analytic.len() {

@@ -304,8 +304,8 @@ impl MultiHead {
         let (h, mut tape) = h.split_tape();
         // Every head parameter gets a gradient, zero where the head's outputs reach no loss
         // (allocating is a no-op for those that got one).
-        let weights: Vec<_> = self.head_layers().map(|l| l.w.ghost()).collect();
-        let biases: Vec<_> = self.head_layers().map(|l| l.b.ghost()).collect();
+        let weights: Vec<_> = self.head_layers().map(|l| l.w_key.ghost()).collect();
+        let biases: Vec<_> = self.head_layers().map(|l| l.b_key.ghost()).collect();
         tape.add_backward_op(move |grads| {
             for w in &weights {
                 grads.try_alloc_for(w)?;
@@ -448,8 +448,7 @@ impl super::adam::sealed::ParameterSet for MultiHead {
             .iter_mut()
             .chain(self.heads.iter_mut().flat_map(|h| &mut h.layers));
         for l in layers {
-            super::adam::update_dense(&mut l.w, grads, update);
-            super::adam::update_dense(&mut l.b, grads, update);
+            l.update(grads, update);
         }
     }
 }

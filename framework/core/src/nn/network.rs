@@ -4,12 +4,10 @@
 //! torso it is a multi-layer perceptron (the paper's 3 × 32 MLP).
 
 use super::conv::{ConvSpec, Torso};
-use super::dense::values;
 pub(crate) use super::dense::{dense_forward, Dense};
 use super::loss_graph::Pending;
 use super::{Device, Matrix};
 use crate::policy::Policy;
-use dfdx::shapes::HasShape;
 use dfdx::tensor::{Tape, Tensor, TensorFromVec, Trace};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -198,9 +196,9 @@ pub(crate) fn dense_parameters(
     out: &mut Vec<(String, Vec<usize>, Vec<f32>)>,
 ) {
     for (i, l) in layers.iter().enumerate() {
-        let (fi, fo) = *l.w.shape();
-        out.push((format!("{prefix}{i}.weight"), vec![fi, fo], values(&l.w)));
-        out.push((format!("{prefix}{i}.bias"), vec![fo], values(&l.b)));
+        let (fi, fo) = l.dims();
+        out.push((format!("{prefix}{i}.weight"), vec![fi, fo], l.w.to_vec()));
+        out.push((format!("{prefix}{i}.bias"), vec![fo], l.b.to_vec()));
     }
 }
 
@@ -391,7 +389,7 @@ impl Network {
         super::InferenceMlp::new(
             self.layers
                 .iter()
-                .map(|l| (values(&l.w), values(&l.b)))
+                .map(|l| (l.w.to_vec(), l.b.to_vec()))
                 .collect(),
             self.sizes.clone(),
         )
@@ -500,8 +498,8 @@ mod tests {
             .flat_map(|(w, b)| [w.clone(), b.clone()])
             .chain(net.layers.iter().flat_map(|l| {
                 [
-                    grads.dense.get(&l.w).as_vec(),
-                    grads.dense.get(&l.b).as_vec(),
+                    grads.dense.get(&l.w_key).as_vec(),
+                    grads.dense.get(&l.b_key).as_vec(),
                 ]
             }))
             .collect();
