@@ -237,8 +237,8 @@ mod tests {
             .iter()
             .flat_map(|l| {
                 [
-                    grads.dense.get(&l.w_key).as_vec(),
-                    grads.dense.get(&l.b_key).as_vec(),
+                    l.gradients(&grads).0.to_vec(),
+                    l.gradients(&grads).1.to_vec(),
                 ]
             })
             .collect();

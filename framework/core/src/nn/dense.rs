@@ -21,7 +21,7 @@
 
 use super::Device;
 use dfdx::shapes::HasShape;
-use dfdx::tensor::{Cpu, PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec, ZerosTensor};
+use dfdx::tensor::{Cpu, PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec};
 use rand::SeedableRng;
 use rand_distr::Distribution;
 use std::sync::Arc;
@@ -30,22 +30,21 @@ use std::sync::Arc;
 ///
 /// The values live in plain buffers, which the forward pass reads and its tape shares without
 /// copying; Adam writes them in place (copy-on-write while a recorded pass still holds them).
-/// Their gradients are stored in dfdx's gradient store under the identities of two tensors of
-/// the same shapes, `w_key` and `b_key`, whose values are never read. A clone shares them, so a
-/// loss computed through a clone gives gradients the original's optimiser applies.
+/// Their gradients are accumulated in a [`ParamGrads`] under the layer's identity `id`, which a
+/// clone shares: a loss computed through a clone gives gradients the original's optimiser
+/// applies.
 #[derive(Clone, Debug)]
 pub(crate) struct Dense {
     pub(crate) w: Arc<Vec<f32>>,
     pub(crate) b: Arc<Vec<f32>>,
     dims: (usize, usize),
-    pub(crate) w_key: super::Matrix,
-    pub(crate) b_key: super::Vector,
+    /// The layer's identity in [`ParamGrads`] (see [`super::new_parameter_key`]).
+    pub(crate) id: u64,
 }
 
 impl Dense {
     /// A `fan_in → fan_out` layer, weights then biases drawn by `draw(count, 1/√fan_in)`.
     pub(crate) fn new(
-        dev: &Device,
         (fan_in, fan_out): (usize, usize),
         draw: &mut impl FnMut(usize, f32) -> Vec<f32>,
     ) -> Self {
@@ -56,17 +55,16 @@ impl Dense {
             w: Arc::new(w),
             b: Arc::new(b),
             dims: (fan_in, fan_out),
-            w_key: dev.zeros_like(&(fan_in, fan_out)),
-            b_key: dev.zeros_like(&(fan_out,)),
+            id: super::new_parameter_key(),
         }
     }
 
-    /// Replace the values (same shapes), under new gradient identities: the layer no longer
-    /// shares them with its clones.
+    /// Replace the values (same shapes), under a new identity: the layer no longer shares its
+    /// gradients with its clones.
     ///
     /// # Panics
     /// If a length differs.
-    pub(crate) fn set(&mut self, dev: &Device, w: Vec<f32>, b: Vec<f32>) {
+    pub(crate) fn set(&mut self, w: Vec<f32>, b: Vec<f32>) {
         let (fi, fo) = self.dims;
         assert_eq!(
             w.len(),
@@ -77,13 +75,24 @@ impl Dense {
         assert_eq!(b.len(), fo, "{} biases for {fo} outputs", b.len());
         self.w = Arc::new(w);
         self.b = Arc::new(b);
-        self.w_key = dev.zeros_like(&(fi, fo));
-        self.b_key = dev.zeros_like(&(fo,));
+        self.id = super::new_parameter_key();
     }
 
     /// `(fan_in, fan_out)`.
     pub(crate) fn dims(&self) -> (usize, usize) {
         self.dims
+    }
+
+    /// The gradients `(∂L/∂W, ∂L/∂b)` in `grads`.
+    ///
+    /// # Panics
+    /// If the layer took no part in the loss.
+    pub(crate) fn gradients<'g>(&self, grads: &'g super::Grads) -> (&'g [f32], &'g [f32]) {
+        let (w, b) = grads
+            .params
+            .get(&self.id)
+            .expect("no gradient for a dense layer that took part in the loss");
+        (w, b)
     }
 
     /// Calls `update(values, gradient)` on the weights, then the biases, with their gradients
@@ -93,10 +102,61 @@ impl Dense {
         grads: &super::Grads,
         update: &mut dyn FnMut(&mut [f32], &[f32]),
     ) {
-        let gw = values(&grads.dense.get(&self.w_key));
-        update(Arc::<Vec<f32>>::make_mut(&mut self.w), &gw);
-        let gb = values(&grads.dense.get(&self.b_key));
-        update(Arc::<Vec<f32>>::make_mut(&mut self.b), &gb);
+        let (gw, gb) = self.gradients(grads);
+        update(Arc::<Vec<f32>>::make_mut(&mut self.w), gw);
+        update(Arc::<Vec<f32>>::make_mut(&mut self.b), gb);
+    }
+}
+
+/// The dense layers' gradients of one back-propagation, by layer identity: `(∂L/∂W, ∂L/∂b)`.
+///
+/// [`super::Loss::backward`] opens one for the calling thread ([`ParamGrads::collect`]); the
+/// recorded dense operations accumulate into it as they run, in the order dfdx runs them, just
+/// as they would into dfdx's own gradient buffers (kept out of those to spare a zeroed buffer
+/// and two copies of every gradient per step).
+#[derive(Default)]
+pub(crate) struct ParamGrads(std::collections::HashMap<u64, (Vec<f32>, Vec<f32>)>);
+
+thread_local! {
+    static OPEN: std::cell::RefCell<Option<ParamGrads>> = const { std::cell::RefCell::new(None) };
+}
+
+impl ParamGrads {
+    /// Runs `backward` (dfdx's back-propagation) with a store open on this thread and returns
+    /// its result with the store.
+    pub(crate) fn collect<R>(backward: impl FnOnce() -> R) -> (R, ParamGrads) {
+        let outer = OPEN.with(|o| o.replace(Some(ParamGrads::default())));
+        let result = backward();
+        let grads = OPEN.with(|o| std::mem::replace(&mut *o.borrow_mut(), outer));
+        (result, grads.expect("the store opened above"))
+    }
+
+    /// Calls `f` with the zero-initialised gradients of layer `id` (`fan_in × fan_out`
+    /// weights, `fan_out` biases) in the open store.
+    ///
+    /// # Panics
+    /// Outside [`ParamGrads::collect`].
+    pub(crate) fn with<R>(
+        id: u64,
+        (fi, fo): (usize, usize),
+        f: impl FnOnce(&mut [f32], &mut [f32]) -> R,
+    ) -> R {
+        OPEN.with(|o| {
+            let mut open = o.borrow_mut();
+            let store = open
+                .as_mut()
+                .expect("dense gradients are accumulated inside Loss::backward");
+            let (w, b) = store
+                .0
+                .entry(id)
+                .or_insert_with(|| (vec![0.0; fi * fo], vec![0.0; fo]));
+            f(w, b)
+        })
+    }
+
+    /// The gradients of layer `id`, if it took part.
+    pub(crate) fn get(&self, id: &u64) -> Option<&(Vec<f32>, Vec<f32>)> {
+        self.0.get(id)
     }
 }
 
@@ -286,13 +346,10 @@ where
     if record {
         let x_ghost = x.ghost();
         let out_ghost = out.ghost();
-        let params: Vec<_> = layers
-            .iter()
-            .map(|l| (l.w_key.ghost(), l.b_key.ghost()))
-            .collect();
+        let ids: Vec<u64> = layers.iter().map(|l| l.id).collect();
         tape.add_backward_op(move |grads| {
             let mut g: Vec<f32> = grads.get_or_alloc_mut(&out_ghost)?.to_vec();
-            for (i, (layer, (w_ghost, b_ghost))) in saved.iter().zip(&params).enumerate().rev() {
+            for (i, (layer, &id)) in saved.iter().zip(&ids).enumerate().rev() {
                 let (fi, fo) = layer.dims;
                 if let Some(m) = &layer.mask {
                     m.backward(&mut g);
@@ -305,12 +362,6 @@ where
                     }
                     // The bias's input gradient, `0 + g`, as dfdx accumulates it.
                     None => g.iter_mut().for_each(|gi| *gi += 0.0),
-                }
-                let gb = grads.get_or_alloc_mut(b_ghost)?;
-                for row in g.chunks(fo) {
-                    for (d, &gi) in gb.iter_mut().zip(row) {
-                        *d += gi;
-                    }
                 }
                 // dfdx's matmul backward: ∂x += g·Wᵀ, then ∂W += xᵀ·g.
                 let grad_input = |gx: &mut [f32]| {
@@ -335,17 +386,23 @@ where
                     }
                     None
                 };
-                let gw = grads.get_or_alloc_mut(w_ghost)?;
-                matmul(
-                    (fi, n, fo),
-                    true,
-                    &layer.input,
-                    [1, fi],
-                    &g,
-                    [fo, 1],
-                    gw,
-                    [fo, 1],
-                );
+                ParamGrads::with(id, (fi, fo), |gw, gb| {
+                    for row in g.chunks(fo) {
+                        for (d, &gi) in gb.iter_mut().zip(row) {
+                            *d += gi;
+                        }
+                    }
+                    matmul(
+                        (fi, n, fo),
+                        true,
+                        &layer.input,
+                        [1, fi],
+                        &g,
+                        [fo, 1],
+                        gw,
+                        [fo, 1],
+                    );
+                });
                 if let Some(gx) = next {
                     g = gx;
                 }

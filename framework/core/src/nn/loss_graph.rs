@@ -223,7 +223,7 @@ impl Loss {
             }
             merged.push(pass);
         }
-        let dense = graph.backward();
+        let (dense, params) = super::dense::ParamGrads::collect(|| graph.backward());
         let mut torso: Vec<(u64, TorsoGrads)> = Vec::new();
         for t in torsos {
             let key = t.key;
@@ -238,7 +238,12 @@ impl Loss {
                 }
             }
         }
-        Grads { dense, torso, sets }
+        Grads {
+            dense,
+            params,
+            torso,
+            sets,
+        }
     }
 }
 
@@ -284,7 +289,11 @@ type TorsoGrads = Vec<(Vec<f32>, Vec<f32>)>;
 
 /// Gradients from [`Loss::backward`], read by optimisers.
 pub struct Grads {
+    /// dfdx's gradients of the graph's other tensors (leaves: the tests read them).
+    #[cfg_attr(not(test), allow(dead_code))]
     pub(crate) dense: Gradients<f32, Cpu>,
+    /// The dense layers' parameter gradients.
+    pub(crate) params: super::dense::ParamGrads,
     /// Per parameter set with a torso (its key): per torso layer, `(∂L/∂W, ∂L/∂b)`.
     torso: Vec<(u64, TorsoGrads)>,
     /// The parameter sets that took part in the loss.
@@ -705,14 +714,10 @@ mod tests {
         let base = mlp.named_parameters();
         let h = 1e-2f32;
         for layer in [0usize, 2] {
-            let analytic = grads
-                .dense
-                .get(if layer == 0 {
-                    &mlp.layers[0].w_key
-                } else {
-                    &mlp.layers[1].w_key
-                })
-                .as_vec();
+            let analytic = mlp.layers[if layer == 0 { 0 } else { 1 }]
+                .gradients(&grads)
+                .0
+                .to_vec();
             for idx in 0..analytic.len() {
                 let value_with = |delta: f32| {
                     let mut m = mlp.clone();

@@ -42,7 +42,6 @@ use dfdx::tensor::{Cpu, OwnedTape, Tensor};
 
 pub(crate) type Device = Cpu;
 pub(crate) type Matrix = Tensor<(usize, usize), f32, Cpu>;
-pub(crate) type Vector = Tensor<(usize,), f32, Cpu>;
 pub(crate) type Tape = OwnedTape<f32, Cpu>;
 pub(crate) type TapedMatrix = Tensor<(usize, usize), f32, Cpu, Tape>;
 

@@ -203,7 +203,7 @@ impl MultiHead {
         let mut stack = |sizes: &[usize]| -> Vec<Dense> {
             sizes
                 .windows(2)
-                .map(|io| Dense::new(&dev, (io[0], io[1]), &mut draw))
+                .map(|io| Dense::new((io[0], io[1]), &mut draw))
                 .collect()
         };
         let trunk = stack(&trunk_sizes);
@@ -303,15 +303,11 @@ impl MultiHead {
         );
         let (h, mut tape) = h.split_tape();
         // Every head parameter gets a gradient, zero where the head's outputs reach no loss
-        // (allocating is a no-op for those that got one).
-        let weights: Vec<_> = self.head_layers().map(|l| l.w_key.ghost()).collect();
-        let biases: Vec<_> = self.head_layers().map(|l| l.b_key.ghost()).collect();
-        tape.add_backward_op(move |grads| {
-            for w in &weights {
-                grads.try_alloc_for(w)?;
-            }
-            for b in &biases {
-                grads.try_alloc_for(b)?;
+        // (a no-op for those that got one).
+        let heads: Vec<_> = self.head_layers().map(|l| (l.id, l.dims())).collect();
+        tape.add_backward_op(move |_| {
+            for &(id, dims) in &heads {
+                super::dense::ParamGrads::with(id, dims, |_, _| ());
             }
             Ok(())
         });
@@ -412,13 +408,12 @@ impl MultiHead {
                 c.b = it.next().expect("bias");
             }
         }
-        let dev = &self.dev;
         let layers = self
             .trunk
             .iter_mut()
             .chain(self.heads.iter_mut().flat_map(|h| &mut h.layers));
         for l in layers {
-            l.set(dev, it.next().expect("weight"), it.next().expect("bias"));
+            l.set(it.next().expect("weight"), it.next().expect("bias"));
         }
     }
 }

@@ -247,7 +247,7 @@ impl Network {
         };
         let layers = sizes
             .windows(2)
-            .map(|io| Dense::new(&dev, (io[0], io[1]), &mut draw))
+            .map(|io| Dense::new((io[0], io[1]), &mut draw))
             .collect();
         Ok(Self {
             dev,
@@ -431,11 +431,7 @@ impl Network {
             }
         }
         for l in &mut self.layers {
-            l.set(
-                &self.dev,
-                it.next().expect("weight"),
-                it.next().expect("bias"),
-            );
+            l.set(it.next().expect("weight"), it.next().expect("bias"));
         }
     }
 }
@@ -498,8 +494,8 @@ mod tests {
             .flat_map(|(w, b)| [w.clone(), b.clone()])
             .chain(net.layers.iter().flat_map(|l| {
                 [
-                    grads.dense.get(&l.w_key).as_vec(),
-                    grads.dense.get(&l.b_key).as_vec(),
+                    l.gradients(&grads).0.to_vec(),
+                    l.gradients(&grads).1.to_vec(),
                 ]
             }))
             .collect();
