@@ -108,9 +108,10 @@ impl Conv {
         self.output.1 * self.output.2
     }
 
-    /// Calls `f(c, i)` for every entry `c` of the unfolded image and the pixel `i` it copies:
+    /// Calls `f(start, i)` for every row of filter positions of the unfolded image: the entries
+    /// `start..start + ow` of `cols` copy the pixels `i, i + s, …, i + (ow − 1)·s` of `x`, i.e.
     /// `cols[(ci·k + ki)·k + kj][oy·ow + ox] = x[ci][oy·s + ki][ox·s + kj]`.
-    fn for_each_tap(&self, mut f: impl FnMut(usize, usize)) {
+    fn for_each_tap_row(&self, mut f: impl FnMut(usize, usize)) {
         let ((c, h, w), (_, oh, ow)) = (self.input, self.output);
         let (k, s) = (self.spec.kernel, self.spec.stride);
         let mut col = 0;
@@ -118,44 +119,57 @@ impl Conv {
             for ki in 0..k {
                 for kj in 0..k {
                     for oy in 0..oh {
-                        let row = (ci * h + oy * s + ki) * w + kj;
-                        for ox in 0..ow {
-                            f(col, row + ox * s);
-                            col += 1;
-                        }
+                        f(col, (ci * h + oy * s + ki) * w + kj);
+                        col += ow;
                     }
                 }
             }
         }
     }
 
-    /// Unfold one image `x` into `cols` (`in·k·k` rows of `oh·ow`), see [`Conv::for_each_tap`].
-    fn im2col(&self, x: &[f32], cols: &mut [f32]) {
-        self.for_each_tap(|c, i| cols[c] = x[i]);
+    /// Unfold one image `x` onto the end of `cols` (`in·k·k` rows of `oh·ow`), see
+    /// [`Conv::for_each_tap_row`].
+    fn im2col(&self, x: &[f32], cols: &mut Vec<f32>) {
+        let (ow, s) = (self.output.2, self.spec.stride);
+        self.for_each_tap_row(|_, i| {
+            if s == 1 {
+                cols.extend_from_slice(&x[i..i + ow]);
+            } else {
+                cols.extend(x[i..].iter().step_by(s).take(ow));
+            }
+        });
     }
 
     /// `ReLU(W·im2col(x) + b)` for a batch of `n` images, with the unfolded batch.
     fn forward(&self, x: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
         let (rows, p, o) = (self.patch(), self.positions(), self.spec.out_channels);
-        let mut cols = vec![0.0f32; n * rows * p];
-        let mut out = vec![0.0f32; n * o * p];
+        // Both buffers are written in full before they are read: no zeroing first.
+        let mut cols = Vec::with_capacity(n * rows * p);
+        let mut out = Vec::with_capacity(n * o * p);
         let in_len = x.len() / n;
         for i in 0..n {
-            let c = &mut cols[i * rows * p..(i + 1) * rows * p];
-            self.im2col(&x[i * in_len..(i + 1) * in_len], c);
-            let y = &mut out[i * o * p..(i + 1) * o * p];
-            for (row, &b) in y.chunks_mut(p).zip(&self.b) {
-                row.fill(b);
+            self.im2col(&x[i * in_len..(i + 1) * in_len], &mut cols);
+            for &b in &self.b {
+                out.extend(std::iter::repeat_n(b, p));
             }
+            let c = &cols[i * rows * p..(i + 1) * rows * p];
+            let y = &mut out[i * o * p..(i + 1) * o * p];
             matmul((o, rows, p), &self.w, (rows, 1), c, (p, 1), y, true);
         }
         out.iter_mut().for_each(|v| *v = v.max(0.0));
         (cols, out)
     }
 
-    /// The adjoint of [`Conv::im2col`]: add `cols` back onto the image gradient `dx`.
+    /// The adjoint of [`Conv::im2col`]: add `cols` back onto the image gradient `dx`, entry
+    /// by entry in `cols`' order.
     fn col2im(&self, cols: &[f32], dx: &mut [f32]) {
-        self.for_each_tap(|c, i| dx[i] += cols[c]);
+        let (ow, s) = (self.output.2, self.spec.stride);
+        self.for_each_tap_row(|start, i| {
+            let from = &cols[start..start + ow];
+            for (d, &c) in dx[i..].iter_mut().step_by(s).zip(from) {
+                *d += c;
+            }
+        });
     }
 }
 
