@@ -2,7 +2,9 @@
 //! loss, backward, Adam, per-epoch metrics): 20 epochs on 50 000 states of LunarLander's shape
 //! (|S| = 8, |A| = 4; synthetic states, labels from a fixed random linear teacher with 20 %
 //! symmetric noise), the paper's 8→32→32→32→4 MLP, batch 64 — 15 640 steps — with CE and with
-//! USN (ECE). Issue 14's targets: ≤ 0.6 s (CE) and ≤ 0.7 s (USN) on one thread. Run on one
+//! USN (ECE). Issue 14's targets: ≤ 0.6 s (CE) and ≤ 0.7 s (USN) on one thread. Each is timed
+//! as `usn run` trains (network arithmetic with subnormals flushed to zero, see
+//! `usn_core::nn::with_subnormals_flushed`) and with IEEE arithmetic (`…_ieee`). Run on one
 //! thread, as the per-step bench:
 //!
 //!     RAYON_NUM_THREADS=1 cargo bench --bench bc_run
@@ -16,6 +18,7 @@ use std::sync::Arc;
 use usn_bc::BcParams;
 use usn_core::learner::{Learner, TrainContext, TrainingSet};
 use usn_core::loss::{ActionLoss, PositiveKind, UsnConfig};
+use usn_core::nn::with_subnormals_flushed;
 use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
 
@@ -62,8 +65,15 @@ fn run(c: &mut Criterion) {
     ];
     let mut group = c.benchmark_group("bc_run_20_epochs_50k");
     group.sample_size(10);
+    // As `usn run` trains (subnormals flushed), and with IEEE arithmetic throughout.
     for (name, loss) in &losses {
         group.bench_function(*name, |b| {
+            b.iter(|| {
+                with_subnormals_flushed(|| learner.train(&TrainContext::new(&set, loss, 1)))
+                    .unwrap()
+            })
+        });
+        group.bench_function(format!("{name}_ieee"), |b| {
             b.iter(|| learner.train(&TrainContext::new(&set, loss, 1)).unwrap())
         });
     }

@@ -20,6 +20,11 @@ use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
 
 fn update(c: &mut Criterion) {
+    // As `usn run` trains: network arithmetic with subnormals flushed to zero.
+    usn_core::nn::with_subnormals_flushed(|| update_all(c));
+}
+
+fn update_all(c: &mut Criterion) {
     let (b, d, k) = (64, 4, 2);
     let mut rng = rng_from(0);
     let mut floats = |n: usize| {

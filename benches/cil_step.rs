@@ -22,6 +22,11 @@ use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
 
 fn step(c: &mut Criterion) {
+    // As `usn run` trains: network arithmetic with subnormals flushed to zero.
+    usn_core::nn::with_subnormals_flushed(|| step_all(c));
+}
+
+fn step_all(c: &mut Criterion) {
     let (b, shape) = (32, [3usize, 22, 50]);
     let row = shape.iter().product::<usize>() + 1;
     let mut rng = rng_from(0);

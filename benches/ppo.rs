@@ -43,6 +43,11 @@ fn solve(seed: u64) -> usize {
 }
 
 fn ppo(c: &mut Criterion) {
+    // As `usn run` trains: network arithmetic with subnormals flushed to zero.
+    usn_core::nn::with_subnormals_flushed(|| ppo_all(c));
+}
+
+fn ppo_all(c: &mut Criterion) {
     let mut group = c.benchmark_group("ppo");
     let cfg = PpoConfig::default();
     group.throughput(Throughput::Elements((cfg.n_envs * cfg.n_steps) as u64));

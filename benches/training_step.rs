@@ -19,6 +19,11 @@ use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
 
 fn step(c: &mut Criterion) {
+    // As `usn run` trains: network arithmetic with subnormals flushed to zero.
+    usn_core::nn::with_subnormals_flushed(|| step_all(c));
+}
+
+fn step_all(c: &mut Criterion) {
     let model = Network::new(&[8, 32, 32, 32, 4], 0.0, 1);
     bench_steps(c, "bc_training_step", model, 64);
     let cnn = Architecture {

@@ -6,7 +6,10 @@ the paper's 8→32→32→32→4 ReLU MLP, Adam (lr 1e-3), batch 64, shuffled ev
 (15 640 steps), with CE and with USN (ECE with 15 equal-width bins on the batch, B_N =
 ⌊B(1 − U)⌋ largest losses, uniform complementary labels, soft targets with α = 0.01,
 λ_neg = 1, (Σ L_pos + λ Σ L_neg)/B), per-epoch mean loss kept as usn keeps it. Then, unless
-`--torch-only`, runs `cargo bench --bench bc_run` (one thread) and prints the ratios.
+`--torch-only`, runs `cargo bench --bench bc_run` (one thread) and prints the ratios, in both
+floating-point modes: usn as `usn run` trains (subnormals flushed to zero) against PyTorch with
+`torch.set_flush_denormal(True)`, and both with IEEE arithmetic (usn's `…_ieee` benches,
+PyTorch's default).
 
     python3 -m venv /tmp/peers && /tmp/peers/bin/pip install -r benches/peers/requirements-torch.txt
     /tmp/peers/bin/python benches/peers/torch_bc.py [--repeats 5] [--torch-only]
@@ -113,22 +116,27 @@ def main():
     torch.set_num_threads(1)
     states, labels = synthetic()
     torch_times = {}
-    for name in ("ce", "usn"):
-        times = []
-        for r in range(args.repeats):
-            start = time.perf_counter()
-            losses = run(states, labels, name, seed=r)
-            times.append(time.perf_counter() - start)
-        torch_times[name] = statistics.median(times)
-        print(f"torch {name}: median {torch_times[name]:.2f} s over {args.repeats} runs "
-              f"(epoch loss {losses[0]:.3f} → {losses[-1]:.3f})")
+    for flush in (True, False):
+        torch.set_flush_denormal(flush)
+        mode = "flushed" if flush else "ieee"
+        for name in ("ce", "usn"):
+            times = []
+            for r in range(args.repeats):
+                start = time.perf_counter()
+                losses = run(states, labels, name, seed=r)
+                times.append(time.perf_counter() - start)
+            torch_times[name, mode] = statistics.median(times)
+            print(f"torch {name} ({mode}): median {torch_times[name, mode]:.2f} s over "
+                  f"{args.repeats} runs (epoch loss {losses[0]:.3f} → {losses[-1]:.3f})")
+    torch.set_flush_denormal(False)
     if args.torch_only:
         return
     ours = usn_bench()
     for name, key in (("ce", "ce"), ("usn", "usn_ece")):
-        print(f"usn {name}: {ours[key]:.2f} s (criterion median); ratio torch/usn = "
-              f"{torch_times[name] / ours[key]:.1f}×")
-
+        for mode, suffix in (("flushed", ""), ("ieee", "_ieee")):
+            us = ours[key + suffix]
+            print(f"usn {name} ({mode}): {us:.2f} s (criterion median); ratio torch/usn = "
+                  f"{torch_times[name, mode] / us:.1f}×")
 
 if __name__ == "__main__":
     main()

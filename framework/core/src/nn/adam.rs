@@ -136,24 +136,27 @@ impl Adam {
             m_scale: 1.0 / (1.0 - self.cfg.betas.0.powi(self.t)),
             v_scale: 1.0 / (1.0 - self.cfg.betas.1.powi(self.t)),
         };
-        for (i, (set, moments)) in sets.iter_mut().zip(&mut self.moments).enumerate() {
-            let mut it = moments.iter_mut();
-            set.update_parameters(grads, &mut |w, g| {
-                let mo = it
-                    .next()
-                    .unwrap_or_else(|| panic!("parameter set {i} has more tensors than Adam's"));
-                assert_eq!(
-                    mo.m.len(),
-                    w.len(),
-                    "parameter set {i}: a tensor of another size"
+        let moments = &mut self.moments;
+        super::flush::region(|| {
+            for (i, (set, moments)) in sets.iter_mut().zip(moments).enumerate() {
+                let mut it = moments.iter_mut();
+                set.update_parameters(grads, &mut |w, g| {
+                    let mo = it.next().unwrap_or_else(|| {
+                        panic!("parameter set {i} has more tensors than Adam's")
+                    });
+                    assert_eq!(
+                        mo.m.len(),
+                        w.len(),
+                        "parameter set {i}: a tensor of another size"
+                    );
+                    update_values(w, g, mo, &c);
+                });
+                assert!(
+                    it.next().is_none(),
+                    "parameter set {i} has fewer tensors than Adam's"
                 );
-                update_values(w, g, mo, &c);
-            });
-            assert!(
-                it.next().is_none(),
-                "parameter set {i} has fewer tensors than Adam's"
-            );
-        }
+            }
+        });
     }
 }
 

@@ -290,7 +290,11 @@ impl Torso {
         (features, tape)
     }
 
-    fn run(&self, x: &[f32], n: usize, mut tape: Option<&mut TorsoTape>) -> Vec<f32> {
+    fn run(&self, x: &[f32], n: usize, tape: Option<&mut TorsoTape>) -> Vec<f32> {
+        super::flush::region(|| self.run_layers(x, n, tape))
+    }
+
+    fn run_layers(&self, x: &[f32], n: usize, mut tape: Option<&mut TorsoTape>) -> Vec<f32> {
         assert_eq!(x.len(), n * self.input_len(), "a batch of {n} images");
         // The previous layer's output, when no tape keeps it.
         let mut previous = Vec::new();

@@ -214,7 +214,13 @@ fn matmul(
             false,
             false,
             false,
-            gemm::Parallelism::Rayon(rayon::current_num_threads()),
+            // Inside `with_subnormals_flushed`, on this thread only: other threads run in
+            // their own floating-point mode.
+            if super::flush::active() {
+                gemm::Parallelism::None
+            } else {
+                gemm::Parallelism::Rayon(rayon::current_num_threads())
+            },
         );
     }
 }
@@ -268,6 +274,20 @@ struct LayerTape {
 /// `x`'s gradient is wanted (another network's outputs, a torso's features), or `x` is a
 /// constant batch whose gradient nobody reads.
 pub(crate) fn dense_forward<T>(
+    x: Tensor<(usize, usize), f32, Device, T>,
+    layers: &[Dense],
+    activate_last: bool,
+    dropout: Option<f32>,
+    input_gradient: bool,
+) -> Tensor<(usize, usize), f32, Device, T>
+where
+    T: Tape<f32, Device>,
+{
+    super::flush::region(|| record(x, layers, activate_last, dropout, input_gradient))
+}
+
+/// [`dense_forward`] in the current floating-point mode.
+fn record<T>(
     x: Tensor<(usize, usize), f32, Device, T>,
     layers: &[Dense],
     activate_last: bool,

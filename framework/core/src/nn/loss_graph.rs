@@ -223,6 +223,15 @@ impl Loss {
             }
             merged.push(pass);
         }
+        super::flush::region(|| Self::run_backward(graph, torsos, sets))
+    }
+
+    /// The back-propagation of [`Loss::backward`] once every shared pass is merged in.
+    fn run_backward(
+        graph: Tensor<Rank0, f32, Cpu, Tape>,
+        torsos: Vec<TorsoGraph>,
+        sets: Vec<u64>,
+    ) -> Grads {
         let (dense, params) = super::dense::ParamGrads::collect(|| graph.backward());
         let mut torso: Vec<(u64, TorsoGrads)> = Vec::new();
         for t in torsos {

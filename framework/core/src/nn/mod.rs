@@ -9,6 +9,11 @@
 //! add and scale), a plain-Rust greedy [`InferenceMlp`] for fast evaluation, and safetensors
 //! checkpoints. Nothing outside `nn` sees a dfdx type, so the backend can be swapped.
 //!
+//! The dense layers run forward and backward as one recorded operation per stack of layers
+//! (`dense.rs`), with dfdx's own arithmetic, and keep their parameters and gradients in plain
+//! buffers; dfdx records the losses. Inside [`with_subnormals_flushed`] (how `usn run` trains)
+//! the network arithmetic flushes subnormal floats to zero (`flush.rs`).
+//!
 //! Gradients are keyed by parameter identity: a clone of a network shares its parameters'
 //! identities (as dfdx's tensor ids), so a loss computed through a clone gives gradients an
 //! optimiser applies to the original as well.
@@ -17,6 +22,7 @@ mod adam;
 mod checkpoint;
 mod conv;
 mod dense;
+mod flush;
 mod inference;
 mod loss_graph;
 mod multihead;
@@ -29,6 +35,7 @@ pub(crate) mod testutil;
 
 pub use adam::{Adam, AdamConfig, Parameters};
 pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
+pub use flush::with_subnormals_flushed;
 pub use inference::InferenceMlp;
 pub(crate) use loss_graph::TorsoGraph;
 pub use loss_graph::{

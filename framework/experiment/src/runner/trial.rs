@@ -10,11 +10,15 @@ use usn_core::batch::Labelled;
 use usn_core::demos::Demonstrations;
 use usn_core::eval::{evaluate_with, mean_std, EvalPolicy};
 use usn_core::learner::{Progress, TrainContext, RETURN};
+use usn_core::nn::with_subnormals_flushed;
 use usn_core::noise::{corrupt_with, NoiseInput, NoiseReport, Transitions};
 use usn_core::rng::derive_seed;
 
 /// Bump when a change makes old records incomparable with new ones.
-const TRIAL_FORMAT: u32 = 2;
+///
+/// 3: learners train with subnormal floats flushed to zero (`nn::with_subnormals_flushed`),
+/// which changes a trial's numbers wherever its training met a subnormal.
+const TRIAL_FORMAT: u32 = 3;
 
 /// The coordinates of one trial in a recipe.
 #[derive(Debug, Clone, PartialEq)]
@@ -206,7 +210,9 @@ fn train_and_evaluate(
             .flatten(),
         progress,
     };
-    let trained = method.learner.train(&ctx)?;
+    // Network arithmetic flushes subnormals (see `usn_core::nn::with_subnormals_flushed`);
+    // the environment, noise and evaluation keep IEEE arithmetic.
+    let trained = with_subnormals_flushed(|| method.learner.train(&ctx))?;
     record.epochs = trained.epochs;
     record.scores = trained.scores;
     // A recipe without an environment (a dataset, scored by a metric of the learners' own)

@@ -89,9 +89,8 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
             derive_seed(recipe.master_seed, &["study", "pretrain"]),
         )
     };
-    let model = method
-        .learner
-        .train(&ctx)
+    // As `usn run` trains (network arithmetic with subnormals flushed).
+    let model = usn_core::nn::with_subnormals_flushed(|| method.learner.train(&ctx))
         .and_then(|t| {
             t.target.with_context(|| {
                 format!(
