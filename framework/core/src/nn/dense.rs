@@ -283,152 +283,140 @@ pub(crate) fn dense_forward<T>(
 where
     T: Tape<f32, Device>,
 {
-    super::flush::region(|| record(x, layers, activate_last, dropout, input_gradient))
-}
-
-/// [`dense_forward`] in the current floating-point mode.
-fn record<T>(
-    x: Tensor<(usize, usize), f32, Device, T>,
-    layers: &[Dense],
-    activate_last: bool,
-    dropout: Option<f32>,
-    input_gradient: bool,
-) -> Tensor<(usize, usize), f32, Device, T>
-where
-    T: Tape<f32, Device>,
-{
-    if layers.is_empty() {
-        return x;
-    }
-    let (n, width) = *x.shape();
-    assert_eq!(
-        width,
-        layers[0].dims().0,
-        "{width} input columns for a layer of {}",
-        layers[0].dims().0
-    );
-    let (x, mut tape) = x.split_tape();
-    let dev = x.device().clone();
-    let record = T::OWNS_TAPE;
-    let last = layers.len() - 1;
-    let mut a = values(&x);
-    let mut saved = Vec::with_capacity(if record { layers.len() } else { 0 });
-    for (i, layer) in layers.iter().enumerate() {
-        let (fi, fo) = layer.dims();
-        let mut z = vec![0.0f32; n * fo];
-        matmul(
-            (n, fi, fo),
-            false,
-            &a,
-            [fi, 1],
-            &layer.w,
-            [fo, 1],
-            &mut z,
-            [fo, 1],
-        );
-        for row in z.chunks_mut(fo) {
-            for (v, &bj) in row.iter_mut().zip(layer.b.iter()) {
-                *v += bj;
-            }
+    super::flush::region(move || {
+        if layers.is_empty() {
+            return x;
         }
-        let activated = i < last || activate_last;
-        let mut relu_output = None;
-        let mut mask = None;
-        if activated {
-            z.iter_mut().for_each(|v| *v = v.max(0.0));
-            if let Some(p) = dropout {
-                let m = Mask {
-                    seed: dev.random_u64(),
-                    p: f64::from(p),
-                };
-                if record {
+        let (n, width) = *x.shape();
+        assert_eq!(
+            width,
+            layers[0].dims().0,
+            "{width} input columns for a layer of {}",
+            layers[0].dims().0
+        );
+        let (x, mut tape) = x.split_tape();
+        let dev = x.device().clone();
+        let record = T::OWNS_TAPE;
+        let last = layers.len() - 1;
+        let mut a = values(&x);
+        let mut saved = Vec::with_capacity(if record { layers.len() } else { 0 });
+        for (i, layer) in layers.iter().enumerate() {
+            let (fi, fo) = layer.dims();
+            let mut z = vec![0.0f32; n * fo];
+            matmul(
+                (n, fi, fo),
+                false,
+                &a,
+                [fi, 1],
+                &layer.w,
+                [fo, 1],
+                &mut z,
+                [fo, 1],
+            );
+            for row in z.chunks_mut(fo) {
+                for (v, &bj) in row.iter_mut().zip(layer.b.iter()) {
+                    *v += bj;
+                }
+            }
+            let activated = i < last || activate_last;
+            let mut relu_output = None;
+            let mut mask = None;
+            if activated {
+                z.iter_mut().for_each(|v| *v = v.max(0.0));
+                if let Some(p) = dropout {
+                    let m = Mask {
+                        seed: dev.random_u64(),
+                        p: f64::from(p),
+                    };
+                    if record {
+                        relu_output = Some(z.clone());
+                    }
+                    m.apply(&mut z);
+                    mask = Some(m);
+                } else if record {
                     relu_output = Some(z.clone());
                 }
-                m.apply(&mut z);
-                mask = Some(m);
-            } else if record {
-                relu_output = Some(z.clone());
+            }
+            let input = std::mem::replace(&mut a, z);
+            if record {
+                saved.push(LayerTape {
+                    input,
+                    w: layer.w.clone(),
+                    dims: (fi, fo),
+                    relu_output,
+                    mask,
+                });
             }
         }
-        let input = std::mem::replace(&mut a, z);
+        let fo = layers[last].dims().1;
+        let out = dev.tensor_from_vec(a, (n, fo));
         if record {
-            saved.push(LayerTape {
-                input,
-                w: layer.w.clone(),
-                dims: (fi, fo),
-                relu_output,
-                mask,
+            let x_ghost = x.ghost();
+            let out_ghost = out.ghost();
+            let ids: Vec<u64> = layers.iter().map(|l| l.id).collect();
+            tape.add_backward_op(move |grads| {
+                let mut g: Vec<f32> = grads.get_or_alloc_mut(&out_ghost)?.to_vec();
+                for (i, (layer, &id)) in saved.iter().zip(&ids).enumerate().rev() {
+                    let (fi, fo) = layer.dims;
+                    if let Some(m) = &layer.mask {
+                        m.backward(&mut g);
+                    }
+                    match &layer.relu_output {
+                        Some(r) => {
+                            for (gi, &ri) in g.iter_mut().zip(r) {
+                                *gi = 0.0 + if ri > 0.0 { 1.0 } else { 0.0 } * *gi;
+                            }
+                        }
+                        // The bias's input gradient, `0 + g`, as dfdx accumulates it.
+                        None => g.iter_mut().for_each(|gi| *gi += 0.0),
+                    }
+                    // dfdx's matmul backward: ∂x += g·Wᵀ, then ∂W += xᵀ·g.
+                    let grad_input = |gx: &mut [f32]| {
+                        matmul(
+                            (n, fo, fi),
+                            true,
+                            &g,
+                            [fo, 1],
+                            &layer.w,
+                            [1, fo],
+                            gx,
+                            [fi, 1],
+                        )
+                    };
+                    let next = if i > 0 {
+                        let mut gx = vec![0.0f32; n * fi];
+                        grad_input(&mut gx);
+                        Some(gx)
+                    } else {
+                        if input_gradient {
+                            grad_input(grads.get_or_alloc_mut(&x_ghost)?);
+                        }
+                        None
+                    };
+                    ParamGrads::with(id, (fi, fo), |gw, gb| {
+                        for row in g.chunks(fo) {
+                            for (d, &gi) in gb.iter_mut().zip(row) {
+                                *d += gi;
+                            }
+                        }
+                        matmul(
+                            (fi, n, fo),
+                            true,
+                            &layer.input,
+                            [1, fi],
+                            &g,
+                            [fo, 1],
+                            gw,
+                            [fo, 1],
+                        );
+                    });
+                    if let Some(gx) = next {
+                        g = gx;
+                    }
+                }
+                Ok(())
             });
         }
-    }
-    let fo = layers[last].dims().1;
-    let out = dev.tensor_from_vec(a, (n, fo));
-    if record {
-        let x_ghost = x.ghost();
-        let out_ghost = out.ghost();
-        let ids: Vec<u64> = layers.iter().map(|l| l.id).collect();
-        tape.add_backward_op(move |grads| {
-            let mut g: Vec<f32> = grads.get_or_alloc_mut(&out_ghost)?.to_vec();
-            for (i, (layer, &id)) in saved.iter().zip(&ids).enumerate().rev() {
-                let (fi, fo) = layer.dims;
-                if let Some(m) = &layer.mask {
-                    m.backward(&mut g);
-                }
-                match &layer.relu_output {
-                    Some(r) => {
-                        for (gi, &ri) in g.iter_mut().zip(r) {
-                            *gi = 0.0 + if ri > 0.0 { 1.0 } else { 0.0 } * *gi;
-                        }
-                    }
-                    // The bias's input gradient, `0 + g`, as dfdx accumulates it.
-                    None => g.iter_mut().for_each(|gi| *gi += 0.0),
-                }
-                // dfdx's matmul backward: ∂x += g·Wᵀ, then ∂W += xᵀ·g.
-                let grad_input = |gx: &mut [f32]| {
-                    matmul(
-                        (n, fo, fi),
-                        true,
-                        &g,
-                        [fo, 1],
-                        &layer.w,
-                        [1, fo],
-                        gx,
-                        [fi, 1],
-                    )
-                };
-                let next = if i > 0 {
-                    let mut gx = vec![0.0f32; n * fi];
-                    grad_input(&mut gx);
-                    Some(gx)
-                } else {
-                    if input_gradient {
-                        grad_input(grads.get_or_alloc_mut(&x_ghost)?);
-                    }
-                    None
-                };
-                ParamGrads::with(id, (fi, fo), |gw, gb| {
-                    for row in g.chunks(fo) {
-                        for (d, &gi) in gb.iter_mut().zip(row) {
-                            *d += gi;
-                        }
-                    }
-                    matmul(
-                        (fi, n, fo),
-                        true,
-                        &layer.input,
-                        [1, fi],
-                        &g,
-                        [fo, 1],
-                        gw,
-                        [fo, 1],
-                    );
-                });
-                if let Some(gx) = next {
-                    g = gx;
-                }
-            }
-            Ok(())
-        });
-    }
-    out.put_tape(tape)
+        out.put_tape(tape)
+    })
 }
