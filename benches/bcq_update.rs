@@ -35,6 +35,7 @@ fn update(c: &mut Criterion) {
         labels: (0..b).map(|_| rng.gen_range(0..k as u32)).collect(),
         clean: Vec::new(),
         terminated: (0..b).map(|_| rng.gen_bool(0.05)).collect(),
+        indices: Vec::new(),
     };
     let p = BcqParams::default();
     let bcq = Trainer::new(&p, 0.0, None, &[d], k, 1).unwrap();

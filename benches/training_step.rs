@@ -15,6 +15,7 @@ use std::sync::Arc;
 use usn_core::batch::Labelled;
 use usn_core::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
 use usn_core::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
+use usn_core::obs::ObsSlice;
 use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
 
@@ -39,8 +40,7 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
     let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..k as u32)).collect();
     let batch = LossBatch {
         samples: Labelled {
-            states: &states,
-            state_dim: d,
+            states: ObsSlice::f32(&states, d),
             labels: &labels,
             num_classes: k,
         },

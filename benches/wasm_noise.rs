@@ -12,6 +12,7 @@ use rand::{Rng, SeedableRng};
 use std::path::Path;
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel, Symmetric};
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
@@ -22,8 +23,7 @@ fn bench(c: &mut Criterion) {
     let actions: Vec<u32> = (0..n).map(|_| rng.gen_range(0..k as u32)).collect();
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: d,
+            states: ObsSlice::f32(&states, d),
             labels: &actions,
             num_classes: k,
         },
@@ -91,8 +91,7 @@ fn bench(c: &mut Criterion) {
         let states4: Vec<f32> = states.chunks(d).flat_map(|s| s[..4].to_vec()).collect();
         let input4 = NoiseInput {
             samples: Labelled {
-                states: &states4,
-                state_dim: 4,
+                states: ObsSlice::f32(&states4, 4),
                 ..input.samples
             },
             ..input

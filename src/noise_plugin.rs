@@ -7,6 +7,7 @@ use std::fmt::Write;
 use std::path::{Path, PathBuf};
 use usn_core::batch::Labelled;
 use usn_core::noise::{corrupt, NoiseInput};
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::{Limits, WasmNoise};
 
 /// Create the crate `dir/<name>` for a new noise plugin; returns its folder.
@@ -136,8 +137,7 @@ pub fn inspect(o: &Inspect) -> anyhow::Result<String> {
         .collect();
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: o.state_dim,
+            states: ObsSlice::f32(&states, o.state_dim),
             labels: &actions,
             num_classes: o.actions,
         },

@@ -88,8 +88,8 @@ fn the_environment_reward_is_never_read() {
                 .train_networks(&TrainContext::new(&set, &ce, 4))
                 .unwrap();
             (
-                out.q.logits(&d.states, d.len(), false),
-                out.g.batch_logits(&d.states, d.len()),
+                out.q.logits(&d.states.to_f32_vec(), d.len(), false),
+                out.g.batch_logits(&d.states.to_f32_vec(), d.len()),
                 serde_json::to_string(&out.epochs).unwrap(),
             )
         };
@@ -253,7 +253,8 @@ fn bcq_needs_transitions() {
     assert!(unmet[0].contains("needs transitions"), "{unmet:?}");
     // And training on a set without them fails with the reason.
     let d = demos(100);
-    let set = usn_core::learner::TrainingSet::labelled(&d.states, &[4], 2, &d.actions, None);
+    let set =
+        usn_core::learner::TrainingSet::labelled_rows(d.states.view(), &[4], 2, &d.actions, None);
     let ce = ActionLoss::Positive(PositiveKind::Ce);
     let err = learner
         .train(&TrainContext::new(&set, &ce, 0))

@@ -85,17 +85,15 @@ fn h5py_files_of_the_carla_layout_are_read_bit_for_bit() {
         }
     }
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-    assert_eq!(bits(&demos.states), bits(&states));
+    // Bytes over 255: held as bytes, decoded bit for bit.
+    assert_eq!(demos.states.encoding(), usn_core::obs::Encoding::U8);
+    assert_eq!(bits(&demos.states.to_f32_vec()), bits(&states));
     assert_eq!(demos.actions, labels);
     assert_eq!(bits(&demos.side), bits(&side));
     assert_eq!(demos.truncated, ends);
-    let dim = 3 * 88 * 200;
     // The next state is the file's next frame; a file's last frame is its own.
-    assert_eq!(demos.next_states[..dim], demos.states[dim..2 * dim]);
-    assert_eq!(
-        demos.next_states[2 * dim..3 * dim],
-        demos.states[2 * dim..3 * dim]
-    );
+    assert_eq!(demos.next_states.row(0), demos.states.row(1));
+    assert_eq!(demos.next_states.row(2), demos.states.row(2));
     // Averaged 2 × 2 blocks.
     let half = CarlaDataset
         .load(
@@ -108,11 +106,8 @@ fn h5py_files_of_the_carla_layout_are_read_bit_for_bit() {
         (3, vec![3, 44, 100])
     );
     let block = (states[0] + states[1] + states[200] + states[201]) / 4.0;
-    assert!(
-        (half.states[0] - block).abs() < 1e-6,
-        "{} vs {block}",
-        half.states[0]
-    );
+    let first = half.states.row(0)[0];
+    assert!((first - block).abs() < 1e-6, "{first} vs {block}");
 }
 
 #[test]

@@ -102,15 +102,14 @@ fn the_inverse_dynamics_error_rate_falls_as_the_labelled_fraction_grows() {
     .check()
     .unwrap();
     let t = Transitions {
-        next_states: &demos.next_states,
+        next_states: demos.next_states.view(),
         state_shape: &demos.meta.state_shape,
     };
     let mut rates = Vec::new();
     for epsilon in [0.9, 0.6, 0.3] {
         let input = NoiseInput {
             samples: Labelled {
-                states: &demos.states,
-                state_dim: demos.meta.state_dim,
+                states: demos.states.view(),
                 labels: &demos.actions,
                 num_classes: 4,
             },

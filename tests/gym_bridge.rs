@@ -150,6 +150,13 @@ fn atari_preprocessing_gives_four_stacked_84x84_frames() {
         obs.iter().all(|v| (0.0..=1.0).contains(v)),
         "scaled to [0, 1]"
     );
+    // Every value is exactly k / 255 (numpy's float32 division): demonstrations and the
+    // replay hold these frames as bytes, bit-exactly.
+    assert!(usn_core::obs::is_u8_exact(&obs), "frames of k / 255");
+    let bytes = usn_core::obs::Observations::from_f32(obs.clone(), obs.len());
+    assert_eq!(bytes.encoding(), usn_core::obs::Encoding::U8);
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&bytes.to_f32_vec()), bits(&obs));
     // Frames differ across the stack once the game moves, and the screen is not blank.
     let frame = 84 * 84;
     assert_ne!(obs[..frame], obs[3 * frame..]);
@@ -519,18 +526,18 @@ fn dqn_expert_vs_heuristic() {
     };
     for (name, recipe) in [("DQN", &dqn_recipe), ("heuristic", &heur_recipe)] {
         let (demos, _) = usn_experiment::runner::demonstrations(recipe).unwrap();
-        let (n, d) = (demos.len(), demos.meta.state_dim);
+        let n = demos.len();
         let mut agree = 0usize;
         let mut gaps = Vec::with_capacity(n);
         let (mut small_gap, mut small_gap_agree) = (0usize, 0usize);
         let (mut freq_dqn, mut freq_heur) = ([0usize; 4], [0usize; 4]);
         for i in 0..n {
-            let s = &demos.states[i * d..(i + 1) * d];
-            let qs = q.logits(s);
+            let s = demos.states.row(i);
+            let qs = q.logits(&s);
             let mut sorted = qs.clone();
             sorted.sort_by(|a, b| b.total_cmp(a));
             let gap = sorted[0] - sorted[1];
-            let (a_dqn, a_heur) = (usn_core::nn::argmax(&qs), heuristic.act(s) as usize);
+            let (a_dqn, a_heur) = (usn_core::nn::argmax(&qs), heuristic.act(&s) as usize);
             freq_dqn[a_dqn] += 1;
             freq_heur[a_heur] += 1;
             agree += usize::from(a_dqn == a_heur);
@@ -546,11 +553,11 @@ fn dqn_expert_vs_heuristic() {
         let mut same = 0usize;
         let mut probes = 0usize;
         for i in (0..n).step_by(10) {
-            let s = &demos.states[i * d..(i + 1) * d];
+            let s = demos.states.row(i);
             let mut best: Vec<(f32, usize)> = Vec::with_capacity(k + 1);
             for j in (0..n).filter(|&j| j != i) {
-                let t = &demos.states[j * d..(j + 1) * d];
-                let dist: f32 = s.iter().zip(t).map(|(a, b)| (a - b) * (a - b)).sum();
+                let t = demos.states.row(j);
+                let dist: f32 = s.iter().zip(t.iter()).map(|(a, b)| (a - b) * (a - b)).sum();
                 if best.len() < k || dist < best[k - 1].0 {
                     let at = best.partition_point(|&(x, _)| x <= dist);
                     best.insert(at, (dist, j));
@@ -613,6 +620,10 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
     assert_eq!(q.sizes(), &[3136, 512, 6]);
     let (demos, _) = usn_experiment::runner::demonstrations(&recipe).unwrap();
     assert_eq!(demos.meta.shape(), vec![4, 84, 84]);
+    // Atari's frames are held (and cached) as bytes: a quarter of their f32 memory.
+    assert_eq!(demos.states.encoding(), usn_core::obs::Encoding::U8);
+    assert_eq!(demos.next_states.encoding(), usn_core::obs::Encoding::U8);
+    assert_eq!(demos.states.bytes(), demos.len() * 4 * 84 * 84);
     check_tiny_trials(&dir.path().join("out"), "loss");
 }
 

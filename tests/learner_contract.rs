@@ -29,13 +29,15 @@ struct Centroids {
 
 impl Centroids {
     fn fit(data: &TrainingSet<'_>) -> Self {
-        let d = data.samples.state_dim;
+        let d = data.samples.state_dim();
         let mut sums = vec![vec![0.0f64; d]; data.samples.num_classes];
         let mut counts = vec![0usize; data.samples.num_classes];
+        let mut state = vec![0.0f32; d];
         for i in 0..data.len() {
             let a = data.samples.labels[i] as usize;
             counts[a] += 1;
-            for (s, &x) in sums[a].iter_mut().zip(data.samples.state(i)) {
+            data.samples.states.row_into(i, &mut state);
+            for (s, &x) in sums[a].iter_mut().zip(&state) {
                 *s += f64::from(x);
             }
         }

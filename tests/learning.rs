@@ -12,6 +12,7 @@ use usn_core::eval::{evaluate, mean_std};
 use usn_core::learner::{Learner, TrainContext, TrainingSet};
 use usn_core::loss::{ActionLoss, PositiveKind, UsnConfig};
 use usn_core::noise::{corrupt, NoiseInput, Symmetric};
+use usn_core::obs::ObsSlice;
 use usn_core::uncertainty::MaxProb;
 
 fn demos(steps: usize) -> Demonstrations {
@@ -51,8 +52,7 @@ fn usn_selects_noisy_samples_more_often_than_chance() {
     let d = demos(3000);
     let input = NoiseInput {
         samples: Labelled {
-            states: &d.states,
-            state_dim: 4,
+            states: d.states.view(),
             labels: &d.actions,
             num_classes: 2,
         },
@@ -129,8 +129,7 @@ fn bc_learns_from_images_through_the_cnn_torso() {
         &Symmetric,
         &NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: len,
+                states: ObsSlice::f32(&states, len),
                 labels: &clean,
                 num_classes: c,
             },
@@ -185,8 +184,7 @@ impl OneState {
             &Symmetric,
             &NoiseInput {
                 samples: Labelled {
-                    states: &states,
-                    state_dim: 2,
+                    states: ObsSlice::f32(&states, 2),
                     labels: &clean,
                     num_classes: 4,
                 },

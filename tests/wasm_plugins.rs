@@ -10,6 +10,7 @@ use std::process::Command;
 use std::sync::Mutex;
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
 
@@ -88,8 +89,7 @@ fn rust_symmetric_plugin_equals_its_native_reference_and_the_wat_version() {
     let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 4).collect();
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: 8,
+            states: ObsSlice::f32(&states, 8),
             labels: &actions,
             num_classes: 4,
         },
@@ -262,8 +262,7 @@ fn the_shipped_plugins_give_the_same_output_for_any_chunking() {
     let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 3).collect();
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: 4,
+            states: ObsSlice::f32(&states, 4),
             labels: &actions,
             num_classes: 3,
         },

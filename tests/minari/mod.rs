@@ -119,9 +119,13 @@ fn a_minari_dataset_loads_exactly_as_it_was_recorded() {
         assert_eq!(n, 309, "{format}");
         let f = |k: &str, w: usize| npy::read_f32(&expected.join(format!("{k}.npy")), &[n, w]);
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&d.states), bits(&f("states", 4).unwrap()), "{format}");
         assert_eq!(
-            bits(&d.next_states),
+            bits(&d.states.to_f32_vec()),
+            bits(&f("states", 4).unwrap()),
+            "{format}"
+        );
+        assert_eq!(
+            bits(&d.next_states.to_f32_vec()),
             bits(&f("next_states", 4).unwrap()),
             "{format}"
         );
@@ -198,11 +202,11 @@ fn float64_observations_and_shifted_actions_are_converted() {
     let d = plugin.load(&params, &ctx).unwrap();
     info.check_loaded(&d).unwrap();
     assert_eq!(
-        d.states,
+        d.states.to_f32_vec(),
         npy::read_f32(&expected.join("states.npy"), &[5, 3]).unwrap()
     );
     assert_eq!(
-        d.next_states,
+        d.next_states.to_f32_vec(),
         npy::read_f32(&expected.join("next_states.npy"), &[5, 3]).unwrap()
     );
     assert_eq!(d.actions, [0, 1, 2, 2, 0]);
@@ -348,8 +352,7 @@ fn exported_demonstrations_open_in_minari_with_their_noisy_labels() {
         .unwrap();
     let input = usn_core::noise::NoiseInput {
         samples: usn_core::batch::Labelled {
-            states: &demos.states,
-            state_dim: 4,
+            states: demos.states.view(),
             labels: &demos.actions,
             num_classes: 2,
         },
@@ -365,10 +368,15 @@ fn exported_demonstrations_open_in_minari_with_their_noisy_labels() {
     assert!(flips > 150 && flips < 270, "{flips} of {n} flipped");
     let expected = d.join("expected");
     std::fs::create_dir_all(&expected).unwrap();
-    npy::write_f32(&expected.join("states.npy"), &demos.states, &[n, 4]).unwrap();
+    npy::write_f32(
+        &expected.join("states.npy"),
+        &demos.states.to_f32_vec(),
+        &[n, 4],
+    )
+    .unwrap();
     npy::write_f32(
         &expected.join("next_states.npy"),
-        &demos.next_states,
+        &demos.next_states.to_f32_vec(),
         &[n, 4],
     )
     .unwrap();

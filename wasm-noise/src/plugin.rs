@@ -421,12 +421,12 @@ impl WasmNoise {
 
     /// Run the plugin over `input` in calls of `chunk` samples.
     pub fn run(&self, input: &NoiseInput<'_>, chunk: usize) -> anyhow::Result<Vec<u32>> {
-        let (n, d) = (input.samples.len(), input.samples.state_dim);
-        if n.checked_mul(d) != Some(input.samples.states.len()) {
+        let (n, d) = (input.samples.len(), input.samples.state_dim());
+        if n.checked_mul(d) != Some(input.samples.states.num_values()) {
             bail!(
                 "{}: {} states of dimension {d} for {n} actions (the host's input is inconsistent)",
                 self.file(),
-                input.samples.states.len()
+                input.samples.states.num_values()
             );
         }
         let (num_actions, state_dim) =
@@ -468,15 +468,11 @@ impl WasmNoise {
         for start in (0..n).step_by(chunk) {
             let end = (start + chunk).min(n);
             let m = end - start;
+            // The ABI takes f32 states: frames held as bytes are decoded chunk by chunk.
+            let states = input.samples.states.rows(start..end);
             let memory = x.memory.data_mut(&mut *store);
-            write_le(
-                memory,
-                states_ptr,
-                input.samples.states[start * d..end * d]
-                    .iter()
-                    .map(|v| v.to_bits()),
-            )
-            .map_err(|()| self.bad_block())?;
+            write_le(memory, states_ptr, states.iter().map(|v| v.to_bits()))
+                .map_err(|()| self.bad_block())?;
             write_le(
                 memory,
                 actions_ptr,

@@ -9,6 +9,7 @@
 use proptest::prelude::*;
 use usn_core::batch::Labelled;
 use usn_core::noise::NoiseInput;
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::{Limits, WasmNoise, MAX_MESSAGE_BYTES};
 
 /// Where the generated plugin keeps its data.
@@ -218,7 +219,7 @@ proptest! {
         let states: Vec<f32> = (0..host.n * host.state_dim).map(|i| i as f32 * 0.25 - 3.0).collect();
         let actions: Vec<u32> = (0..host.n).map(|i| (i % host.num_actions) as u32).collect();
         let input = NoiseInput {
- samples: Labelled { states: &states, state_dim: host.state_dim, labels: &actions, num_classes: host.num_actions },
+ samples: Labelled { states: ObsSlice::f32(&states, host.state_dim), labels: &actions, num_classes: host.num_actions },
  epsilon: 0.2,
  seed: 5,
  };

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
@@ -46,8 +47,7 @@ impl Data {
     fn input(&self) -> NoiseInput<'_> {
         NoiseInput {
             samples: Labelled {
-                states: &self.states,
-                state_dim: 3,
+                states: ObsSlice::f32(&self.states, 3),
                 labels: &self.actions,
                 num_classes: 4,
             },

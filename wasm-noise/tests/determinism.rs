@@ -6,6 +6,7 @@
 use rand::{Rng, SeedableRng};
 use usn_core::batch::Labelled;
 use usn_core::noise::{corrupt, NoiseInput, NoiseModel};
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, ModuleCache, WasmNoise};
 
@@ -28,8 +29,7 @@ fn wat_symmetric_equals_the_native_reference_in_any_chunking() {
     for eps in [0.0, 0.2, 0.45] {
         let input = NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: 8,
+                states: ObsSlice::f32(&states, 8),
                 labels: &actions,
                 num_classes: 4,
             },
@@ -101,8 +101,7 @@ fn run_probe(value: &str, xs: &[f32]) -> Vec<u32> {
     let actions = vec![0; xs.len()];
     let input = NoiseInput {
         samples: Labelled {
-            states: xs,
-            state_dim: 1,
+            states: ObsSlice::f32(xs, 1),
             labels: &actions,
             // Any value a probe writes below 2³¹ passes the host's range check (a NaN with
             // the sign bit set fails it, with its bits in the message).

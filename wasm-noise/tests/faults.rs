@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::{Limits, WasmNoise};
 
 /// A minimal valid plugin (identity noise) with pieces replaceable by name.
@@ -84,8 +85,7 @@ fn run_with(text: &str, limits: Limits) -> String {
     let actions: Vec<u32> = (0..64).map(|i| i % 4).collect();
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: 3,
+            states: ObsSlice::f32(&states, 3),
             labels: &actions,
             num_classes: 4,
         },
@@ -112,8 +112,7 @@ fn a_valid_plugin_runs() {
     let states = vec![0.0f32; 10_000 * 2];
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: 2,
+            states: ObsSlice::f32(&states, 2),
             labels: &actions,
             num_classes: 4,
         },
@@ -481,18 +480,17 @@ fn blocks_outside_memory_from_usn_alloc_are_reported() {
 fn host_input_that_does_not_fit_is_an_error_not_a_panic() {
     let (p, _f) = load(&plugin(&[])).unwrap();
     let actions = [0u32, 1, 2, 3];
-    let states = [0.0f32; 7];
-    let input = |states, num_actions| NoiseInput {
+    static STATES: [f32; 7] = [0.0; 7];
+    let input = |states: &'static [f32], num_actions| NoiseInput {
         samples: Labelled {
-            states,
-            state_dim: 2,
+            states: ObsSlice::f32(states, 2),
             labels: &actions,
             num_classes: num_actions,
         },
         epsilon: 0.1,
         seed: 0,
     };
-    let e = format!("{:#}", p.corrupt(&input(&states, 4)).unwrap_err());
+    let e = format!("{:#}", p.corrupt(&input(&STATES, 4)).unwrap_err());
     expect(&e, &["7 states of dimension 2 for 4 actions"]);
     let e = format!("{:#}", p.corrupt(&input(&[0.0; 8], 1 << 31)).unwrap_err());
     expect(&e, &["does not fit ABI v1's 32-bit arguments"]);

@@ -4,13 +4,16 @@
 //! learners receive ([`crate::learner::TrainingSet`]). The labels may be actions or commands;
 //! none of those cares which.
 
-/// States with one discrete label each, row-major.
+use crate::obs::ObsSlice;
+
+/// States with one discrete label each. The states are an [`ObsSlice`]: the rows of a whole
+/// demonstration set (`f32`, or frames held as bytes, [`crate::obs`]) or a mini-batch a
+/// learner gathered as `f32` ([`ObsSlice::f32`]); read them with [`ObsSlice::gather`],
+/// [`ObsSlice::extend_row`] or [`ObsSlice::rows`].
 #[derive(Debug, Clone, Copy)]
 pub struct Labelled<'a> {
-    /// States, row-major `n × state_dim`.
-    pub states: &'a [f32],
-    /// Length of one state (|S|).
-    pub state_dim: usize,
+    /// States, `n` rows of [`Labelled::state_dim`].
+    pub states: ObsSlice<'a>,
     /// One label per state, each in `0..num_classes`.
     pub labels: &'a [u32],
     /// Number of label classes (|A| for actions).
@@ -28,9 +31,9 @@ impl<'a> Labelled<'a> {
         self.labels.is_empty()
     }
 
-    /// The state of sample `i`.
-    pub fn state(&self, i: usize) -> &'a [f32] {
-        &self.states[i * self.state_dim..(i + 1) * self.state_dim]
+    /// Length of one state (|S|).
+    pub fn state_dim(&self) -> usize {
+        self.states.dim()
     }
 
     /// The same states with other labels (e.g. the noisy ones).

@@ -28,6 +28,8 @@
 //!   [`builtins`] registers the framework's own parts; [`params`] turns `params` tables into
 //!   typed parameters with typed errors.
 //! - [`batch`]: [`batch::Labelled`], the one view of labelled states every part shares.
+//! - [`obs`]: observation storage: [`obs::Observations`] (rows held as `f32`, or as bytes
+//!   `k` for frames whose values are exactly `k / 255`) and its view [`obs::ObsSlice`].
 //! - [`rng`]: how every seed is derived from the recipe seed and trial coordinates.
 
 pub mod batch;
@@ -42,6 +44,7 @@ pub mod loss;
 pub mod model;
 pub mod nn;
 pub mod noise;
+pub mod obs;
 pub mod params;
 pub mod policy;
 pub mod registry;

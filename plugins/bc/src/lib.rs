@@ -17,6 +17,7 @@ use usn_core::loss::LossBatch;
 #[cfg(test)]
 use usn_core::nn::NATURE_CNN;
 use usn_core::nn::{Adam, AdamConfig, Architecture, Network, TorsoKind};
+use usn_core::obs::ObsSlice;
 use usn_core::params::{check_hidden_bounds, clip, params_from_table, ParamError};
 use usn_core::rng::{derive_seed, derived_rng};
 
@@ -196,7 +197,7 @@ impl BcLearner {
         let mut shuffle = derived_rng(seed, &["bc", "shuffle"]);
         let mut loss_rng = derived_rng(seed, &["bc", "loss"]);
         let mut session = loss.session(data);
-        let d = data.samples.state_dim;
+        let d = data.samples.state_dim();
         let mut order: Vec<usize> = (0..data.len()).collect();
         let (mut states, mut labels, mut clean) = (Vec::new(), Vec::new(), Vec::new());
         let mut epochs = Vec::new();
@@ -205,11 +206,10 @@ impl BcLearner {
             session.start_epoch(epoch, &model);
             let mut acc = EpochAccumulator::default();
             for chunk in order.chunks(p.batch_size) {
-                states.clear();
+                data.samples.states.gather(chunk, &mut states);
                 labels.clear();
                 clean.clear();
                 for &i in chunk {
-                    states.extend_from_slice(data.samples.state(i));
                     labels.push(data.samples.labels[i]);
                     if let Some(c) = data.clean_labels {
                         clean.push(c[i]);
@@ -218,8 +218,7 @@ impl BcLearner {
                 let logits = model.forward_taped(&states, chunk.len(), true);
                 let batch = LossBatch {
                     samples: Labelled {
-                        states: &states,
-                        state_dim: d,
+                        states: ObsSlice::f32(&states, d),
                         labels: &labels,
                         num_classes: data.samples.num_classes,
                     },

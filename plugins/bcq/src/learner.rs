@@ -33,6 +33,7 @@ use usn_core::loss::{LossBatch, LossSession};
 use usn_core::nn::{
     square_penalty, td_huber_loss, td_huber_loss_weighted, Adam, AdamConfig, Architecture, Network,
 };
+use usn_core::obs::ObsSlice;
 use usn_core::rl::{masked_argmax, td_targets, Icm, NextAction, TargetNetwork};
 use usn_core::rng::{derive_seed, derived_rng};
 
@@ -70,6 +71,8 @@ pub struct TransitionBatch {
     pub clean: Vec<u32>,
     /// Whether `s'` is terminal.
     pub terminated: Vec<bool>,
+    /// Which transitions of the training set were drawn (empty for a batch made by hand).
+    pub indices: Vec<usize>,
 }
 
 impl TransitionBatch {
@@ -85,23 +88,21 @@ impl TransitionBatch {
 
     /// Refill with `size` transitions of `data` drawn uniformly with replacement.
     pub fn draw(&mut self, data: &TrainingSet<'_>, size: usize, rng: &mut usn_core::rng::Rng) {
-        self.states.clear();
-        self.next.clear();
+        self.indices.clear();
         self.labels.clear();
         self.clean.clear();
         self.terminated.clear();
-        let d = data.samples.state_dim;
         for _ in 0..size {
             let i = rng.gen_range(0..data.len());
-            self.states.extend_from_slice(data.samples.state(i));
-            self.next
-                .extend_from_slice(&data.next_states[i * d..(i + 1) * d]);
+            self.indices.push(i);
             self.labels.push(data.samples.labels[i]);
             if let Some(c) = data.clean_labels {
                 self.clean.push(c[i]);
             }
             self.terminated.push(data.terminated[i]);
         }
+        data.samples.states.gather(&self.indices, &mut self.states);
+        data.next_states.gather(&self.indices, &mut self.next);
     }
 }
 
@@ -316,8 +317,7 @@ impl Trainer {
         let (g_logits, g_again) = self.g.forward_taped(&batch.states, b, true).fork();
         let loss_batch = LossBatch {
             samples: Labelled {
-                states: &batch.states,
-                state_dim: self.state_dim,
+                states: ObsSlice::f32(&batch.states, self.state_dim),
                 labels: &batch.labels,
                 num_classes: k,
             },
@@ -375,7 +375,7 @@ pub fn train(
     anyhow::ensure!(!data.is_empty(), "{name}: no demonstrations to train on");
     let n = data.len();
     anyhow::ensure!(
-        data.next_states.len() == n * data.samples.state_dim && data.terminated.len() == n,
+        data.has_transitions(),
         "{name} needs transitions (next states and termination flags); these demonstrations \
          have none"
     );

@@ -12,6 +12,7 @@ use usn_core::batch::Labelled;
 use usn_core::learner::{EpochAccumulator, EpochMetrics, TrainContext, Trained, TrainingSet};
 use usn_core::loss::{LossBatch, LossSession, StepDiagnostics};
 use usn_core::nn::{mse_loss, Adam, AdamConfig, Loss, MseWeights, Parameters};
+use usn_core::obs::ObsSlice;
 use usn_core::rng::{derive_seed, derived_rng, Rng};
 
 /// The score names (`[evaluation] metric = "command_accuracy"`): the held-out
@@ -91,8 +92,7 @@ pub fn objective(
     let action_value = action.value();
     let loss_batch = LossBatch {
         samples: Labelled {
-            states: batch.rows,
-            state_dim: model.row_dim(),
+            states: ObsSlice::f32(batch.rows, model.row_dim()),
             labels: batch.labels,
             num_classes: model.num_commands(),
         },
@@ -176,12 +176,12 @@ pub fn prepare(data: &TrainingSet<'_>, p: &CilParams) -> anyhow::Result<Prepared
             (mean as f32, std as f32)
         })
         .collect();
-    let d = data.samples.state_dim;
+    let d = data.samples.state_dim();
     let row_dim = d + meas.len();
     let mut rows = Vec::with_capacity(n * row_dim);
     let mut targets = Vec::with_capacity(n * 2);
     for i in 0..n {
-        rows.extend_from_slice(data.samples.state(i));
+        data.samples.states.extend_row(i, &mut rows);
         let r = side.row(i);
         for (&c, &(mean, std)) in meas.iter().zip(&standardise) {
             rows.push((r[c] - mean) / std);
@@ -237,12 +237,11 @@ pub fn train(p: &CilParams, ctx: &TrainContext<'_>) -> anyhow::Result<Trained> {
     let train_shape = [row_dim];
     let train_set = TrainingSet {
         samples: Labelled {
-            states: &prepared.rows[..split * row_dim],
-            state_dim: row_dim,
+            states: ObsSlice::f32(&prepared.rows[..split * row_dim], row_dim),
             labels: &data.samples.labels[..split],
             num_classes: num_commands,
         },
-        next_states: &[],
+        next_states: ObsSlice::empty(row_dim),
         terminated: &[],
         truncated: &[],
         state_shape: &train_shape,

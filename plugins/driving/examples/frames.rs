@@ -19,7 +19,6 @@ fn main() -> anyhow::Result<()> {
     };
     let demos = generate(&params, 1)?;
     let zoom = (200 / width).max(1);
-    let dim = demos.meta.state_dim;
     let plane = height * width;
     // Per command, three frames from its stretches: early, middle and late in the set.
     let mut picked: Vec<Vec<usize>> = vec![Vec::new(); NUM_COMMANDS];
@@ -38,7 +37,7 @@ fn main() -> anyhow::Result<()> {
     let mut rgb = vec![255u8; w * h * 3];
     for (c, frames) in picked.iter().enumerate() {
         for (k, &i) in frames.iter().enumerate() {
-            let img = &demos.states[i * dim..(i + 1) * dim];
+            let img = demos.states.row(i);
             for r in 0..height * zoom {
                 for col in 0..width * zoom {
                     let (y, x) = (k * cell_h + r, c * cell_w + col);

@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 use usn_core::dataset::{DatasetContext, DatasetInfo, DatasetPlugin};
 use usn_core::demos::{DemoMeta, Demonstrations};
 use usn_core::learner::LabelKind;
+use usn_core::obs::Observations;
 use usn_core::params::{params_from_table, ParamError};
 
 /// Column of `targets` holding the steer.
@@ -286,9 +287,9 @@ impl DatasetPlugin for CarlaDataset {
                 source: None,
                 checksum: None,
             },
-            states: Vec::with_capacity(frames * dim),
+            states: Observations::with_capacity(dim, frames),
             actions: Vec::with_capacity(frames),
-            next_states: Vec::with_capacity(frames * dim),
+            next_states: Observations::with_capacity(dim, frames),
             terminated: Vec::with_capacity(frames),
             truncated: Vec::with_capacity(frames),
             rewards: Vec::with_capacity(frames),
@@ -311,6 +312,7 @@ impl DatasetPlugin for CarlaDataset {
             })?;
             let n = layout.frames;
             let first = demos.states.len();
+            let mut row = Vec::with_capacity(dim);
             for i in 0..n {
                 let t = &targets[i * cols..(i + 1) * cols];
                 let c = t[COMMAND];
@@ -329,13 +331,14 @@ impl DatasetPlugin for CarlaDataset {
                     t[BRAKE],
                 ]);
                 let image = &rgb[i * h * w * 3..(i + 1) * h * w * 3];
+                row.clear();
                 for ch in 0..3 {
                     for r in 0..oh {
                         for col in 0..ow {
                             let at = |dr: usize, dc: usize| {
                                 u32::from(image[((r * k + dr) * w + col * k + dc) * 3 + ch])
                             };
-                            demos.states.push(if k == 1 {
+                            row.push(if k == 1 {
                                 // Exactly the byte's value over 255.
                                 at(0, 0) as f32 / 255.0
                             } else {
@@ -348,18 +351,17 @@ impl DatasetPlugin for CarlaDataset {
                         }
                     }
                 }
+                // Bytes over 255 (no downsampling) are held as bytes, averages as f32.
+                demos.states.push(&row);
                 demos.rewards.push(0.0);
                 demos.terminated.push(false);
                 demos.truncated.push(i + 1 == n);
             }
             // Next states: the file's next frame; its last frame's is itself.
             let end = demos.states.len();
-            demos
-                .next_states
-                .extend_from_slice(&demos.states[first + dim..end]);
-            demos
-                .next_states
-                .extend_from_slice(&demos.states[end - dim..end]);
+            let states = demos.states.view();
+            demos.next_states.extend_from(states, first + 1..end);
+            demos.next_states.extend_from(states, end - 1..end);
         }
         Ok(demos)
     }

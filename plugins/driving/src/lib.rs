@@ -40,6 +40,7 @@ use render::Indicator;
 use serde::Deserialize;
 use usn_core::demos::{DemoMeta, Demonstrations};
 use usn_core::learner::LabelKind;
+use usn_core::obs::Observations;
 use usn_core::params::ParamError;
 use usn_core::rng::derived_rng;
 use world::{Grid, Route, LEFT, RIGHT};
@@ -230,9 +231,9 @@ pub fn generate(params: &DrivingParams, seed: u64) -> anyhow::Result<Demonstrati
             source: None,
             checksum: None,
         },
-        states: Vec::with_capacity(n * dim),
+        states: Observations::with_capacity(dim, n),
         actions: Vec::with_capacity(n),
-        next_states: Vec::with_capacity(n * dim),
+        next_states: Observations::with_capacity(dim, n),
         terminated: Vec::with_capacity(n),
         truncated: Vec::with_capacity(n),
         rewards: Vec::with_capacity(n),
@@ -266,7 +267,7 @@ pub fn generate(params: &DrivingParams, seed: u64) -> anyhow::Result<Demonstrati
                 render::render(&grid, &car, indicator, size, &mut image);
             }
             let controls: Controls = car::drive(&path, &car, at);
-            demos.states.extend_from_slice(&image);
+            demos.states.push(&image);
             demos.actions.push(command);
             demos.side.extend_from_slice(&[
                 car.speed as f32,
@@ -287,7 +288,7 @@ pub fn generate(params: &DrivingParams, seed: u64) -> anyhow::Result<Demonstrati
             };
             image.clear();
             render::render(&grid, &car, next_indicator, size, &mut image);
-            demos.next_states.extend_from_slice(&image);
+            demos.next_states.push(&image);
             demos.rewards.push(0.0);
             demos.terminated.push(false);
             let route_done =
@@ -323,19 +324,14 @@ mod tests {
         let c = generate(&small(400), 8).unwrap();
         assert_ne!(a.states, c.states);
         assert_eq!(a.len(), 400);
-        assert_eq!(a.states.len(), 400 * 3 * 22 * 50);
+        assert_eq!((a.states.len(), a.states.dim()), (400, 3 * 22 * 50));
         assert_eq!(a.side.len(), 400 * SIDE_COLUMNS.len());
         assert!(a.truncated[399]);
         a.check_finite().unwrap();
         // The next state of a transition inside an episode is the next transition's state.
-        let dim = a.meta.state_dim;
         for i in 0..399 {
             if !a.truncated[i] {
-                assert_eq!(
-                    a.next_states[i * dim..(i + 1) * dim],
-                    a.states[(i + 1) * dim..(i + 2) * dim],
-                    "frame {i}"
-                );
+                assert_eq!(a.next_states.row(i), a.states.row(i + 1), "frame {i}");
             }
         }
     }

@@ -33,12 +33,9 @@ pub fn clone_behaviour(
         order.shuffle(&mut rng);
         let (mut sum, mut batches) = (0.0, 0usize);
         for chunk in order.chunks(batch_size) {
-            states.clear();
+            data.samples.states.gather(chunk, &mut states);
             labels.clear();
-            for &i in chunk {
-                states.extend_from_slice(data.samples.state(i));
-                labels.push(data.samples.labels[i]);
-            }
+            labels.extend(chunk.iter().map(|&i| data.samples.labels[i]));
             let logits = actor.forward_taped(&states, chunk.len(), false);
             let loss = LossGraph::new(logits, &labels, PositiveKind::Ce).finish(None);
             anyhow::ensure!(

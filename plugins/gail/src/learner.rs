@@ -13,6 +13,7 @@ use usn_core::batch::Labelled;
 use usn_core::learner::{EpochAccumulator, EpochMetrics, TrainContext, TrainingSet};
 use usn_core::loss::{LossBatch, LossSession};
 use usn_core::nn::{surrogate_loss, Adam, AdamConfig};
+use usn_core::obs::ObsSlice;
 use usn_core::rl::ppo::{ActorCritic, Ppo, Rollout};
 use usn_core::rl::VecEnv;
 use usn_core::rng::{derive_seed, derived_rng, Rng};
@@ -142,7 +143,7 @@ pub fn train(
     anyhow::ensure!(!data.is_empty(), "GAIL: no demonstrations to imitate");
     let seed = ctx.seed;
     let envs = VecEnv::new(ctx.env()?, p.n_envs, derive_seed(seed, &["gail", "envs"]))?;
-    let (dim, k) = (data.samples.state_dim, data.samples.num_classes);
+    let (dim, k) = (data.samples.state_dim(), data.samples.num_classes);
     anyhow::ensure!(
         envs.observation_dim() == dim && envs.num_actions() == k,
         "GAIL: the environment has {}-value observations and {} actions, the demonstrations \
@@ -318,7 +319,7 @@ impl Critic {
                 for start in (0..s.len()).step_by(CHUNK) {
                     let n = CHUNK.min(s.len() - start);
                     let f = d.net.logits(
-                        &s.states[start * s.state_dim..(start + n) * s.state_dim],
+                        &s.states.rows(start..start + n),
                         &s.labels[start..start + n],
                         n,
                     );
@@ -371,11 +372,10 @@ impl Critic {
                 let mut total = ve + va;
                 if let (Some(aux_e), Some(aux_a)) = (expert.aux, agent.aux) {
                     let head = d.net.auxiliary();
-                    let (dim, k) = (data.samples.state_dim, data.samples.num_classes);
+                    let (dim, k) = (data.samples.state_dim(), data.samples.num_classes);
                     let expert_batch = LossBatch {
                         samples: Labelled {
-                            states: &buf.expert_states,
-                            state_dim: dim,
+                            states: ObsSlice::f32(&buf.expert_states, dim),
                             labels: &buf.expert_labels,
                             num_classes: k,
                         },
@@ -387,8 +387,7 @@ impl Critic {
                             .batch_loss(aux_e, &expert_batch, &head, &mut draws.loss);
                     let agent_batch = LossBatch {
                         samples: Labelled {
-                            states: &buf.agent_states,
-                            state_dim: dim,
+                            states: ObsSlice::f32(&buf.agent_states, dim),
                             labels: &buf.agent_actions,
                             num_classes: k,
                         },
@@ -548,11 +547,10 @@ struct Buffers {
 
 impl Buffers {
     fn expert(&mut self, data: &TrainingSet<'_>, demo: &[usize]) {
-        self.expert_states.clear();
+        data.samples.states.gather(demo, &mut self.expert_states);
         self.expert_labels.clear();
         self.expert_clean.clear();
         for &i in demo {
-            self.expert_states.extend_from_slice(data.samples.state(i));
             self.expert_labels.push(data.samples.labels[i]);
             if let Some(c) = data.clean_labels {
                 self.expert_clean.push(c[i]);

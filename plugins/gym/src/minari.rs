@@ -21,6 +21,7 @@ use usn_core::dataset::{DatasetContext, DatasetInfo, DatasetPlugin};
 use usn_core::demos::{DemoMeta, Demonstrations};
 use usn_core::eval::mean_std;
 use usn_core::learner::LabelKind;
+use usn_core::obs::Observations;
 use usn_core::params::{params_from_table, ParamError};
 
 /// The Python side, compiled into a module of its own on each use.
@@ -235,6 +236,18 @@ impl DatasetPlugin for MinariDataset {
             let (m, s) = mean_std(&l.returns);
             (Some(m), Some(s))
         };
+        let dim = d.shape.iter().product();
+        let rows = |values: Vec<f32>| {
+            anyhow::ensure!(
+                values.len() == l.steps * dim,
+                "Minari dataset `{name}`: {} observation values for {} steps of {dim}",
+                values.len(),
+                l.steps
+            );
+            // Frames of `k / 255` values are held as bytes.
+            Ok(Observations::from_f32(values, dim))
+        };
+        let (states, next_states) = (rows(l.states)?, rows(l.next_states)?);
         Ok(Demonstrations {
             meta: DemoMeta {
                 env_id: d.env_id.clone().unwrap_or_default(),
@@ -245,7 +258,7 @@ impl DatasetPlugin for MinariDataset {
                 expert_return_std: std,
                 episode_returns: l.returns,
                 seed: ctx.seed,
-                state_dim: d.shape.iter().product(),
+                state_dim: dim,
                 state_shape: d.shape.clone(),
                 num_actions: d.num_actions,
                 labels: LabelKind::Action,
@@ -253,9 +266,9 @@ impl DatasetPlugin for MinariDataset {
                 source: None,
                 checksum: None,
             },
-            states: l.states,
+            states,
             actions,
-            next_states: l.next_states,
+            next_states,
             terminated: l.terminated.iter().map(|&b| b != 0).collect(),
             truncated: l.truncated.iter().map(|&b| b != 0).collect(),
             rewards: l.rewards,
@@ -303,6 +316,16 @@ pub fn export(spec: &ExportSpec, demos: &Demonstrations, noisy: &[u32]) -> anyho
         }
     );
     let le = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    // Observations go to the bridge as f32 (frames held as bytes are decoded row by row).
+    let le_rows = |o: &Observations| {
+        let mut out = Vec::with_capacity(o.len() * o.dim() * 4);
+        let mut row = vec![0.0f32; o.dim()];
+        for i in 0..o.len() {
+            o.row_into(i, &mut row);
+            out.extend(row.iter().flat_map(|x| x.to_le_bytes()));
+        }
+        out
+    };
     let le32 = |v: &[u32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     let flags = |v: &[bool]| v.iter().map(|&b| b as u8).collect::<Vec<u8>>();
     let path: String = with_bridge(|py, m| {
@@ -311,8 +334,11 @@ pub fn export(spec: &ExportSpec, demos: &Demonstrations, noisy: &[u32]) -> anyho
         kw.set_item("dataset_id", spec.dataset_id.as_str())?;
         kw.set_item("shape", demos.meta.shape())?;
         kw.set_item("num_actions", demos.meta.num_actions)?;
-        kw.set_item("states", PyBytes::new(py, &le(&demos.states)))?;
-        kw.set_item("next_states", PyBytes::new(py, &le(&demos.next_states)))?;
+        kw.set_item("states", PyBytes::new(py, &le_rows(&demos.states)))?;
+        kw.set_item(
+            "next_states",
+            PyBytes::new(py, &le_rows(&demos.next_states)),
+        )?;
         kw.set_item("actions", PyBytes::new(py, &le32(&demos.actions)))?;
         kw.set_item("noisy", PyBytes::new(py, &le32(noisy)))?;
         kw.set_item("terminated", PyBytes::new(py, &flags(&demos.terminated)))?;

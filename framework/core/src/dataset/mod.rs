@@ -115,8 +115,8 @@ impl DatasetInfo {
         let d = m.state_dim;
         anyhow::ensure!(
             m.steps == n
-                && demos.states.len() == n * d
-                && demos.next_states.len() == n * d
+                && (demos.states.len(), demos.states.dim()) == (n, d)
+                && (demos.next_states.len(), demos.next_states.dim()) == (n, d)
                 && demos.terminated.len() == n
                 && demos.truncated.len() == n
                 && demos.rewards.len() == n

@@ -348,7 +348,9 @@ mod tests {
         let desc = serde_json::json!({"nan": true});
         let err = load_or_collect(dir.path(), &desc, || {
             let mut d = clean_set();
-            d.states[7] = f32::INFINITY;
+            let mut row = d.states.row(1).into_owned();
+            row[3] = f32::INFINITY;
+            d.states.set_row(1, &row);
             Ok(d)
         })
         .unwrap_err();

@@ -10,6 +10,7 @@ use crate::batch::Labelled;
 use crate::env::Env;
 use crate::eval::mean_std;
 use crate::learner::{LabelKind, SideTable, TrainingSet};
+use crate::obs::Observations;
 use crate::policy::Policy;
 use anyhow::{ensure, Context};
 use serde::{Deserialize, Serialize};
@@ -80,17 +81,19 @@ impl DemoMeta {
 }
 
 /// A demonstration set. Rewards are kept for reporting the expert's return only: no learner
-/// reads them.
+/// reads them. States and next states are [`Observations`]: image frames whose values are all
+/// exactly `k / 255` (Atari's, CARLA's) are held as one byte per value, anything else as `f32`;
+/// learners read the same `f32` values either way.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Demonstrations {
     /// What produced the set.
     pub meta: DemoMeta,
-    /// States, row-major `steps × state_dim`.
-    pub states: Vec<f32>,
+    /// States, `steps` rows of `state_dim`.
+    pub states: Observations,
     /// The expert's actions.
     pub actions: Vec<u32>,
-    /// Next states, row-major.
-    pub next_states: Vec<f32>,
+    /// Next states, `steps` rows of `state_dim`.
+    pub next_states: Observations,
     /// The transition reached a terminal state (no value beyond it).
     pub terminated: Vec<bool>,
     /// The episode was cut after this transition (the environment's time limit, or the end of
@@ -122,12 +125,11 @@ impl Demonstrations {
     ) -> TrainingSet<'a> {
         TrainingSet {
             samples: Labelled {
-                states: &self.states,
-                state_dim: self.meta.state_dim,
+                states: self.states.view(),
                 labels,
                 num_classes: self.meta.num_actions,
             },
-            next_states: &self.next_states,
+            next_states: self.next_states.view(),
             terminated: &self.terminated,
             truncated: &self.truncated,
             state_shape: &self.meta.state_shape,
@@ -167,9 +169,9 @@ impl Demonstrations {
                 source: None,
                 checksum: None,
             },
-            states: Vec::new(),
+            states: Observations::new(d),
             actions: Vec::new(),
-            next_states: Vec::new(),
+            next_states: Observations::new(d),
             terminated: Vec::new(),
             truncated: Vec::new(),
             rewards: Vec::new(),
@@ -193,9 +195,9 @@ impl Demonstrations {
                 let action = expert.act(&state);
                 let outcome = env.step(action)?;
                 total += outcome.reward;
-                demos.states.extend_from_slice(&state);
+                demos.states.push(&state);
                 demos.actions.push(action);
-                demos.next_states.extend_from_slice(env.observation());
+                demos.next_states.push(env.observation());
                 demos.terminated.push(outcome.terminated);
                 demos
                     .truncated
@@ -224,30 +226,58 @@ impl Demonstrations {
     /// Fail if a state, next state or side value is NaN or infinite (a learner must never
     /// train on them).
     pub fn check_finite(&self) -> anyhow::Result<()> {
-        for (name, values) in [
-            ("states", &self.states),
-            ("next_states", &self.next_states),
-            ("side", &self.side),
+        let side = self
+            .side
+            .iter()
+            .position(|v| !v.is_finite())
+            .map(|i| (i, self.side[i]));
+        for (name, bad) in [
+            ("states", self.states.first_non_finite()),
+            ("next_states", self.next_states.first_non_finite()),
+            ("side", side),
         ] {
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                anyhow::bail!(
-                    "`{name}` holds a non-finite value ({}) at index {i}",
-                    values[i]
-                );
+            if let Some((i, v)) = bad {
+                anyhow::bail!("`{name}` holds a non-finite value ({v}) at index {i}");
             }
         }
         Ok(())
     }
 
-    /// Write the set into the folder `dir`: `states.npy` (f32, steps × dim), `actions.npy`
-    /// (u32), `next_states.npy`, `terminated.npy` and `truncated.npy` (bool), `rewards.npy`
-    /// (f32), `side.npy` (f32, steps × columns, only with side columns) and `meta.json`.
+    /// Bytes the set's arrays hold (states and next states as stored — bytes or `f32` —,
+    /// actions, flags, rewards and side columns; not the metadata).
+    pub fn bytes(&self) -> usize {
+        self.states.bytes()
+            + self.next_states.bytes()
+            + self.actions.len() * 4
+            + self.terminated.len()
+            + self.truncated.len()
+            + self.rewards.len() * 4
+            + self.side.len() * 4
+    }
+
+    /// Write the set into the folder `dir`: `states.npy` (steps × dim: f32, or u8 when the
+    /// states are held as bytes — byte `k` is the value `k / 255`), `actions.npy` (u32),
+    /// `next_states.npy` (as `states.npy`), `terminated.npy` and `truncated.npy` (bool),
+    /// `rewards.npy` (f32), `side.npy` (f32, steps × columns, only with side columns) and
+    /// `meta.json`.
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let (n, d) = (self.len(), self.meta.state_dim);
-        npy::write_f32(&dir.join("states.npy"), &self.states, &[n, d])?;
+        ensure!(
+            self.states.len() == n && self.next_states.len() == n,
+            "{} states and {} next states for {n} actions",
+            self.states.len(),
+            self.next_states.len()
+        );
+        ensure!(
+            self.states.dim() == d && self.next_states.dim() == d,
+            "rows of {} and {} values for states of dimension {d}",
+            self.states.dim(),
+            self.next_states.dim()
+        );
+        npy::write_observations(&dir.join("states.npy"), &self.states)?;
         npy::write_u32(&dir.join("actions.npy"), &self.actions, &[n])?;
-        npy::write_f32(&dir.join("next_states.npy"), &self.next_states, &[n, d])?;
+        npy::write_observations(&dir.join("next_states.npy"), &self.next_states)?;
         npy::write_bool(&dir.join("terminated.npy"), &self.terminated, &[n])?;
         npy::write_bool(&dir.join("truncated.npy"), &self.truncated, &[n])?;
         npy::write_f32(&dir.join("rewards.npy"), &self.rewards, &[n])?;
@@ -268,7 +298,8 @@ impl Demonstrations {
         dir.join("dones.npy").exists() && !dir.join("terminated.npy").exists()
     }
 
-    /// Read a set written by [`Demonstrations::save`].
+    /// Read a set written by [`Demonstrations::save`] (states in f32 or u8 files; f32 frames
+    /// whose values are all `k / 255`, as older versions wrote them, are held as bytes).
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
         let meta_path = dir.join("meta.json");
         let mut meta: DemoMeta = serde_json::from_str(
@@ -295,9 +326,9 @@ impl Demonstrations {
         let (n, d, w) = (meta.steps, meta.state_dim, meta.side_columns.len());
         meta.state_shape = meta.shape();
         let demos = Self {
-            states: npy::read_f32(&dir.join("states.npy"), &[n, d])?,
+            states: npy::read_observations(&dir.join("states.npy"), [n, d])?,
             actions: npy::read_u32(&dir.join("actions.npy"), &[n])?,
-            next_states: npy::read_f32(&dir.join("next_states.npy"), &[n, d])?,
+            next_states: npy::read_observations(&dir.join("next_states.npy"), [n, d])?,
             terminated: npy::read_bool(&dir.join("terminated.npy"), &[n])?,
             truncated: npy::read_bool(&dir.join("truncated.npy"), &[n])?,
             rewards: npy::read_f32(&dir.join("rewards.npy"), &[n])?,
@@ -380,9 +411,11 @@ mod tests {
         assert_eq!(d.len(), 1200);
         assert_eq!(d.meta.episodes, 3); // 500 + 500 + 200 (cut)
         assert_eq!(d.meta.episode_returns, vec![500.0, 500.0]);
-        assert_eq!(d.states.len(), 1200 * 4);
+        assert_eq!((d.states.len(), d.states.dim()), (1200, 4));
+        // Vector observations stay f32.
+        assert_eq!(d.states.encoding(), crate::obs::Encoding::F32);
         // s'_i = s_{i+1} inside an episode.
-        assert_eq!(&d.next_states[..4], &d.states[4..8]);
+        assert_eq!(d.next_states.row(0), d.states.row(1));
         // Both 500-step episodes hit the time limit; the budget cuts the third.
         let cut: Vec<usize> = (0..d.len()).filter(|&i| d.truncated[i]).collect();
         assert_eq!(cut, vec![499, 999, 1199]);
@@ -396,7 +429,10 @@ mod tests {
         )
         .unwrap();
         assert_eq!(e.len(), 1000);
-        assert_eq!(&e.states[..], &d.states[..4000]);
+        assert_eq!(
+            &*e.states.view().rows(0..1000),
+            &*d.states.view().rows(0..1000)
+        );
 
         let dir = tempfile::tempdir().unwrap();
         d.save(dir.path()).unwrap();

@@ -1,6 +1,9 @@
 //! Minimal `.npy` (NumPy format 1.0) reading and writing for the dtypes demonstrations use:
-//! little-endian `f32`, `u32` and `bool`, C order. `numpy.load` reads these files.
+//! little-endian `f32`, `u32`, `u8` and `bool`, C order. `numpy.load` reads these files.
+//! Observations ([`write_observations`], [`read_observations`]) are `f32` or `u8` files: a
+//! `u8` file holds the bytes `k` of values `k / 255` ([`crate::obs`]).
 
+use crate::obs::{Encoding, Observations};
 use anyhow::{bail, ensure, Context};
 use std::io::Write;
 use std::path::Path;
@@ -78,9 +81,50 @@ pub fn write_bool(path: &Path, data: &[bool], shape: &[usize]) -> anyhow::Result
     )
 }
 
-/// Read a file's payload, checking its dtype and shape.
-fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
+/// Write `u8` values with `shape`.
+pub fn write_u8(path: &Path, data: &[u8], shape: &[usize]) -> anyhow::Result<()> {
+    write(path, "|u1", shape, data)
+}
+
+/// Write observation rows (`rows × dim`): a `u8` file of the bytes when they are held as
+/// bytes, else an `f32` file.
+pub fn write_observations(path: &Path, obs: &Observations) -> anyhow::Result<()> {
+    let shape = [obs.len(), obs.dim()];
+    match obs.as_u8() {
+        Some(bytes) => write_u8(path, bytes, &shape),
+        None => write_f32(path, &obs.view().rows(0..obs.len()), &shape),
+    }
+}
+
+/// Read observation rows of `shape` (`[rows, dim]`) from an `f32` file (stored as bytes when
+/// every value is exactly `k / 255`, see [`Observations::from_f32`]) or a `u8` file (the bytes
+/// `k` of `k / 255`).
+pub fn read_observations(path: &Path, shape: [usize; 2]) -> anyhow::Result<Observations> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let (dict, start) = header_of(path, &bytes)?;
+    if dict.contains("'|u1'") {
+        let payload = payload(path, &bytes, dict, start, "|u1", &shape)?;
+        return Ok(Observations::from_u8(payload.to_vec(), shape[1]));
+    }
+    let payload = payload(path, &bytes, dict, start, "<f4", &shape)?;
+    // Row by row, so that a frame file never holds a second f32 copy next to its bytes.
+    let mut obs = Observations::with_capacity(shape[1], shape[0]);
+    let mut row = Vec::with_capacity(shape[1]);
+    for chunk in payload.chunks_exact(4 * shape[1].max(1)) {
+        row.clear();
+        row.extend(
+            chunk
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+        );
+        obs.push(&row);
+    }
+    debug_assert!(obs.encoding() == Encoding::F32 || obs.bytes() == payload.len() / 4);
+    Ok(obs)
+}
+
+/// The header dictionary of a file's bytes and where its payload starts.
+fn header_of<'b>(path: &Path, bytes: &'b [u8]) -> anyhow::Result<(&'b str, usize)> {
     ensure!(
         bytes.len() >= 10 && &bytes[..6] == MAGIC,
         "{}: not a .npy file",
@@ -95,6 +139,18 @@ fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
         v => bail!("{}: unsupported .npy version {v}", path.display()),
     };
     let dict = std::str::from_utf8(bytes.get(start..start + len).context("truncated header")?)?;
+    Ok((dict, start + len))
+}
+
+/// The payload of a file whose header is `dict`, checking its dtype and shape.
+fn payload<'b>(
+    path: &Path,
+    bytes: &'b [u8],
+    dict: &str,
+    start: usize,
+    descr: &str,
+    shape: &[usize],
+) -> anyhow::Result<&'b [u8]> {
     let expected = String::from_utf8(header(descr, shape)[10..].to_vec())?;
     let norm = |s: &str| s.replace(' ', "").trim().to_string();
     ensure!(
@@ -104,8 +160,8 @@ fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
         dict.trim(),
         expected.trim()
     );
-    let payload = bytes[start + len..].to_vec();
-    let item = if descr == "|b1" { 1 } else { 4 };
+    let payload = &bytes[start..];
+    let item = if descr.starts_with('|') { 1 } else { 4 };
     ensure!(
         payload.len() == shape.iter().product::<usize>() * item,
         "{}: {} bytes of data for shape {shape:?}",
@@ -113,6 +169,18 @@ fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
         payload.len()
     );
     Ok(payload)
+}
+
+/// Read a file's payload, checking its dtype and shape.
+fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let (dict, start) = header_of(path, &bytes)?;
+    Ok(payload(path, &bytes, dict, start, descr, shape)?.to_vec())
+}
+
+/// Read `u8` values, checking the shape.
+pub fn read_u8(path: &Path, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
+    read(path, "|u1", shape)
 }
 
 /// Read `f32` values, checking the shape.

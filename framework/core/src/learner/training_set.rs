@@ -2,6 +2,7 @@
 //! for conditional imitation), transitions, and optional side columns.
 
 use crate::batch::Labelled;
+use crate::obs::ObsSlice;
 use serde::{Deserialize, Serialize};
 
 /// What the discrete labels of a demonstration set are. Noise models and uncertainty
@@ -62,8 +63,9 @@ pub struct TrainingSet<'a> {
     /// The states and their (noisy) labels; `samples.num_classes` is the number of actions
     /// (or commands).
     pub samples: Labelled<'a>,
-    /// Next states, row-major `n × state_dim` (for learners that use transitions).
-    pub next_states: &'a [f32],
+    /// Next states, `n` rows of `state_dim` (for learners that use transitions; no rows in a
+    /// [`TrainingSet::labelled`] set).
+    pub next_states: ObsSlice<'a>,
     /// The transition ended in a terminal state (no bootstrapping past it).
     pub terminated: &'a [bool],
     /// The episode was cut after the transition (a time limit or the end of the budget): not
@@ -81,10 +83,23 @@ pub struct TrainingSet<'a> {
 }
 
 impl<'a> TrainingSet<'a> {
-    /// Labelled states without transitions or side columns (the transition slices are empty):
-    /// enough for learners that need neither, such as BC.
+    /// Labelled `f32` states (row-major) without transitions or side columns (the transition
+    /// slices are empty): enough for learners that need neither, such as BC.
     pub fn labelled(
         states: &'a [f32],
+        state_shape: &'a [usize],
+        num_actions: usize,
+        labels: &'a [u32],
+        clean_labels: Option<&'a [u32]>,
+    ) -> Self {
+        let states = ObsSlice::f32(states, state_shape.iter().product());
+        Self::labelled_rows(states, state_shape, num_actions, labels, clean_labels)
+    }
+
+    /// [`TrainingSet::labelled`] with states of any storage (e.g. the view of
+    /// [`crate::obs::Observations`] holding frames as bytes).
+    pub fn labelled_rows(
+        states: ObsSlice<'a>,
         state_shape: &'a [usize],
         num_actions: usize,
         labels: &'a [u32],
@@ -93,11 +108,10 @@ impl<'a> TrainingSet<'a> {
         Self {
             samples: Labelled {
                 states,
-                state_dim: state_shape.iter().product(),
                 labels,
                 num_classes: num_actions,
             },
-            next_states: &[],
+            next_states: ObsSlice::empty(states.dim()),
             terminated: &[],
             truncated: &[],
             state_shape,
@@ -115,6 +129,14 @@ impl<'a> TrainingSet<'a> {
     /// Whether the set is empty.
     pub fn is_empty(&self) -> bool {
         self.samples.is_empty()
+    }
+
+    /// Whether it has a next state and a terminal flag for every sample.
+    pub fn has_transitions(&self) -> bool {
+        let n = self.len();
+        self.next_states.len() == n
+            && self.next_states.num_values() == self.samples.states.num_values()
+            && self.terminated.len() == n
     }
 
     /// The episode ended after transition `i` (terminated or truncated).

@@ -30,6 +30,7 @@ use crate::batch::Labelled;
 use crate::learner::TrainingSet;
 use crate::model::TargetModel;
 use crate::nn::Logits;
+use crate::obs::ObsSlice;
 use crate::rng::Rng;
 use crate::uncertainty::{EstimatorBatch, Scope};
 use std::collections::VecDeque;
@@ -126,7 +127,7 @@ impl LossSession<'_> {
         let mut probs = Vec::with_capacity(s.len() * s.num_classes);
         for start in (0..s.len()).step_by(EPOCH_CHUNK) {
             let n = EPOCH_CHUNK.min(s.len() - start);
-            probs.extend(model.probs(&s.states[start * s.state_dim..(start + n) * s.state_dim], n));
+            probs.extend(model.probs(&s.states.rows(start..start + n), n));
         }
         Some(estimator.estimate(
             &EstimatorBatch {
@@ -169,8 +170,7 @@ impl LossSession<'_> {
                 let labels: Vec<u32> = self.window.iter().flat_map(|(_, l)| l.clone()).collect();
                 let pooled = EstimatorBatch {
                     samples: Labelled {
-                        states: &[],
-                        state_dim: 0,
+                        states: ObsSlice::f32(&[], 0),
                         labels: &labels,
                         num_classes: batch.samples.num_classes,
                     },
@@ -224,8 +224,7 @@ mod tests {
     fn loss_batch<'a>(s: &'a [f32], labels: &'a [u32], clean: Option<&'a [u32]>) -> LossBatch<'a> {
         LossBatch {
             samples: Labelled {
-                states: s,
-                state_dim: 3,
+                states: ObsSlice::f32(s, 3),
                 labels,
                 num_classes: K,
             },
@@ -299,8 +298,7 @@ mod tests {
             plain.estimate(
                 &EstimatorBatch {
                     samples: Labelled {
-                        states: &[],
-                        state_dim: 0,
+                        states: ObsSlice::f32(&[], 0),
                         labels: l,
                         num_classes: K,
                     },

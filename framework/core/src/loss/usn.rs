@@ -151,6 +151,7 @@ mod tests {
     use crate::batch::Labelled;
     use crate::loss::{ActionLoss, LossBatch};
     use crate::nn::Network;
+    use crate::obs::ObsSlice;
     use crate::uncertainty::{EstimatorBatch, MaxProb, UncertaintyEstimator};
     use std::sync::Arc;
 
@@ -202,8 +203,7 @@ mod tests {
         };
         let batch = LossBatch {
             samples: Labelled {
-                states: &states,
-                state_dim: states.len() / labels.len(),
+                states: ObsSlice::f32(&states, states.len() / labels.len()),
                 labels: &labels,
                 num_classes: 4,
             },
@@ -215,8 +215,7 @@ mod tests {
         let d = diag.usn.unwrap();
         let eb = EstimatorBatch {
             samples: Labelled {
-                states: &states,
-                state_dim: states.len() / labels.len(),
+                states: ObsSlice::f32(&states, states.len() / labels.len()),
                 labels: &labels,
                 num_classes: 4,
             },

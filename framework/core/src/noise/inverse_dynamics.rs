@@ -140,7 +140,7 @@ impl InverseDynamics {
     /// Train `I` on the labelled part and label the rest (see the module documentation).
     fn label(&self, input: &NoiseInput<'_>, t: &Transitions<'_>) -> anyhow::Result<Vec<u32>> {
         let s = input.samples;
-        let (n, d) = (s.len(), s.state_dim);
+        let (n, d) = (s.len(), s.state_dim());
         anyhow::ensure!(n > 0, "inverse-dynamics noise: no samples");
         let p = &self.params;
         let rho = 1.0 - input.epsilon;
@@ -189,8 +189,8 @@ impl InverseDynamics {
             },
         );
         let pair = |i: usize, x: &mut Vec<f32>| {
-            x.extend_from_slice(s.state(i));
-            x.extend_from_slice(&t.next_states[i * d..(i + 1) * d]);
+            s.states.extend_row(i, x);
+            t.next_states.extend_row(i, x);
         };
         let mut shuffle = derived_rng(input.seed, &["inverse-dynamics", "batches"]);
         let mut pool: Vec<usize> = labelled.to_vec();
@@ -236,7 +236,7 @@ fn fingerprint(input: &NoiseInput<'_>) -> u64 {
     let mut text = format!(
         "{}:{}:{}:",
         input.samples.len(),
-        input.samples.state_dim,
+        input.samples.state_dim(),
         input.samples.num_classes
     );
     text.extend(
@@ -285,6 +285,7 @@ impl NoiseModel for InverseDynamics {
 mod tests {
     use super::*;
     use crate::batch::Labelled;
+    use crate::obs::ObsSlice;
     use rand::Rng;
 
     /// Vector states whose command is the direction of the step to the next state, blurred
@@ -318,8 +319,7 @@ mod tests {
         .unwrap();
         let input = |epsilon| NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: 2,
+                states: ObsSlice::f32(&states, 2),
                 labels: &labels,
                 num_classes: 4,
             },
@@ -327,7 +327,7 @@ mod tests {
             seed: 3,
         };
         let t = Transitions {
-            next_states: &next,
+            next_states: ObsSlice::f32(&next, 2),
             state_shape: &[2],
         };
         let (noisy, report) = super::super::corrupt_with(&model, &input(0.7), Some(&t)).unwrap();

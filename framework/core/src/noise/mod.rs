@@ -19,6 +19,7 @@ pub use state_dependent::StateDependent;
 pub use symmetric::Symmetric;
 
 use crate::batch::Labelled;
+use crate::obs::ObsSlice;
 use anyhow::{bail, ensure};
 
 /// What a noise model is given: the samples with their clean labels, and the noise instance's
@@ -36,8 +37,9 @@ pub struct NoiseInput<'a> {
 /// The transitions of the samples of a [`NoiseInput`], for the models that read them.
 #[derive(Debug, Clone, Copy)]
 pub struct Transitions<'a> {
-    /// Next states, row-major `n × state_dim`.
-    pub next_states: &'a [f32],
+    /// Next states, `n` rows of `state_dim` (read them with [`ObsSlice::extend_row`] or
+    /// [`ObsSlice::rows`], chunk by chunk).
+    pub next_states: ObsSlice<'a>,
     /// The state's shape (`[state_dim]`, or `[c, h, w]` for images).
     pub state_shape: &'a [usize],
 }
@@ -139,21 +141,21 @@ pub fn corrupt_with(
 ) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
     if let Some(t) = transitions {
         ensure!(
-            t.next_states.len() == input.samples.states.len()
-                && t.state_shape.iter().product::<usize>() == input.samples.state_dim,
+            t.next_states.num_values() == input.samples.states.num_values()
+                && t.state_shape.iter().product::<usize>() == input.samples.state_dim(),
             "noise input: {} next-state values and the shape {:?} for {} states of dimension {}",
-            t.next_states.len(),
+            t.next_states.num_values(),
             t.state_shape,
             input.samples.len(),
-            input.samples.state_dim
+            input.samples.state_dim()
         );
     }
     ensure!(
-        input.samples.states.len() == input.samples.len() * input.samples.state_dim,
+        input.samples.states.num_values() == input.samples.len() * input.samples.state_dim(),
         "noise input: {} state values for {} samples of dimension {}",
-        input.samples.states.len(),
+        input.samples.states.num_values(),
         input.samples.len(),
-        input.samples.state_dim
+        input.samples.state_dim()
     );
     ensure!(
         input.samples.num_classes >= 2,
@@ -256,8 +258,7 @@ pub(crate) mod test_support {
         let (states, actions) = synthetic(2_000, 4, num_actions, 9);
         let input = |seed| NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: 4,
+                states: ObsSlice::f32(&states, 4),
                 labels: &actions,
                 num_classes: num_actions,
             },
@@ -296,8 +297,7 @@ mod tests {
     fn out_of_range_actions_from_a_model_are_rejected() {
         let input = NoiseInput {
             samples: Labelled {
-                states: &[0.0; 2],
-                state_dim: 1,
+                states: ObsSlice::f32(&[0.0; 2], 1),
                 labels: &[0, 1],
                 num_classes: 2,
             },

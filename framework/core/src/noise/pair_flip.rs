@@ -49,6 +49,7 @@ mod tests {
     use super::super::{corrupt, NoiseInput, NoiseModel};
     use super::*;
     use crate::batch::Labelled;
+    use crate::obs::ObsSlice;
 
     #[test]
     fn flip_rate_and_transition_match_spec() {
@@ -57,8 +58,7 @@ mod tests {
             let (states, actions) = synthetic(n, 3, num_actions, 3);
             let input = NoiseInput {
                 samples: Labelled {
-                    states: &states,
-                    state_dim: 3,
+                    states: ObsSlice::f32(&states, 3),
                     labels: &actions,
                     num_classes: num_actions,
                 },

@@ -35,7 +35,7 @@ impl NoiseModel for StateDependent {
     fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
         let (n, d, k) = (
             input.samples.len(),
-            input.samples.state_dim,
+            input.samples.state_dim(),
             input.samples.num_classes,
         );
         let mut rng = crate::rng::derived_rng(input.seed, &["noise", "state-dependent"]);
@@ -52,10 +52,11 @@ impl NoiseModel for StateDependent {
             .collect();
         let mut p = vec![0.0f64; k];
         let mut noisy = Vec::with_capacity(n);
+        let mut s = vec![0.0f32; d];
         for (i, &qi) in q.iter().enumerate() {
             let a = input.samples.labels[i] as usize;
             let wc = &w[if self.shared_weights { 0 } else { a }];
-            let s = input.samples.state(i);
+            input.samples.states.row_into(i, &mut s);
             for (m, pm) in p.iter_mut().enumerate() {
                 *pm = s
                     .iter()
@@ -102,6 +103,7 @@ mod tests {
     use super::super::{corrupt, NoiseInput, NoiseReport};
     use super::*;
     use crate::batch::Labelled;
+    use crate::obs::ObsSlice;
 
     #[test]
     fn flip_rate_is_the_truncated_normal_mean() {
@@ -110,8 +112,7 @@ mod tests {
             let (states, actions) = synthetic(n, 5, num_actions, 4);
             let input = NoiseInput {
                 samples: Labelled {
-                    states: &states,
-                    state_dim: 5,
+                    states: ObsSlice::f32(&states, 5),
                     labels: &actions,
                     num_classes: num_actions,
                 },
@@ -126,8 +127,7 @@ mod tests {
         let (states, actions) = synthetic(n, 5, 4, 4);
         let input = NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: 5,
+                states: ObsSlice::f32(&states, 5),
                 labels: &actions,
                 num_classes: 4,
             },
@@ -157,8 +157,7 @@ mod tests {
         let actions = vec![0u32; 2 * n];
         let input = NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: d,
+                states: ObsSlice::f32(&states, d),
                 labels: &actions,
                 num_classes: k,
             },
@@ -189,8 +188,7 @@ mod tests {
         let (states, actions) = synthetic(2_000, 4, 4, 1);
         let input = NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: 4,
+                states: ObsSlice::f32(&states, 4),
                 labels: &actions,
                 num_classes: 4,
             },

@@ -50,6 +50,7 @@ mod tests {
     use super::super::{corrupt, NoiseInput, NoiseModel};
     use super::*;
     use crate::batch::Labelled;
+    use crate::obs::ObsSlice;
 
     #[test]
     fn flip_rate_and_transition_match_spec() {
@@ -58,8 +59,7 @@ mod tests {
             let (states, actions) = synthetic(n, 3, num_actions, 1);
             let input = NoiseInput {
                 samples: Labelled {
-                    states: &states,
-                    state_dim: 3,
+                    states: ObsSlice::f32(&states, 3),
                     labels: &actions,
                     num_classes: num_actions,
                 },
@@ -85,8 +85,7 @@ mod tests {
         let (states, actions) = synthetic(1000, 2, 3, 2);
         let input = NoiseInput {
             samples: Labelled {
-                states: &states,
-                state_dim: 2,
+                states: ObsSlice::f32(&states, 2),
                 labels: &actions,
                 num_classes: 3,
             },

@@ -2,20 +2,23 @@
 
 use crate::env::StepOutcome;
 use crate::learner::{LabelKind, TrainingSet};
+use crate::obs::{Encoding, ObsSlice, Observations};
 use anyhow::ensure;
 use rand::Rng;
+use std::borrow::Cow;
 
-/// One stored transition, borrowed from a [`ReplayBuffer`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One stored transition, read from a [`ReplayBuffer`] (its states decoded to `f32` when the
+/// buffer holds them as bytes).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Transition<'a> {
     /// The state `s`.
-    pub state: &'a [f32],
+    pub state: Cow<'a, [f32]>,
     /// The action taken in `s`.
     pub action: u32,
     /// The reward received.
     pub reward: f32,
     /// The next state `s'`.
-    pub next_state: &'a [f32],
+    pub next_state: Cow<'a, [f32]>,
     /// `s'` is terminal: no value beyond it (a time-limit cut is not terminal).
     pub terminated: bool,
 }
@@ -23,7 +26,11 @@ pub struct Transition<'a> {
 /// Uniform replay buffer of transitions `(s, a, r, s', terminated)`: a ring of `capacity`
 /// slots in which each new transition overwrites the oldest once the ring is full.
 ///
-/// States are flat `f32` vectors of length `dim`, stored row-major by slot. Transitions are
+/// States are rows of length `dim` ([`Observations`]): frames whose values are all exactly
+/// `k / 255` (Atari's) are held as one byte per value — a quarter of the `f32` memory — and
+/// any other state turns the ring's states into `f32` for good; batches are `f32` either way,
+/// with the very values pushed. The ring is allocated in full up front: `2 × capacity × dim`
+/// bytes for frames, four times that for `f32` states ([`ReplayBuffer::bytes`]). Transitions are
 /// addressed by slot (`0..len()`, what [`ReplayBuffer::sample_into`] draws); slot `i` holds the
 /// `i`-th transition pushed until the ring wraps, after which slot `k % capacity` holds the
 /// `k`-th (counting from 0). [`ReplayBuffer::iter`] visits them oldest first.
@@ -33,8 +40,8 @@ pub struct ReplayBuffer {
     capacity: usize,
     len: usize,
     next: usize,
-    states: Vec<f32>,
-    next_states: Vec<f32>,
+    states: Observations,
+    next_states: Observations,
     actions: Vec<u32>,
     rewards: Vec<f32>,
     terminated: Vec<bool>,
@@ -52,8 +59,8 @@ impl ReplayBuffer {
             capacity,
             len: 0,
             next: 0,
-            states: vec![0.0; dim * capacity],
-            next_states: vec![0.0; dim * capacity],
+            states: Observations::zeroed(dim, capacity),
+            next_states: Observations::zeroed(dim, capacity),
             actions: vec![0; capacity],
             rewards: vec![0.0; capacity],
             terminated: vec![false; capacity],
@@ -61,29 +68,36 @@ impl ReplayBuffer {
     }
 
     /// A full buffer holding exactly the given offline transitions (capacity = their number),
-    /// transition `i` in slot `i`: `states` and `next_states` row-major `n × dim`, the other
-    /// slices of length `n`. The rewards are the caller's (demonstrations carry no reward a
+    /// transition `i` in slot `i`: `states` and `next_states` `n` rows of `dim` (copied in
+    /// their storage: frames held as bytes stay bytes), the other slices of length `n`. The rewards are the caller's (demonstrations carry no reward a
     /// learner may read, SPEC §1: an offline learner supplies its own, e.g. an intrinsic one).
     ///
     /// Fails if the lengths disagree or there is no transition.
     pub fn from_transitions(
-        dim: usize,
-        states: &[f32],
+        states: ObsSlice<'_>,
         actions: &[u32],
         rewards: &[f32],
-        next_states: &[f32],
+        next_states: ObsSlice<'_>,
         terminated: &[bool],
     ) -> anyhow::Result<Self> {
-        let n = actions.len();
+        let (n, dim) = (actions.len(), states.dim());
         ensure!(n > 0, "a replay buffer from transitions needs at least one");
         ensure!(
-            states.len() == n * dim && next_states.len() == n * dim,
+            next_states.dim() == dim
+                && states.num_values() == n * dim
+                && next_states.num_values() == n * dim,
             "{n} transitions of {dim}-long states need {} state and next-state values; \
-             got {} and {}",
+             got {} and {} (of {}-long next states)",
             n * dim,
-            states.len(),
-            next_states.len()
+            states.num_values(),
+            next_states.num_values(),
+            next_states.dim()
         );
+        let copy = |rows: ObsSlice<'_>| {
+            let mut obs = Observations::with_capacity(dim, n);
+            obs.extend_from(rows, 0..n);
+            obs
+        };
         ensure!(
             rewards.len() == n && terminated.len() == n,
             "{n} transitions need {n} rewards and terminal flags; got {} and {}",
@@ -95,8 +109,8 @@ impl ReplayBuffer {
             capacity: n,
             len: n,
             next: 0,
-            states: states.to_vec(),
-            next_states: next_states.to_vec(),
+            states: copy(states),
+            next_states: copy(next_states),
             actions: actions.to_vec(),
             rewards: rewards.to_vec(),
             terminated: terminated.to_vec(),
@@ -117,7 +131,6 @@ impl ReplayBuffer {
             set.label_kind.name()
         );
         Self::from_transitions(
-            set.samples.state_dim,
             set.samples.states,
             set.samples.labels,
             rewards,
@@ -145,8 +158,8 @@ impl ReplayBuffer {
             state.len(),
             next_state.len()
         );
-        self.states[i * d..(i + 1) * d].copy_from_slice(state);
-        self.next_states[i * d..(i + 1) * d].copy_from_slice(next_state);
+        self.states.set_row(i, state);
+        self.next_states.set_row(i, next_state);
         self.actions[i] = action;
         self.rewards[i] = reward;
         self.terminated[i] = terminated;
@@ -193,6 +206,21 @@ impl ReplayBuffer {
         self.len == 0
     }
 
+    /// Bytes its storage takes (allocated in full at creation): states and next states as
+    /// held (one byte per value for frames, four for `f32`), actions, rewards and flags.
+    pub fn bytes(&self) -> usize {
+        self.states.bytes() + self.next_states.bytes() + self.capacity * (4 + 4 + 1)
+    }
+
+    /// How the states are held: [`Encoding::U8`] until a state or next state that is not a
+    /// frame of `k / 255` values is pushed, [`Encoding::F32`] from then on.
+    pub fn encoding(&self) -> Encoding {
+        match (self.states.encoding(), self.next_states.encoding()) {
+            (Encoding::U8, Encoding::U8) => Encoding::U8,
+            _ => Encoding::F32,
+        }
+    }
+
     /// The transition in `slot` (`0..len()`).
     ///
     /// # Panics
@@ -203,12 +231,11 @@ impl ReplayBuffer {
             "slot {slot} of a replay buffer holding {}",
             self.len
         );
-        let d = self.dim;
         Transition {
-            state: &self.states[slot * d..(slot + 1) * d],
+            state: self.states.row(slot),
             action: self.actions[slot],
             reward: self.rewards[slot],
-            next_state: &self.next_states[slot * d..(slot + 1) * d],
+            next_state: self.next_states.row(slot),
             terminated: self.terminated[slot],
         }
     }
@@ -234,11 +261,11 @@ impl ReplayBuffer {
         assert!(!self.is_empty(), "sampling an empty replay buffer");
         assert_eq!(batch.dim, self.dim, "a batch for states of another length");
         let d = self.dim;
+        let (states, next_states) = (self.states.view(), self.next_states.view());
         for k in 0..batch.len() {
             let i = rng.gen_range(0..self.len);
-            batch.states[k * d..(k + 1) * d].copy_from_slice(&self.states[i * d..(i + 1) * d]);
-            batch.next_states[k * d..(k + 1) * d]
-                .copy_from_slice(&self.next_states[i * d..(i + 1) * d]);
+            states.row_into(i, &mut batch.states[k * d..(k + 1) * d]);
+            next_states.row_into(i, &mut batch.next_states[k * d..(k + 1) * d]);
             batch.actions[k] = self.actions[i];
             batch.rewards[k] = self.rewards[i];
             batch.terminated[k] = self.terminated[i];
@@ -331,10 +358,10 @@ mod tests {
         assert_eq!(
             t,
             Transition {
-                state: &[3.0, -3.0],
+                state: Cow::Borrowed(&[3.0, -3.0]),
                 action: 0,
                 reward: 30.0,
-                next_state: &[4.0, -4.0],
+                next_state: Cow::Borrowed(&[4.0, -4.0]),
                 terminated: true,
             }
         );
@@ -398,18 +425,17 @@ mod tests {
     #[test]
     fn offline_transitions_fill_a_full_buffer_in_order() {
         let r = ReplayBuffer::from_transitions(
-            2,
-            &[0.0, 0.5, 1.0, 1.5, 2.0, 2.5],
+            ObsSlice::f32(&[0.0, 0.5, 1.0, 1.5, 2.0, 2.5], 2),
             &[1, 0, 1],
             &[0.25, -1.0, 0.0],
-            &[1.0, 1.5, 2.0, 2.5, 9.0, 9.5],
+            ObsSlice::f32(&[1.0, 1.5, 2.0, 2.5, 9.0, 9.5], 2),
             &[false, false, true],
         )
         .unwrap();
         assert_eq!((r.len(), r.capacity(), r.dim()), (3, 3, 2));
         let t: Vec<_> = r.iter().collect();
-        assert_eq!(t[1].state, [1.0, 1.5]);
-        assert_eq!(t[2].next_state, [9.0, 9.5]);
+        assert_eq!(*t[1].state, [1.0, 1.5]);
+        assert_eq!(*t[2].next_state, [9.0, 9.5]);
         assert_eq!(
             t.iter()
                 .map(|t| (t.action, t.reward, t.terminated))
@@ -417,15 +443,24 @@ mod tests {
             [(1, 0.25, false), (0, -1.0, false), (1, 0.0, true)]
         );
         let short = ReplayBuffer::from_transitions(
-            2,
-            &[0.0; 6],
+            ObsSlice::f32(&[0.0; 6], 2),
             &[1, 0, 1],
             &[0.0; 2],
-            &[0.0; 6],
+            ObsSlice::f32(&[0.0; 6], 2),
             &[false; 3],
         );
         assert!(short.unwrap_err().to_string().contains("3 rewards"));
-        assert!(ReplayBuffer::from_transitions(2, &[], &[], &[], &[], &[]).is_err());
+        let few = ReplayBuffer::from_transitions(
+            ObsSlice::f32(&[0.0; 6], 2),
+            &[1, 0, 1],
+            &[0.0; 3],
+            ObsSlice::f32(&[0.0; 4], 2),
+            &[false; 3],
+        );
+        assert!(few.unwrap_err().to_string().contains("got 6 and 4"));
+        let none =
+            ReplayBuffer::from_transitions(ObsSlice::empty(2), &[], &[], ObsSlice::empty(2), &[]);
+        assert!(none.is_err());
     }
 
     #[test]
@@ -436,7 +471,7 @@ mod tests {
         let labels = [2, 0, 1];
         let shape = [1];
         let set = TrainingSet {
-            next_states: &next,
+            next_states: ObsSlice::f32(&next, 1),
             terminated: &terminated,
             truncated: &truncated,
             ..TrainingSet::labelled(&states, &shape, 3, &labels, None)
@@ -456,5 +491,72 @@ mod tests {
         };
         let err = ReplayBuffer::from_training_set(&commands, &[0.5; 3]).unwrap_err();
         assert!(err.to_string().contains("commands"), "{err}");
+    }
+
+    /// Atari-like frames (values `k / 255`) are held as bytes, a quarter of the f32 ring, and
+    /// sampled batches are bit for bit the frames pushed, as in a ring of f32 states; one
+    /// state off the grid turns the ring into f32 with every earlier frame intact.
+    #[test]
+    fn frames_are_held_as_bytes_and_sampled_exactly() {
+        use crate::obs::decode_u8;
+        let d = 4 * 3 * 3;
+        let frame = |k: usize| -> Vec<f32> {
+            (0..d)
+                .map(|j| decode_u8(((k * 31 + j * 7) % 256) as u8))
+                .collect()
+        };
+        let mut bytes = ReplayBuffer::new(d, 8);
+        assert_eq!(bytes.encoding(), Encoding::U8);
+        assert_eq!(bytes.bytes(), 2 * 8 * d + 8 * 9);
+        for k in 0..11 {
+            bytes.push(
+                &frame(k),
+                (k % 3) as u32,
+                k as f32,
+                &frame(k + 1),
+                k % 5 == 4,
+            );
+        }
+        assert_eq!(bytes.encoding(), Encoding::U8);
+        // The same stream in a ring turned f32 by a full round of other states first (the
+        // frames then land in the same slots).
+        let mut floats = ReplayBuffer::new(d, 8);
+        for _ in 0..8 {
+            floats.push(&vec![0.3; d], 0, 0.0, &vec![0.3; d], false);
+        }
+        assert_eq!(floats.encoding(), Encoding::F32);
+        assert_eq!(floats.bytes(), 2 * 8 * d * 4 + 8 * 9);
+        for k in 0..11 {
+            floats.push(
+                &frame(k),
+                (k % 3) as u32,
+                k as f32,
+                &frame(k + 1),
+                k % 5 == 4,
+            );
+        }
+        let a = bytes.sample(&mut crate::rng::rng_from(3), 32);
+        let b = floats.sample(&mut crate::rng::rng_from(3), 32);
+        assert_eq!(a, b);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for k in 0..a.len() {
+            let t = a.rewards[k] as usize;
+            assert_eq!(bits(&a.states[k * d..(k + 1) * d]), bits(&frame(t)));
+            assert_eq!(
+                bits(&a.next_states[k * d..(k + 1) * d]),
+                bits(&frame(t + 1))
+            );
+        }
+        // A state that is not a frame: f32 from now on, the stored frames unchanged.
+        let mut odd = frame(99);
+        odd[5] = 0.3;
+        bytes.push(&odd, 1, 11.0, &frame(100), false);
+        assert_eq!(bytes.encoding(), Encoding::F32);
+        let kept: Vec<_> = bytes.iter().map(|t| t.state.into_owned()).collect();
+        assert_eq!(kept.len(), 8);
+        for (i, s) in kept[..7].iter().enumerate() {
+            assert_eq!(bits(s), bits(&frame(4 + i)));
+        }
+        assert_eq!(bits(&kept[7]), bits(&odd));
     }
 }

@@ -70,6 +70,7 @@ mod tests {
     use super::super::test_support::unused;
     use super::*;
     use crate::batch::Labelled;
+    use crate::obs::ObsSlice;
 
     #[test]
     fn six_sample_known_answer() {
@@ -95,8 +96,7 @@ mod tests {
         let expected = (0.1 + 0.95 + 0.42 + 2.0 * 0.13 + 0.5) / 6.0;
         let batch = EstimatorBatch {
             samples: Labelled {
-                states: &[],
-                state_dim: 0,
+                states: ObsSlice::f32(&[], 0),
                 labels: &labels,
                 num_classes: 2,
             },
@@ -122,8 +122,7 @@ mod tests {
         let probs = [1.0, 0.0, 0.0, 1.0];
         let batch = EstimatorBatch {
             samples: Labelled {
-                states: &[],
-                state_dim: 0,
+                states: ObsSlice::f32(&[], 0),
                 labels: &[0, 1],
                 num_classes: 2,
             },

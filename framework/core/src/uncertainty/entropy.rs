@@ -35,6 +35,7 @@ mod tests {
     use super::super::test_support::unused;
     use super::*;
     use crate::batch::Labelled;
+    use crate::obs::ObsSlice;
 
     #[test]
     fn known_answer() {
@@ -44,8 +45,7 @@ mod tests {
         ];
         let batch = EstimatorBatch {
             samples: Labelled {
-                states: &[],
-                state_dim: 0,
+                states: ObsSlice::f32(&[], 0),
                 labels: &[0, 1, 2],
                 num_classes: 4,
             },

@@ -25,14 +25,14 @@ mod tests {
     use super::super::test_support::unused;
     use super::*;
     use crate::batch::Labelled;
+    use crate::obs::ObsSlice;
 
     #[test]
     fn known_answer() {
         let probs = [0.7, 0.2, 0.1, 0.3, 0.3, 0.4];
         let batch = EstimatorBatch {
             samples: Labelled {
-                states: &[],
-                state_dim: 0,
+                states: ObsSlice::f32(&[], 0),
                 labels: &[0, 0],
                 num_classes: 3,
             },

@@ -41,7 +41,8 @@ impl UncertaintyEstimator for McDropout {
         let mut sum = vec![0f64; cells];
         let mut sum_sq = vec![0f64; cells];
         for _ in 0..self.passes {
-            let p = model.stochastic_probs(batch.samples.states, n);
+            let p = model
+                .stochastic_probs(&batch.samples.states.rows(0..batch.samples.states.len()), n);
             for ((s, q), &v) in sum.iter_mut().zip(&mut sum_sq).zip(&p) {
                 *s += f64::from(v);
                 *q += f64::from(v) * f64::from(v);
@@ -75,8 +76,7 @@ mod tests {
         };
         let batch = EstimatorBatch {
             samples: Labelled {
-                states: &[0.0, 0.0],
-                state_dim: 1,
+                states: crate::obs::ObsSlice::f32(&[0.0, 0.0], 1),
                 labels: &[0, 0],
                 num_classes: 2,
             },

@@ -116,8 +116,7 @@ pub(crate) mod test_support {
     ) -> super::EstimatorBatch<'a> {
         super::EstimatorBatch {
             samples: crate::batch::Labelled {
-                states: &[],
-                state_dim: 0,
+                states: crate::obs::ObsSlice::empty(0),
                 labels,
                 num_classes,
             },

@@ -163,8 +163,7 @@ pub fn noisy_labels(
     let noise = &recipe.noise[t.noise];
     let input = NoiseInput {
         samples: Labelled {
-            states: &demos.states,
-            state_dim: demos.meta.state_dim,
+            states: demos.states.view(),
             labels: &demos.actions,
             num_classes: demos.meta.num_actions,
         },
@@ -174,7 +173,7 @@ pub fn noisy_labels(
     let transitions = (!demos.next_states.is_empty()
         && demos.next_states.len() == demos.states.len())
     .then(|| Transitions {
-        next_states: &demos.next_states,
+        next_states: demos.next_states.view(),
         state_shape: &demos.meta.state_shape,
     });
     corrupt_with(noise.model.as_ref(), &input, transitions.as_ref())

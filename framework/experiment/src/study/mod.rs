@@ -19,6 +19,7 @@ use usn_core::learner::TrainContext;
 use usn_core::loss::positive::per_sample;
 use usn_core::loss::{ActionLoss, PositiveKind};
 use usn_core::noise::{corrupt, NoiseInput};
+use usn_core::obs::ObsSlice;
 use usn_core::rng::{derive_seed, derived_rng};
 use usn_core::uncertainty::EstimatorBatch;
 
@@ -110,8 +111,7 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
         for &eps in &noise.rates {
             let input = NoiseInput {
                 samples: Labelled {
-                    states: &demos.states,
-                    state_dim: d,
+                    states: demos.states.view(),
                     labels: &demos.actions,
                     num_classes: k,
                 },
@@ -123,12 +123,9 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
             };
             let (noisy, _) = corrupt(noise.model.as_ref(), &input)?;
             for chunk in order.chunks_exact(spec.batch_size) {
-                states.clear();
+                demos.states.view().gather(chunk, &mut states);
                 labels.clear();
-                for &i in chunk {
-                    states.extend_from_slice(&demos.states[i * d..(i + 1) * d]);
-                    labels.push(noisy[i]);
-                }
+                labels.extend(chunk.iter().map(|&i| noisy[i]));
                 let probs = model.probs(&states, chunk.len());
                 let l_pos = per_sample(model.as_ref(), &states, &labels, PositiveKind::Ce)
                     .iter()
@@ -136,8 +133,7 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
                     / chunk.len() as f64;
                 let eb = EstimatorBatch {
                     samples: Labelled {
-                        states: &states,
-                        state_dim: d,
+                        states: ObsSlice::f32(&states, d),
                         labels: &labels,
                         num_classes: k,
                     },
