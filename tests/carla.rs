@@ -92,8 +92,12 @@ fn h5py_files_of_the_carla_layout_are_read_bit_for_bit() {
     assert_eq!(bits(&demos.side), bits(&side));
     assert_eq!(demos.truncated, ends);
     // The next state is the file's next frame; a file's last frame is its own.
-    assert_eq!(demos.next_states.row(0), demos.states.row(1));
-    assert_eq!(demos.next_states.row(2), demos.states.row(2));
+    let dim = 3 * 88 * 200;
+    let next = demos.next_view().to_f32_vec();
+    assert_eq!(next[..dim], *demos.states.row(1));
+    assert_eq!(next[2 * dim..3 * dim], *demos.states.row(2));
+    // Stored once per file (its last frame), read from the states elsewhere.
+    assert_eq!(demos.next_states.stored(), 2);
     // Averaged 2 × 2 blocks.
     let half = CarlaDataset
         .load(

@@ -102,7 +102,7 @@ fn the_inverse_dynamics_error_rate_falls_as_the_labelled_fraction_grows() {
     .check()
     .unwrap();
     let t = Transitions {
-        next_states: demos.next_states.view(),
+        next_states: demos.next_view(),
         state_shape: &demos.meta.state_shape,
     };
     let mut rates = Vec::new();

@@ -225,13 +225,8 @@ fn registry() -> Registry {
 fn command_set() -> Demonstrations {
     let mut d = collected();
     let n = 100;
-    d.states.truncate(n * 4);
-    d.next_states.truncate(n * 4);
+    d.truncate(n);
     d.actions = (0..n as u32).map(|i| i % 4).collect();
-    d.terminated.truncate(n);
-    d.truncated.truncate(n);
-    d.rewards.truncate(n);
-    d.meta.steps = n;
     d.meta.num_actions = 4;
     d.meta.labels = LabelKind::Command;
     d.meta.side_columns = vec!["steer".into(), "speed".into()];

@@ -11,7 +11,7 @@ use usn_core::learner::{LabelKind, Learner, TrainContext};
 use usn_core::loss::{ActionLoss, PositiveKind, UsnConfig};
 use usn_core::model::TargetModel;
 use usn_core::noise::{corrupt, NoiseInput, StateDependent};
-use usn_core::obs::{Encoding, Observations};
+use usn_core::obs::{Encoding, NextStates, ObsSlice, Observations};
 use usn_core::uncertainty::{Ece, Scope};
 
 const SHAPE: [usize; 3] = [2, 36, 36];
@@ -80,7 +80,10 @@ fn frame_demos(n: usize) -> (Demonstrations, Demonstrations) {
         },
         states: Observations::from_f32(states.clone(), dim),
         actions,
-        next_states: Observations::from_f32(next.clone(), dim),
+        next_states: NextStates::from_rows(
+            Observations::from_f32(states.clone(), dim).view(),
+            ObsSlice::f32(&next, dim),
+        ),
         terminated: vec![false; n],
         truncated,
         rewards: vec![0.0; n],
@@ -88,7 +91,7 @@ fn frame_demos(n: usize) -> (Demonstrations, Demonstrations) {
     };
     let floats = Demonstrations {
         states: Observations::f32_only(states, dim),
-        next_states: Observations::f32_only(next, dim),
+        next_states: NextStates::all_stored(Observations::f32_only(next, dim)),
         ..bytes.clone()
     };
     (bytes, floats)
@@ -102,15 +105,19 @@ fn bits(v: &[f32]) -> Vec<u32> {
 fn frames_are_held_as_bytes_a_quarter_of_f32() {
     let (d, f) = frame_demos(30);
     assert_eq!(d.states.encoding(), Encoding::U8);
-    assert_eq!(d.next_states.encoding(), Encoding::U8);
+    assert_eq!(d.next_view().encoding(), Encoding::U8);
+    assert_eq!(f.next_view().encoding(), Encoding::F32);
+    // Next states are stored at the 3 episode ends only (12-step episodes).
+    assert_eq!((d.next_states.stored(), f.next_states.stored()), (3, 30));
     assert_eq!(f.states.encoding(), Encoding::F32);
     assert_eq!(d, f, "the same values");
     let dim = d.meta.state_dim;
     assert_eq!(d.states.bytes(), 30 * dim);
     assert_eq!(f.states.bytes(), 4 * 30 * dim);
     // Arrays other than the states: 30 × (4 action + 2 flags + 4 reward) bytes.
-    assert_eq!(d.bytes(), 2 * 30 * dim + 300);
-    assert_eq!(f.bytes(), 8 * 30 * dim + 300);
+    // Next states: 3 rows of their own and where each one is (4 bytes a transition).
+    assert_eq!(d.bytes(), 30 * dim + 3 * dim + 120 + 300);
+    assert_eq!(f.bytes(), 8 * 30 * dim + 120 + 300);
 }
 
 /// BC (Nature-DQN torso) with CE and with USN whose ECE runs on the whole set each epoch
@@ -224,7 +231,8 @@ fn u8_sets_round_trip_through_npy_and_f32_files_still_load() {
     assert_eq!(file_len(&states), 128 + n * dim);
     let back = Demonstrations::load(&bytes_dir).unwrap();
     assert_eq!(back.states.encoding(), Encoding::U8);
-    assert_eq!(back.next_states.encoding(), Encoding::U8);
+    assert_eq!(back.next_view().encoding(), Encoding::U8);
+    assert_eq!(back.next_states.stored(), d.next_states.stored());
     assert_eq!(back, d);
     assert_eq!(
         bits(&back.states.to_f32_vec()),
@@ -255,7 +263,12 @@ fn u8_sets_round_trip_through_npy_and_f32_files_still_load() {
     assert_eq!(file_len(&odd_dir.join("states.npy")), 128 + 4 * n * dim);
     let odd_back = Demonstrations::load(&odd_dir).unwrap();
     assert_eq!(odd_back.states.encoding(), Encoding::F32);
-    assert_eq!(odd_back.next_states.encoding(), Encoding::U8);
+    assert_eq!(odd_back.next_view().encoding(), Encoding::F32);
+    // Next state 6 is state 7 (read from it, not stored).
+    assert_eq!(odd_back.next_states.stored(), d.next_states.stored());
+    let mut next6 = vec![0.0; dim];
+    odd_back.next_view().row_into(6, &mut next6);
+    assert_eq!(next6[100].to_bits(), 0.123_456f32.to_bits());
     assert_eq!(
         odd_back.states.row(7)[100].to_bits(),
         0.123_456f32.to_bits()

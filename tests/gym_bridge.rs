@@ -622,8 +622,10 @@ fn atari_recipe_runs_end_to_end_with_cnn_torsos() {
     assert_eq!(demos.meta.shape(), vec![4, 84, 84]);
     // Atari's frames are held (and cached) as bytes: a quarter of their f32 memory.
     assert_eq!(demos.states.encoding(), usn_core::obs::Encoding::U8);
-    assert_eq!(demos.next_states.encoding(), usn_core::obs::Encoding::U8);
+    assert_eq!(demos.next_view().encoding(), usn_core::obs::Encoding::U8);
     assert_eq!(demos.states.bytes(), demos.len() * 4 * 84 * 84);
+    // Next states are stored at episode ends only.
+    assert_eq!(demos.next_states.stored(), demos.meta.episodes);
     check_tiny_trials(&dir.path().join("out"), "loss");
 }
 

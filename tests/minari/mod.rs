@@ -125,7 +125,7 @@ fn a_minari_dataset_loads_exactly_as_it_was_recorded() {
             "{format}"
         );
         assert_eq!(
-            bits(&d.next_states.to_f32_vec()),
+            bits(&d.next_view().to_f32_vec()),
             bits(&f("next_states", 4).unwrap()),
             "{format}"
         );
@@ -206,7 +206,7 @@ fn float64_observations_and_shifted_actions_are_converted() {
         npy::read_f32(&expected.join("states.npy"), &[5, 3]).unwrap()
     );
     assert_eq!(
-        d.next_states.to_f32_vec(),
+        d.next_view().to_f32_vec(),
         npy::read_f32(&expected.join("next_states.npy"), &[5, 3]).unwrap()
     );
     assert_eq!(d.actions, [0, 1, 2, 2, 0]);
@@ -376,7 +376,7 @@ fn exported_demonstrations_open_in_minari_with_their_noisy_labels() {
     .unwrap();
     npy::write_f32(
         &expected.join("next_states.npy"),
-        &demos.next_states.to_f32_vec(),
+        &demos.next_view().to_f32_vec(),
         &[n, 4],
     )
     .unwrap();
@@ -421,8 +421,12 @@ fn exported_demonstrations_open_in_minari_with_their_noisy_labels() {
         );
         let (again, _) = runner::demonstrations(&load(&bd, &back).unwrap()).unwrap();
         assert_eq!(
-            (&again.states, &again.next_states, &again.actions),
-            (&demos.states, &demos.next_states, &demos.actions)
+            (&again.states, &again.actions),
+            (&demos.states, &demos.actions)
+        );
+        assert_eq!(
+            again.next_view().to_f32_vec(),
+            demos.next_view().to_f32_vec()
         );
         assert_eq!(
             (&again.terminated, &again.truncated),

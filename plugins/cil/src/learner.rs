@@ -241,7 +241,7 @@ pub fn train(p: &CilParams, ctx: &TrainContext<'_>) -> anyhow::Result<Trained> {
             labels: &data.samples.labels[..split],
             num_classes: num_commands,
         },
-        next_states: ObsSlice::empty(row_dim),
+        next_states: usn_core::obs::NextSlice::empty(row_dim),
         terminated: &[],
         truncated: &[],
         state_shape: &train_shape,

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use usn_core::dataset::{DatasetContext, DatasetInfo, DatasetPlugin};
 use usn_core::demos::{DemoMeta, Demonstrations};
 use usn_core::learner::LabelKind;
-use usn_core::obs::Observations;
+use usn_core::obs::{NextStates, Observations};
 use usn_core::params::{params_from_table, ParamError};
 
 /// Column of `targets` holding the steer.
@@ -289,7 +289,7 @@ impl DatasetPlugin for CarlaDataset {
             },
             states: Observations::with_capacity(dim, frames),
             actions: Vec::with_capacity(frames),
-            next_states: Observations::with_capacity(dim, frames),
+            next_states: NextStates::new(dim),
             terminated: Vec::with_capacity(frames),
             truncated: Vec::with_capacity(frames),
             rewards: Vec::with_capacity(frames),
@@ -358,10 +358,14 @@ impl DatasetPlugin for CarlaDataset {
                 demos.truncated.push(i + 1 == n);
             }
             // Next states: the file's next frame; its last frame's is itself.
-            let end = demos.states.len();
-            let states = demos.states.view();
-            demos.next_states.extend_from(states, first + 1..end);
-            demos.next_states.extend_from(states, end - 1..end);
+            // (Read from the states, never stored twice.)
+            if n > 0 {
+                for _ in first + 1..demos.states.len() {
+                    demos.next_states.push_following();
+                }
+                let last = demos.states.row(demos.states.len() - 1).into_owned();
+                demos.next_states.push_own(&last);
+            }
         }
         Ok(demos)
     }

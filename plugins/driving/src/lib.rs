@@ -40,7 +40,7 @@ use render::Indicator;
 use serde::Deserialize;
 use usn_core::demos::{DemoMeta, Demonstrations};
 use usn_core::learner::LabelKind;
-use usn_core::obs::Observations;
+use usn_core::obs::{NextStates, Observations};
 use usn_core::params::ParamError;
 use usn_core::rng::derived_rng;
 use world::{Grid, Route, LEFT, RIGHT};
@@ -233,7 +233,7 @@ pub fn generate(params: &DrivingParams, seed: u64) -> anyhow::Result<Demonstrati
         },
         states: Observations::with_capacity(dim, n),
         actions: Vec::with_capacity(n),
-        next_states: Observations::with_capacity(dim, n),
+        next_states: NextStates::new(dim),
         terminated: Vec::with_capacity(n),
         truncated: Vec::with_capacity(n),
         rewards: Vec::with_capacity(n),
@@ -288,7 +288,6 @@ pub fn generate(params: &DrivingParams, seed: u64) -> anyhow::Result<Demonstrati
             };
             image.clear();
             render::render(&grid, &car, next_indicator, size, &mut image);
-            demos.next_states.push(&image);
             demos.rewards.push(0.0);
             demos.terminated.push(false);
             let route_done =
@@ -296,8 +295,11 @@ pub fn generate(params: &DrivingParams, seed: u64) -> anyhow::Result<Demonstrati
             let budget_done = demos.len() >= n;
             demos.truncated.push(route_done || budget_done);
             if route_done || budget_done {
+                demos.next_states.push_own(&image);
                 break;
             }
+            // The episode goes on with this very frame as its next state.
+            demos.next_states.push_following();
         }
     }
     demos.meta.steps = demos.len();
@@ -331,7 +333,9 @@ mod tests {
         // The next state of a transition inside an episode is the next transition's state.
         for i in 0..399 {
             if !a.truncated[i] {
-                assert_eq!(a.next_states.row(i), a.states.row(i + 1), "frame {i}");
+                let mut next = vec![0.0; a.states.dim()];
+                a.next_view().row_into(i, &mut next);
+                assert_eq!(next, *a.states.row(i + 1), "frame {i}");
             }
         }
     }

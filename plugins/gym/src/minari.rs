@@ -21,7 +21,7 @@ use usn_core::dataset::{DatasetContext, DatasetInfo, DatasetPlugin};
 use usn_core::demos::{DemoMeta, Demonstrations};
 use usn_core::eval::mean_std;
 use usn_core::learner::LabelKind;
-use usn_core::obs::Observations;
+use usn_core::obs::{NextStates, Observations};
 use usn_core::params::{params_from_table, ParamError};
 
 /// The Python side, compiled into a module of its own on each use.
@@ -247,7 +247,9 @@ impl DatasetPlugin for MinariDataset {
             // Frames of `k / 255` values are held as bytes.
             Ok(Observations::from_f32(values, dim))
         };
-        let (states, next_states) = (rows(l.states)?, rows(l.next_states)?);
+        let states = rows(l.states)?;
+        // Stored only where not the next transition's state, bit for bit.
+        let next_states = NextStates::from_rows(states.view(), rows(l.next_states)?.view());
         Ok(Demonstrations {
             meta: DemoMeta {
                 env_id: d.env_id.clone().unwrap_or_default(),
@@ -317,15 +319,19 @@ pub fn export(spec: &ExportSpec, demos: &Demonstrations, noisy: &[u32]) -> anyho
     );
     let le = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     // Observations go to the bridge as f32 (frames held as bytes are decoded row by row).
-    let le_rows = |o: &Observations| {
-        let mut out = Vec::with_capacity(o.len() * o.dim() * 4);
-        let mut row = vec![0.0f32; o.dim()];
-        for i in 0..o.len() {
-            o.row_into(i, &mut row);
+    let le_rows = |len: usize, dim: usize, row_into: &dyn Fn(usize, &mut [f32])| {
+        let mut out = Vec::with_capacity(len * dim * 4);
+        let mut row = vec![0.0f32; dim];
+        for i in 0..len {
+            row_into(i, &mut row);
             out.extend(row.iter().flat_map(|x| x.to_le_bytes()));
         }
         out
     };
+    let (n, dim) = (demos.len(), demos.meta.state_dim);
+    let states = le_rows(n, dim, &|i, row| demos.states.row_into(i, row));
+    let next = demos.next_view();
+    let next_states = le_rows(n, dim, &|i, row| next.row_into(i, row));
     let le32 = |v: &[u32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     let flags = |v: &[bool]| v.iter().map(|&b| b as u8).collect::<Vec<u8>>();
     let path: String = with_bridge(|py, m| {
@@ -334,11 +340,8 @@ pub fn export(spec: &ExportSpec, demos: &Demonstrations, noisy: &[u32]) -> anyho
         kw.set_item("dataset_id", spec.dataset_id.as_str())?;
         kw.set_item("shape", demos.meta.shape())?;
         kw.set_item("num_actions", demos.meta.num_actions)?;
-        kw.set_item("states", PyBytes::new(py, &le_rows(&demos.states)))?;
-        kw.set_item(
-            "next_states",
-            PyBytes::new(py, &le_rows(&demos.next_states)),
-        )?;
+        kw.set_item("states", PyBytes::new(py, &states))?;
+        kw.set_item("next_states", PyBytes::new(py, &next_states))?;
         kw.set_item("actions", PyBytes::new(py, &le32(&demos.actions)))?;
         kw.set_item("noisy", PyBytes::new(py, &le32(noisy)))?;
         kw.set_item("terminated", PyBytes::new(py, &flags(&demos.terminated)))?;

@@ -10,7 +10,7 @@ use crate::batch::Labelled;
 use crate::env::Env;
 use crate::eval::mean_std;
 use crate::learner::{LabelKind, SideTable, TrainingSet};
-use crate::obs::Observations;
+use crate::obs::{NextSlice, NextStates, Observations};
 use crate::policy::Policy;
 use anyhow::{ensure, Context};
 use serde::{Deserialize, Serialize};
@@ -81,10 +81,11 @@ impl DemoMeta {
 }
 
 /// A demonstration set. Rewards are kept for reporting the expert's return only: no learner
-/// reads them. States and next states are [`Observations`]: image frames whose values are all
-/// exactly `k / 255` (Atari's, CARLA's) are held as one byte per value, anything else as `f32`;
-/// learners read the same `f32` values either way.
-#[derive(Debug, Clone, PartialEq)]
+/// reads them. States are [`Observations`]: image frames whose values are all exactly
+/// `k / 255` (Atari's, CARLA's) are held as one byte per value, anything else as `f32`; next
+/// states are [`NextStates`], stored only where they are not the next transition's state
+/// (episode ends). Learners read the same `f32` values either way. Equality compares values.
+#[derive(Debug, Clone)]
 pub struct Demonstrations {
     /// What produced the set.
     pub meta: DemoMeta,
@@ -92,8 +93,10 @@ pub struct Demonstrations {
     pub states: Observations,
     /// The expert's actions.
     pub actions: Vec<u32>,
-    /// Next states, `steps` rows of `state_dim`.
-    pub next_states: Observations,
+    /// Next states, one per transition (read them with [`Demonstrations::next_view`]). Those
+    /// that are the next transition's state are read from `states`: changing a state changes
+    /// them too.
+    pub next_states: NextStates,
     /// The transition reached a terminal state (no value beyond it).
     pub terminated: Vec<bool>,
     /// The episode was cut after this transition (the environment's time limit, or the end of
@@ -105,7 +108,42 @@ pub struct Demonstrations {
     pub side: Vec<f32>,
 }
 
+impl PartialEq for Demonstrations {
+    fn eq(&self, other: &Self) -> bool {
+        self.meta == other.meta
+            && self.states == other.states
+            && self.actions == other.actions
+            && self.next_view().eq_values(&other.next_view())
+            && self.terminated == other.terminated
+            && self.truncated == other.truncated
+            && self.rewards == other.rewards
+            && self.side == other.side
+    }
+}
+
 impl Demonstrations {
+    /// The next states, read with the states.
+    ///
+    /// # Panics
+    /// If `next_states` marks a transition as followed by a state `states` lacks.
+    pub fn next_view(&self) -> NextSlice<'_> {
+        self.next_states.view(self.states.view())
+    }
+
+    /// Keep the first `n` transitions (and their side rows; `meta.steps` follows). The
+    /// episode statistics in `meta` are left as they are.
+    pub fn truncate(&mut self, n: usize) {
+        let n = n.min(self.len());
+        self.next_states.truncate(n, self.states.view());
+        self.states.truncate(n);
+        self.actions.truncate(n);
+        self.terminated.truncate(n);
+        self.truncated.truncate(n);
+        self.rewards.truncate(n);
+        self.side.truncate(n * self.meta.side_columns.len());
+        self.meta.steps = n;
+    }
+
     /// Number of transitions.
     pub fn len(&self) -> usize {
         self.actions.len()
@@ -129,7 +167,7 @@ impl Demonstrations {
                 labels,
                 num_classes: self.meta.num_actions,
             },
-            next_states: self.next_states.view(),
+            next_states: self.next_view(),
             terminated: &self.terminated,
             truncated: &self.truncated,
             state_shape: &self.meta.state_shape,
@@ -171,7 +209,7 @@ impl Demonstrations {
             },
             states: Observations::new(d),
             actions: Vec::new(),
-            next_states: Observations::new(d),
+            next_states: NextStates::new(d),
             terminated: Vec::new(),
             truncated: Vec::new(),
             rewards: Vec::new(),
@@ -197,21 +235,25 @@ impl Demonstrations {
                 total += outcome.reward;
                 demos.states.push(&state);
                 demos.actions.push(action);
-                demos.next_states.push(env.observation());
                 demos.terminated.push(outcome.terminated);
                 demos
                     .truncated
                     .push(outcome.truncated && !outcome.terminated);
                 demos.rewards.push(outcome.reward as f32);
                 if outcome.done() {
+                    demos.next_states.push_own(env.observation());
                     demos.meta.episode_returns.push(total);
                     break;
                 }
                 if matches!(budget, Budget::Steps(n) if demos.len() >= n) {
                     // The budget cuts the episode here.
                     *demos.truncated.last_mut().expect("a transition was pushed") = true;
+                    demos.next_states.push_own(env.observation());
                     break;
                 }
+                // The episode goes on: its next state is the next transition's state, read
+                // from this same observation at the top of the loop.
+                demos.next_states.push_following();
             }
         }
         demos.meta.steps = demos.len();
@@ -277,7 +319,7 @@ impl Demonstrations {
         );
         npy::write_observations(&dir.join("states.npy"), &self.states)?;
         npy::write_u32(&dir.join("actions.npy"), &self.actions, &[n])?;
-        npy::write_observations(&dir.join("next_states.npy"), &self.next_states)?;
+        npy::write_next_states(&dir.join("next_states.npy"), self.next_view())?;
         npy::write_bool(&dir.join("terminated.npy"), &self.terminated, &[n])?;
         npy::write_bool(&dir.join("truncated.npy"), &self.truncated, &[n])?;
         npy::write_f32(&dir.join("rewards.npy"), &self.rewards, &[n])?;
@@ -325,10 +367,13 @@ impl Demonstrations {
         meta.checksum = None;
         let (n, d, w) = (meta.steps, meta.state_dim, meta.side_columns.len());
         meta.state_shape = meta.shape();
+        let states = npy::read_observations(&dir.join("states.npy"), [n, d])?;
+        let next_states =
+            npy::read_next_states(&dir.join("next_states.npy"), [n, d], states.view())?;
         let demos = Self {
-            states: npy::read_observations(&dir.join("states.npy"), [n, d])?,
+            states,
             actions: npy::read_u32(&dir.join("actions.npy"), &[n])?,
-            next_states: npy::read_observations(&dir.join("next_states.npy"), [n, d])?,
+            next_states,
             terminated: npy::read_bool(&dir.join("terminated.npy"), &[n])?,
             truncated: npy::read_bool(&dir.join("truncated.npy"), &[n])?,
             rewards: npy::read_f32(&dir.join("rewards.npy"), &[n])?,
@@ -383,10 +428,20 @@ fn content_checksum(dir: &Path, meta: &DemoMeta) -> anyhow::Result<String> {
     h.update(serde_json::to_string(&plain)?.as_bytes());
     for name in array_files(meta) {
         let path = dir.join(name);
-        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        let mut file =
+            std::fs::File::open(&path).with_context(|| format!("reading {}", path.display()))?;
         h.update(name.as_bytes());
-        h.update((bytes.len() as u64).to_le_bytes());
-        h.update(&bytes);
+        h.update(file.metadata()?.len().to_le_bytes());
+        // In pieces: a set's frames need not be in memory twice to be checked.
+        let mut buf = vec![0u8; 1 << 20];
+        loop {
+            let got = std::io::Read::read(&mut file, &mut buf)
+                .with_context(|| format!("reading {}", path.display()))?;
+            if got == 0 {
+                break;
+            }
+            h.update(&buf[..got]);
+        }
     }
     Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
@@ -415,7 +470,22 @@ mod tests {
         // Vector observations stay f32.
         assert_eq!(d.states.encoding(), crate::obs::Encoding::F32);
         // s'_i = s_{i+1} inside an episode.
-        assert_eq!(d.next_states.row(0), d.states.row(1));
+        let mut next = [0.0; 4];
+        d.next_view().row_into(0, &mut next);
+        assert_eq!(next, *d.states.row(1));
+        // Stored only at the three episode ends.
+        assert_eq!((d.next_states.len(), d.next_states.stored()), (1200, 3));
+        // Cut inside an episode: the last next state (state 700) is kept, now stored.
+        let mut cut = d.clone();
+        cut.truncate(700);
+        assert_eq!(
+            (cut.len(), cut.meta.steps, cut.next_states.stored()),
+            (700, 700, 2)
+        );
+        assert_eq!(
+            cut.next_view().to_f32_vec(),
+            d.next_view().to_f32_vec()[..700 * 4]
+        );
         // Both 500-step episodes hit the time limit; the budget cuts the third.
         let cut: Vec<usize> = (0..d.len()).filter(|&i| d.truncated[i]).collect();
         assert_eq!(cut, vec![499, 999, 1199]);

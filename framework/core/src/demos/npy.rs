@@ -3,9 +3,9 @@
 //! Observations ([`write_observations`], [`read_observations`]) are `f32` or `u8` files: a
 //! `u8` file holds the bytes `k` of values `k / 255` ([`crate::obs`]).
 
-use crate::obs::{Encoding, Observations};
+use crate::obs::{Encoding, NextSlice, NextStates, ObsSlice, Observations};
 use anyhow::{bail, ensure, Context};
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::Path;
 
 const MAGIC: &[u8] = b"\x93NUMPY";
@@ -92,35 +92,158 @@ pub fn write_observations(path: &Path, obs: &Observations) -> anyhow::Result<()>
     let shape = [obs.len(), obs.dim()];
     match obs.as_u8() {
         Some(bytes) => write_u8(path, bytes, &shape),
-        None => write_f32(path, &obs.view().rows(0..obs.len()), &shape),
+        None => {
+            let view = obs.view();
+            write_rows(path, shape, Encoding::F32, |i, row| view.row_into(i, row))
+        }
     }
 }
 
-/// Read observation rows of `shape` (`[rows, dim]`) from an `f32` file (stored as bytes when
+/// Write next states in full (`rows × dim`, one row per transition, as
+/// [`write_observations`] would write them all): a `u8` file when every one is held as bytes.
+pub fn write_next_states(path: &Path, next: NextSlice<'_>) -> anyhow::Result<()> {
+    write_rows(path, [next.len(), next.dim()], next.encoding(), |i, row| {
+        next.row_into(i, row)
+    })
+}
+
+/// Write `shape[0]` rows of `shape[1]` values, row `i` filled by `row(i, buffer)`, as `u8`
+/// bytes (every value must then be exactly `k / 255`) or `f32`, streaming.
+fn write_rows(
+    path: &Path,
+    shape: [usize; 2],
+    encoding: Encoding,
+    row: impl Fn(usize, &mut [f32]),
+) -> anyhow::Result<()> {
+    let descr = match encoding {
+        Encoding::U8 => "|u1",
+        Encoding::F32 => "<f4",
+    };
+    let mut f = std::io::BufWriter::new(
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+    );
+    f.write_all(&header(descr, &shape))?;
+    let (mut values, mut bytes) = (vec![0.0f32; shape[1]], Vec::with_capacity(4 * shape[1]));
+    for i in 0..shape[0] {
+        row(i, &mut values);
+        bytes.clear();
+        match encoding {
+            Encoding::U8 => {
+                bytes.extend(values.iter().map(|&v| {
+                    crate::obs::encode_u8(v).expect("rows held as bytes decode to k / 255")
+                }))
+            }
+            Encoding::F32 => bytes.extend(values.iter().flat_map(|v| v.to_le_bytes())),
+        }
+        f.write_all(&bytes)?;
+    }
+    f.flush()
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Read observation rows of `shape` (`[rows, dim]`) from an `f32` file (held as bytes when
 /// every value is exactly `k / 255`, see [`Observations::from_f32`]) or a `u8` file (the bytes
-/// `k` of `k / 255`).
+/// `k` of `k / 255`), streaming: an `f32` file of frames is never in memory whole.
 pub fn read_observations(path: &Path, shape: [usize; 2]) -> anyhow::Result<Observations> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let (dict, start) = header_of(path, &bytes)?;
-    if dict.contains("'|u1'") {
-        let payload = payload(path, &bytes, dict, start, "|u1", &shape)?;
-        return Ok(Observations::from_u8(payload.to_vec(), shape[1]));
+    let (mut file, encoding) = open_rows(path, shape)?;
+    if encoding == Encoding::U8 {
+        let mut bytes = vec![0u8; shape[0] * shape[1]];
+        file.read_exact(&mut bytes)
+            .with_context(|| format!("reading {}", path.display()))?;
+        return Ok(Observations::from_u8(bytes, shape[1]));
     }
-    let payload = payload(path, &bytes, dict, start, "<f4", &shape)?;
-    // Row by row, so that a frame file never holds a second f32 copy next to its bytes.
     let mut obs = Observations::with_capacity(shape[1], shape[0]);
-    let mut row = Vec::with_capacity(shape[1]);
-    for chunk in payload.chunks_exact(4 * shape[1].max(1)) {
-        row.clear();
-        row.extend(
-            chunk
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
-        );
-        obs.push(&row);
-    }
-    debug_assert!(obs.encoding() == Encoding::F32 || obs.bytes() == payload.len() / 4);
+    read_f32_rows(&mut file, path, shape, |row| obs.push(row))?;
     Ok(obs)
+}
+
+/// Read the next states of `states`' transitions from a file written by
+/// [`write_next_states`] (or any `f32`/`u8` file of `shape`), streaming, storing only those
+/// that are not bit for bit the following state ([`NextStates::push_row`]).
+pub fn read_next_states(
+    path: &Path,
+    shape: [usize; 2],
+    states: ObsSlice<'_>,
+) -> anyhow::Result<NextStates> {
+    let (mut file, encoding) = open_rows(path, shape)?;
+    let mut next = NextStates::new(shape[1]);
+    match encoding {
+        Encoding::F32 => read_f32_rows(&mut file, path, shape, |row| next.push_row(states, row))?,
+        Encoding::U8 => {
+            let (mut bytes, mut row) = (vec![0u8; shape[1]], vec![0.0f32; shape[1]]);
+            for _ in 0..shape[0] {
+                file.read_exact(&mut bytes)
+                    .with_context(|| format!("reading {}", path.display()))?;
+                for (v, &k) in row.iter_mut().zip(&bytes) {
+                    *v = crate::obs::decode_u8(k);
+                }
+                next.push_row(states, &row);
+            }
+        }
+    }
+    Ok(next)
+}
+
+/// Open a file of `shape` rows, `f32` or `u8`, checking its header and length: the reader
+/// is at the first value.
+fn open_rows(
+    path: &Path,
+    shape: [usize; 2],
+) -> anyhow::Result<(std::io::BufReader<std::fs::File>, Encoding)> {
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let total = file.metadata()?.len() as usize;
+    let mut file = std::io::BufReader::new(file);
+    let mut start = [0u8; 12];
+    file.read_exact(&mut start[..10])
+        .with_context(|| format!("{}: not a .npy file", path.display()))?;
+    ensure!(&start[..6] == MAGIC, "{}: not a .npy file", path.display());
+    let (len, at) = match start[6] {
+        1 => (u16::from_le_bytes([start[8], start[9]]) as usize, 10),
+        2 | 3 => {
+            file.read_exact(&mut start[10..12])?;
+            (
+                u32::from_le_bytes([start[8], start[9], start[10], start[11]]) as usize,
+                12,
+            )
+        }
+        v => bail!("{}: unsupported .npy version {v}", path.display()),
+    };
+    let mut dict = vec![0u8; len];
+    file.read_exact(&mut dict).context("truncated header")?;
+    let dict = String::from_utf8(dict)?;
+    let (descr, encoding) = if dict.contains("'|u1'") {
+        ("|u1", Encoding::U8)
+    } else {
+        ("<f4", Encoding::F32)
+    };
+    check_dict(path, &dict, descr, &shape)?;
+    let item = if encoding == Encoding::U8 { 1 } else { 4 };
+    ensure!(
+        total == at + len + shape[0] * shape[1] * item,
+        "{}: {} bytes of data for shape {shape:?}",
+        path.display(),
+        total.saturating_sub(at + len)
+    );
+    Ok((file, encoding))
+}
+
+/// Call `each` with every row of an `f32` file's payload (the reader at its first value).
+fn read_f32_rows(
+    file: &mut impl Read,
+    path: &Path,
+    shape: [usize; 2],
+    mut each: impl FnMut(&[f32]),
+) -> anyhow::Result<()> {
+    let (mut bytes, mut row) = (vec![0u8; 4 * shape[1]], vec![0.0f32; shape[1]]);
+    for _ in 0..shape[0] {
+        file.read_exact(&mut bytes)
+            .with_context(|| format!("reading {}", path.display()))?;
+        for (v, c) in row.iter_mut().zip(bytes.chunks_exact(4)) {
+            *v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        }
+        each(&row);
+    }
+    Ok(())
 }
 
 /// The header dictionary of a file's bytes and where its payload starts.
@@ -142,15 +265,8 @@ fn header_of<'b>(path: &Path, bytes: &'b [u8]) -> anyhow::Result<(&'b str, usize
     Ok((dict, start + len))
 }
 
-/// The payload of a file whose header is `dict`, checking its dtype and shape.
-fn payload<'b>(
-    path: &Path,
-    bytes: &'b [u8],
-    dict: &str,
-    start: usize,
-    descr: &str,
-    shape: &[usize],
-) -> anyhow::Result<&'b [u8]> {
+/// Fail unless the header dictionary `dict` is that of `descr` values of `shape`.
+fn check_dict(path: &Path, dict: &str, descr: &str, shape: &[usize]) -> anyhow::Result<()> {
     let expected = String::from_utf8(header(descr, shape)[10..].to_vec())?;
     let norm = |s: &str| s.replace(' ', "").trim().to_string();
     ensure!(
@@ -160,6 +276,19 @@ fn payload<'b>(
         dict.trim(),
         expected.trim()
     );
+    Ok(())
+}
+
+/// The payload of a file whose header is `dict`, checking its dtype and shape.
+fn payload<'b>(
+    path: &Path,
+    bytes: &'b [u8],
+    dict: &str,
+    start: usize,
+    descr: &str,
+    shape: &[usize],
+) -> anyhow::Result<&'b [u8]> {
+    check_dict(path, dict, descr, shape)?;
     let payload = &bytes[start..];
     let item = if descr.starts_with('|') { 1 } else { 4 };
     ensure!(

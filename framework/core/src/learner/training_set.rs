@@ -2,7 +2,7 @@
 //! for conditional imitation), transitions, and optional side columns.
 
 use crate::batch::Labelled;
-use crate::obs::ObsSlice;
+use crate::obs::{NextSlice, ObsSlice};
 use serde::{Deserialize, Serialize};
 
 /// What the discrete labels of a demonstration set are. Noise models and uncertainty
@@ -63,9 +63,10 @@ pub struct TrainingSet<'a> {
     /// The states and their (noisy) labels; `samples.num_classes` is the number of actions
     /// (or commands).
     pub samples: Labelled<'a>,
-    /// Next states, `n` rows of `state_dim` (for learners that use transitions; no rows in a
-    /// [`TrainingSet::labelled`] set).
-    pub next_states: ObsSlice<'a>,
+    /// Next states, one per sample (for learners that use transitions; none in a
+    /// [`TrainingSet::labelled`] set); read them as the states
+    /// ([`NextSlice::gather`], [`NextSlice::extend_row`]).
+    pub next_states: NextSlice<'a>,
     /// The transition ended in a terminal state (no bootstrapping past it).
     pub terminated: &'a [bool],
     /// The episode was cut after the transition (a time limit or the end of the budget): not
@@ -111,7 +112,7 @@ impl<'a> TrainingSet<'a> {
                 labels,
                 num_classes: num_actions,
             },
-            next_states: ObsSlice::empty(states.dim()),
+            next_states: NextSlice::empty(states.dim()),
             terminated: &[],
             truncated: &[],
             state_shape,

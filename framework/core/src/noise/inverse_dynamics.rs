@@ -327,7 +327,7 @@ mod tests {
             seed: 3,
         };
         let t = Transitions {
-            next_states: ObsSlice::f32(&next, 2),
+            next_states: crate::obs::NextSlice::f32(&next, 2),
             state_shape: &[2],
         };
         let (noisy, report) = super::super::corrupt_with(&model, &input(0.7), Some(&t)).unwrap();

@@ -19,7 +19,7 @@ pub use state_dependent::StateDependent;
 pub use symmetric::Symmetric;
 
 use crate::batch::Labelled;
-use crate::obs::ObsSlice;
+use crate::obs::NextSlice;
 use anyhow::{bail, ensure};
 
 /// What a noise model is given: the samples with their clean labels, and the noise instance's
@@ -37,9 +37,9 @@ pub struct NoiseInput<'a> {
 /// The transitions of the samples of a [`NoiseInput`], for the models that read them.
 #[derive(Debug, Clone, Copy)]
 pub struct Transitions<'a> {
-    /// Next states, `n` rows of `state_dim` (read them with [`ObsSlice::extend_row`] or
-    /// [`ObsSlice::rows`], chunk by chunk).
-    pub next_states: ObsSlice<'a>,
+    /// Next states, one per sample (read them with [`NextSlice::extend_row`] or
+    /// [`NextSlice::row_into`]).
+    pub next_states: NextSlice<'a>,
     /// The state's shape (`[state_dim]`, or `[c, h, w]` for images).
     pub state_shape: &'a [usize],
 }
@@ -258,7 +258,7 @@ pub(crate) mod test_support {
         let (states, actions) = synthetic(2_000, 4, num_actions, 9);
         let input = |seed| NoiseInput {
             samples: Labelled {
-                states: ObsSlice::f32(&states, 4),
+                states: crate::obs::ObsSlice::f32(&states, 4),
                 labels: &actions,
                 num_classes: num_actions,
             },
@@ -297,7 +297,7 @@ mod tests {
     fn out_of_range_actions_from_a_model_are_rejected() {
         let input = NoiseInput {
             samples: Labelled {
-                states: ObsSlice::f32(&[0.0; 2], 1),
+                states: crate::obs::ObsSlice::f32(&[0.0; 2], 1),
                 labels: &[0, 1],
                 num_classes: 2,
             },

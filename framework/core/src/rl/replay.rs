@@ -2,7 +2,7 @@
 
 use crate::env::StepOutcome;
 use crate::learner::{LabelKind, TrainingSet};
-use crate::obs::{Encoding, ObsSlice, Observations};
+use crate::obs::{Encoding, NextSlice, ObsSlice, Observations};
 use anyhow::ensure;
 use rand::Rng;
 use std::borrow::Cow;
@@ -77,7 +77,7 @@ impl ReplayBuffer {
         states: ObsSlice<'_>,
         actions: &[u32],
         rewards: &[f32],
-        next_states: ObsSlice<'_>,
+        next_states: NextSlice<'_>,
         terminated: &[bool],
     ) -> anyhow::Result<Self> {
         let (n, dim) = (actions.len(), states.dim());
@@ -93,11 +93,14 @@ impl ReplayBuffer {
             next_states.num_values(),
             next_states.dim()
         );
-        let copy = |rows: ObsSlice<'_>| {
-            let mut obs = Observations::with_capacity(dim, n);
-            obs.extend_from(rows, 0..n);
-            obs
-        };
+        let mut states_copy = Observations::with_capacity(dim, n);
+        states_copy.extend_from(states, 0..n);
+        let mut next_copy = Observations::with_capacity(dim, n);
+        let mut row = vec![0.0f32; dim];
+        for i in 0..n {
+            next_states.row_into(i, &mut row);
+            next_copy.push(&row);
+        }
         ensure!(
             rewards.len() == n && terminated.len() == n,
             "{n} transitions need {n} rewards and terminal flags; got {} and {}",
@@ -109,8 +112,8 @@ impl ReplayBuffer {
             capacity: n,
             len: n,
             next: 0,
-            states: copy(states),
-            next_states: copy(next_states),
+            states: states_copy,
+            next_states: next_copy,
             actions: actions.to_vec(),
             rewards: rewards.to_vec(),
             terminated: terminated.to_vec(),
@@ -428,7 +431,7 @@ mod tests {
             ObsSlice::f32(&[0.0, 0.5, 1.0, 1.5, 2.0, 2.5], 2),
             &[1, 0, 1],
             &[0.25, -1.0, 0.0],
-            ObsSlice::f32(&[1.0, 1.5, 2.0, 2.5, 9.0, 9.5], 2),
+            NextSlice::f32(&[1.0, 1.5, 2.0, 2.5, 9.0, 9.5], 2),
             &[false, false, true],
         )
         .unwrap();
@@ -446,7 +449,7 @@ mod tests {
             ObsSlice::f32(&[0.0; 6], 2),
             &[1, 0, 1],
             &[0.0; 2],
-            ObsSlice::f32(&[0.0; 6], 2),
+            NextSlice::f32(&[0.0; 6], 2),
             &[false; 3],
         );
         assert!(short.unwrap_err().to_string().contains("3 rewards"));
@@ -454,12 +457,12 @@ mod tests {
             ObsSlice::f32(&[0.0; 6], 2),
             &[1, 0, 1],
             &[0.0; 3],
-            ObsSlice::f32(&[0.0; 4], 2),
+            NextSlice::f32(&[0.0; 4], 2),
             &[false; 3],
         );
         assert!(few.unwrap_err().to_string().contains("got 6 and 4"));
         let none =
-            ReplayBuffer::from_transitions(ObsSlice::empty(2), &[], &[], ObsSlice::empty(2), &[]);
+            ReplayBuffer::from_transitions(ObsSlice::empty(2), &[], &[], NextSlice::empty(2), &[]);
         assert!(none.is_err());
     }
 
@@ -471,7 +474,7 @@ mod tests {
         let labels = [2, 0, 1];
         let shape = [1];
         let set = TrainingSet {
-            next_states: ObsSlice::f32(&next, 1),
+            next_states: NextSlice::f32(&next, 1),
             terminated: &terminated,
             truncated: &truncated,
             ..TrainingSet::labelled(&states, &shape, 3, &labels, None)

@@ -173,7 +173,7 @@ pub fn noisy_labels(
     let transitions = (!demos.next_states.is_empty()
         && demos.next_states.len() == demos.states.len())
     .then(|| Transitions {
-        next_states: demos.next_states.view(),
+        next_states: demos.next_view(),
         state_shape: &demos.meta.state_shape,
     });
     corrupt_with(noise.model.as_ref(), &input, transitions.as_ref())

@@ -10,6 +10,12 @@
 //! - [`ObsSlice`]: a borrowed view of rows (what [`crate::batch::Labelled`] and
 //!   [`crate::learner::TrainingSet`] hold); learners decode the rows of a mini-batch into their
 //!   own `f32` buffer ([`ObsSlice::gather`], [`ObsSlice::extend_row`], [`ObsSlice::rows`]).
+//! - [`NextStates`] and its view [`NextSlice`] ([`next`]): next states without repeating the
+//!   following state (stored at episode ends only), read the same way.
+
+pub mod next;
+
+pub use next::{NextSlice, NextStates};
 
 use std::borrow::Cow;
 use std::ops::Range;
@@ -36,6 +42,12 @@ fn encode(v: f32) -> Option<u8> {
     } else {
         None
     }
+}
+
+/// The byte that stands for `v` exactly (bit for bit), if there is one (see the module
+/// docs).
+pub fn encode_u8(v: f32) -> Option<u8> {
+    encode(v)
 }
 
 /// The value byte `k` stands for (`k / 255`, see the module docs).
@@ -497,6 +509,25 @@ impl<'a> ObsSlice<'a> {
                 Data::U8(v) => Data::U8(&v[a..b]),
             },
         }
+    }
+
+    /// Whether row `i` is `row`, bit for bit.
+    ///
+    /// # Panics
+    /// If `i ≥ len()`.
+    pub fn row_eq_bits(&self, i: usize, row: &[f32]) -> bool {
+        let d = self.dim;
+        row.len() == d
+            && match self.data {
+                Data::F32(v) => v[i * d..(i + 1) * d]
+                    .iter()
+                    .zip(row)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                Data::U8(v) => v[i * d..(i + 1) * d]
+                    .iter()
+                    .zip(row)
+                    .all(|(&k, b)| decode_u8(k).to_bits() == b.to_bits()),
+            }
     }
 
     /// Whether both hold the same values (`f32 ==`, whatever the encodings).
