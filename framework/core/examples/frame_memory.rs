@@ -1,6 +1,6 @@
 //! The memory of an Atari-shaped demonstration set (issue 11): `steps` transitions of 4 × 84 × 84
 //! stacked frames whose values are `k / 255` (what gymnasium's `AtariPreprocessing(scale_obs=True)`
-//! + `FrameStackObservation(4)` give), collected through [`Demonstrations::collect`] from a
+//! and `FrameStackObservation(4)` give), collected through [`Demonstrations::collect`] from a
 //! synthetic environment with that structure (a new 84 × 84 frame per step, the stack shifted
 //! by one; 1 000-step episodes).
 //!
@@ -8,7 +8,12 @@
 //! cargo run --release -p usn-core --example frame_memory -- 50000            # as usn holds it
 //! cargo run --release -p usn-core --example frame_memory -- 5000 --f32       # the f32 layout
 //! cargo run --release -p usn-core --example frame_memory -- 50000 --save DIR # + the files
+//! cargo run --release -p usn-core --example frame_memory -- 100000 --replay  # a DQN replay
 //! ```
+//!
+//! `--replay` reserves a replay ring of `steps` transitions of these frames (as the DQN expert
+//! does for `buffer = steps`) and reports what it holds as it fills, and the same for a ring
+//! of 10 M CartPole-sized f32 states.
 //!
 //! `--f32` holds the same frames as before compact storage (states and every next state as
 //! f32); it needs `8 × steps × 28 224` bytes, so run it at a size the machine can hold. Peak
@@ -174,12 +179,57 @@ fn gb(bytes: impl Into<u64>) -> String {
     format!("{:.3} GB", bytes.into() as f64 / 1e9)
 }
 
+/// The replay rings' reserved bytes and resident memory as they fill.
+fn replay(capacity: usize) -> anyhow::Result<()> {
+    use usn_core::rl::ReplayBuffer;
+    let rss = || peak_rss().map(gb).unwrap_or_else(|| "n/a".into());
+    let mut env = SyntheticAtari::new();
+    let mut ring = ReplayBuffer::new(env.observation_dim(), capacity);
+    println!(
+        "frame ring of {capacity}: {} reserved ({}), peak RSS {}",
+        gb(ring.bytes() as u64),
+        ring.encoding().name(),
+        rss()
+    );
+    env.reset(0)?;
+    for filled in [1000, 5000] {
+        while ring.len() < filled.min(capacity) {
+            let s = env.observation().to_vec();
+            let out = env.step(0)?;
+            ring.push_step(&s, 0, &out, env.observation());
+            if out.done() {
+                env.reset(ring.len() as u64)?;
+            }
+        }
+        println!("  after {} pushes: peak RSS {}", ring.len(), rss());
+    }
+    drop(ring);
+    let mut cart = ReplayBuffer::new(4, 10_000_000);
+    cart.push(
+        &[0.01, -0.2, 0.03, 0.4],
+        1,
+        1.0,
+        &[0.02, -0.1, 0.04, 0.3],
+        false,
+    );
+    println!(
+        "CartPole ring of 10 M after one push: {} reserved ({}), peak RSS {}",
+        gb(cart.bytes() as u64),
+        cart.encoding().name(),
+        rss()
+    );
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let steps: usize = match args.first() {
         Some(s) => s.parse()?,
         None => 50_000,
     };
+    if args.iter().any(|a| a == "--replay") {
+        return replay(steps);
+    }
     let f32_layout = args.iter().any(|a| a == "--f32");
     let save = args
         .iter()

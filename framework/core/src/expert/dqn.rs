@@ -64,7 +64,11 @@ pub struct DqnParams {
     pub gamma: f32,
     /// Transitions per gradient step.
     pub batch_size: usize,
-    /// Replay buffer capacity (oldest transitions are overwritten).
+    /// Replay buffer capacity (oldest transitions are overwritten). The ring reserves
+    /// `2 × buffer × observation size` bytes for frames of `k / 255` values (Atari's: ≈ 56 KB
+    /// a transition), four times that for `f32` observations ([`ReplayBuffer::bytes`]); the
+    /// operating system commits it as it fills. [`MAX_BUFFER`] bounds the count, not the
+    /// memory: size it to the machine.
     pub buffer: usize,
     /// Environment steps of pure exploration before the first gradient step.
     pub learning_starts: usize,
@@ -169,7 +173,8 @@ impl Default for DqnParams {
 /// `train_freq`, `target_update`, `checkpoint_every`); the Nature DQN trained 50 M.
 pub const MAX_STEPS: usize = 1_000_000_000;
 
-/// The largest replay `buffer` (the Nature DQN's held 1 M transitions).
+/// The largest replay `buffer` (the Nature DQN's held 1 M transitions): a bound on the count
+/// only; the memory it takes depends on the observations ([`DqnParams::buffer`]).
 pub const MAX_BUFFER: usize = 10_000_000;
 
 /// The largest `batch_size`.

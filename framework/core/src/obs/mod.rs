@@ -111,7 +111,8 @@ impl Observations {
         }
     }
 
-    /// `rows` rows of zeros (bytes: `0.0` is `0 / 255`).
+    /// `rows` rows of zeros (bytes: `0.0` is `0 / 255`), as zeroed memory that the operating
+    /// system commits only as rows are written (a replay ring's slots).
     pub fn zeroed(dim: usize, rows: usize) -> Self {
         Self {
             dim,
@@ -341,11 +342,19 @@ impl Observations {
         }
     }
 
-    /// Decode every byte to `f32` (the same values, four times the memory).
+    /// Decode every byte to `f32` (the same values, four times the memory). The new values
+    /// start as zeroed memory and only non-zero bytes are written (`0 / 255` is `0.0`, all
+    /// zero bits), so that a large zeroed ring ([`Observations::zeroed`]) stays uncommitted
+    /// memory until its rows are written.
     fn widen(&mut self) {
         if let Values::U8(bytes) = &self.values {
-            let mut values = Vec::with_capacity(bytes.capacity());
-            values.extend(bytes.iter().map(|&k| decode_u8(k)));
+            let mut values = vec![0.0f32; bytes.len()];
+            values.reserve(bytes.capacity() - bytes.len());
+            for (v, &k) in values.iter_mut().zip(bytes) {
+                if k != 0 {
+                    *v = decode_u8(k);
+                }
+            }
             self.values = Values::F32(values);
         }
     }
@@ -364,7 +373,7 @@ fn rows_of(values: usize, dim: usize) -> usize {
         return 0;
     }
     assert!(
-        values % dim == 0,
+        values.is_multiple_of(dim),
         "{values} values are not whole rows of {dim}"
     );
     values / dim
@@ -677,10 +686,10 @@ mod tests {
             .collect();
         assert_eq!(a, want);
         assert_eq!(b, want);
-        for (x, y) in [(&bytes, &floats)] {
-            assert_eq!(x.view().rows(3..9), y.view().rows(3..9));
+        assert!(matches!(floats.view().rows(0..2), Cow::Borrowed(_)));
+        assert!(matches!(bytes.view().rows(0..2), Cow::Owned(_)));
+        for x in [&bytes, &floats] {
             assert_eq!(&*x.view().rows(3..9), &values[18..54]);
-            assert!(matches!(y.view().rows(0..2), Cow::Borrowed(_)));
             let mut row = [0.0; 6];
             x.row_into(5, &mut row);
             assert_eq!(row, values[30..36]);

@@ -29,8 +29,9 @@ pub struct Transition<'a> {
 /// States are rows of length `dim` ([`Observations`]): frames whose values are all exactly
 /// `k / 255` (Atari's) are held as one byte per value — a quarter of the `f32` memory — and
 /// any other state turns the ring's states into `f32` for good; batches are `f32` either way,
-/// with the very values pushed. The ring is allocated in full up front: `2 × capacity × dim`
-/// bytes for frames, four times that for `f32` states ([`ReplayBuffer::bytes`]). Transitions are
+/// with the very values pushed. The ring is reserved in full up front, as zeroed memory the
+/// operating system commits as slots are written: `2 × capacity × dim` bytes for frames, four
+/// times that for `f32` states ([`ReplayBuffer::bytes`]). Transitions are
 /// addressed by slot (`0..len()`, what [`ReplayBuffer::sample_into`] draws); slot `i` holds the
 /// `i`-th transition pushed until the ring wraps, after which slot `k % capacity` holds the
 /// `k`-th (counting from 0). [`ReplayBuffer::iter`] visits them oldest first.
@@ -209,7 +210,7 @@ impl ReplayBuffer {
         self.len == 0
     }
 
-    /// Bytes its storage takes (allocated in full at creation): states and next states as
+    /// Bytes its storage takes once full (reserved at creation): states and next states as
     /// held (one byte per value for frames, four for `f32`), actions, rewards and flags.
     pub fn bytes(&self) -> usize {
         self.states.bytes() + self.next_states.bytes() + self.capacity * (4 + 4 + 1)
