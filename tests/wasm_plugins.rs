@@ -269,6 +269,22 @@ fn the_shipped_plugins_give_the_same_output_for_any_chunking() {
         epsilon: 0.3,
         seed: 99,
     };
+    // Frames of k / 255 values, held as bytes and as f32: the host decodes the bytes chunk by
+    // chunk into the ABI's f32 states.
+    let frames: Vec<f32> = (0..n * 4)
+        .map(|i| usn_core::obs::decode_u8(((i * 7919 + 13) % 256) as u8))
+        .collect();
+    let bytes = usn_core::obs::Observations::from_f32(frames.clone(), 4);
+    assert_eq!(bytes.encoding(), usn_core::obs::Encoding::U8);
+    let frame_input = |states| NoiseInput {
+        samples: Labelled {
+            states,
+            labels: &actions,
+            num_classes: 3,
+        },
+        epsilon: 0.3,
+        seed: 99,
+    };
     let plugins = [
         (build(&example("symmetric"), "symmetric_noise"), "{}"),
         (
@@ -279,6 +295,13 @@ fn the_shipped_plugins_give_the_same_output_for_any_chunking() {
     ];
     for (path, params) in plugins {
         let p = WasmNoise::load(&path, params.into(), Limits::default(), None).unwrap();
+        let as_f32 = p.run(&frame_input(ObsSlice::f32(&frames, 4)), 999).unwrap();
+        assert_eq!(
+            p.run(&frame_input(bytes.view()), 999).unwrap(),
+            as_f32,
+            "{}: byte-held frames",
+            path.display()
+        );
         let whole = p.run(&input, n).unwrap();
         assert!(
             whole.iter().zip(&actions).any(|(a, b)| a != b),

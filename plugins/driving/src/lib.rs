@@ -327,6 +327,13 @@ mod tests {
         assert_ne!(a.states, c.states);
         assert_eq!(a.len(), 400);
         assert_eq!((a.states.len(), a.states.dim()), (400, 3 * 22 * 50));
+        // Supersampled colours are not bytes over 255: the frames stay f32; next states are
+        // stored at the episode ends only.
+        assert_eq!(a.states.encoding(), usn_core::obs::Encoding::F32);
+        assert_eq!(
+            a.next_states.stored(),
+            a.truncated.iter().filter(|&&t| t).count()
+        );
         assert_eq!(a.side.len(), 400 * SIDE_COLUMNS.len());
         assert!(a.truncated[399]);
         a.check_finite().unwrap();

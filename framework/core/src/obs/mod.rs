@@ -32,9 +32,10 @@ const DECODE: [f32; 256] = {
     t
 };
 
-/// The byte that stands for `v` exactly (bit for bit), if there is one.
+/// The byte that stands for `v` exactly (bit for bit), if there is one (see the module
+/// docs).
 #[inline]
-fn encode(v: f32) -> Option<u8> {
+pub fn encode_u8(v: f32) -> Option<u8> {
     let k = (v * 255.0).round();
     if (0.0..=255.0).contains(&k) {
         let k = k as u8;
@@ -42,12 +43,6 @@ fn encode(v: f32) -> Option<u8> {
     } else {
         None
     }
-}
-
-/// The byte that stands for `v` exactly (bit for bit), if there is one (see the module
-/// docs).
-pub fn encode_u8(v: f32) -> Option<u8> {
-    encode(v)
 }
 
 /// The value byte `k` stands for (`k / 255`, see the module docs).
@@ -59,7 +54,7 @@ pub fn decode_u8(k: u8) -> f32 {
 /// Whether every value of `values` is exactly `k / 255` for some byte `k` (so that
 /// [`Observations::from_f32`] stores them as bytes).
 pub fn is_u8_exact(values: &[f32]) -> bool {
-    values.iter().all(|&v| encode(v).is_some())
+    values.iter().all(|&v| encode_u8(v).is_some())
 }
 
 /// How an [`Observations`] holds its values.
@@ -128,7 +123,7 @@ impl Observations {
     /// If `values.len()` is not a multiple of `dim` (or `dim` is 0 and `values` is not empty).
     pub fn from_f32(values: Vec<f32>, dim: usize) -> Self {
         let len = rows_of(values.len(), dim);
-        let values = match values.iter().map(|&v| encode(v)).collect() {
+        let values = match values.iter().map(|&v| encode_u8(v)).collect() {
             Some(bytes) => Values::U8(bytes),
             None => Values::F32(values),
         };
@@ -239,7 +234,7 @@ impl Observations {
             let start = bytes.len();
             bytes.reserve(rows.len());
             for &v in rows {
-                match encode(v) {
+                match encode_u8(v) {
                     Some(k) => bytes.push(k),
                     None => {
                         bytes.truncate(start);
@@ -306,11 +301,11 @@ impl Observations {
             // Encode first: a row that does not fit leaves the old bytes for `widen`.
             let mut fits = true;
             for &v in row {
-                fits &= encode(v).is_some();
+                fits &= encode_u8(v).is_some();
             }
             if fits {
                 for (b, &v) in target.iter_mut().zip(row) {
-                    *b = encode(v).expect("checked above");
+                    *b = encode_u8(v).expect("checked above");
                 }
                 return;
             }
@@ -573,7 +568,7 @@ mod tests {
         // f64 division then rounding to f32 equals f32's correctly rounded division here.
         for (k, &v) in values.iter().enumerate() {
             assert_eq!(decode_u8(k as u8).to_bits(), v.to_bits(), "k = {k}");
-            assert_eq!(encode(v), Some(k as u8));
+            assert_eq!(encode_u8(v), Some(k as u8));
         }
         let obs = Observations::from_f32(values.clone(), 16);
         assert_eq!(obs.encoding(), Encoding::U8);
