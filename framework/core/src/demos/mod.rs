@@ -299,7 +299,8 @@ impl Demonstrations {
 
     /// Write the set into the folder `dir`: `states.npy` (steps × dim: f32, or u8 when the
     /// states are held as bytes — byte `k` is the value `k / 255`), `actions.npy` (u32),
-    /// `next_states.npy` (as `states.npy`), `terminated.npy` and `truncated.npy` (bool),
+    /// `next_states.npy` (every next state written out, steps × dim: u8 when all of them are
+    /// held as bytes, else f32), `terminated.npy` and `truncated.npy` (bool),
     /// `rewards.npy` (f32), `side.npy` (f32, steps × columns, only with side columns) and
     /// `meta.json`.
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
