@@ -10,6 +10,7 @@ use std::process::Command;
 use std::sync::Mutex;
 use usn_core::batch::Labelled;
 use usn_core::noise::{NoiseInput, NoiseModel};
+use usn_core::obs::ObsSlice;
 use usn_wasm_noise::native_reference::CounterSymmetric;
 use usn_wasm_noise::{Limits, WasmNoise};
 
@@ -88,8 +89,7 @@ fn rust_symmetric_plugin_equals_its_native_reference_and_the_wat_version() {
     let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 4).collect();
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: 8,
+            states: ObsSlice::f32(&states, 8),
             labels: &actions,
             num_classes: 4,
         },
@@ -262,8 +262,23 @@ fn the_shipped_plugins_give_the_same_output_for_any_chunking() {
     let actions: Vec<u32> = (0..n as u32).map(|i| (i * 31 + 7) % 3).collect();
     let input = NoiseInput {
         samples: Labelled {
-            states: &states,
-            state_dim: 4,
+            states: ObsSlice::f32(&states, 4),
+            labels: &actions,
+            num_classes: 3,
+        },
+        epsilon: 0.3,
+        seed: 99,
+    };
+    // Frames of k / 255 values, held as bytes and as f32: the host decodes the bytes chunk by
+    // chunk into the ABI's f32 states.
+    let frames: Vec<f32> = (0..n * 4)
+        .map(|i| usn_core::obs::decode_u8(((i * 7919 + 13) % 256) as u8))
+        .collect();
+    let bytes = usn_core::obs::Observations::from_f32(frames.clone(), 4);
+    assert_eq!(bytes.encoding(), usn_core::obs::Encoding::U8);
+    let frame_input = |states| NoiseInput {
+        samples: Labelled {
+            states,
             labels: &actions,
             num_classes: 3,
         },
@@ -280,6 +295,13 @@ fn the_shipped_plugins_give_the_same_output_for_any_chunking() {
     ];
     for (path, params) in plugins {
         let p = WasmNoise::load(&path, params.into(), Limits::default(), None).unwrap();
+        let as_f32 = p.run(&frame_input(ObsSlice::f32(&frames, 4)), 999).unwrap();
+        assert_eq!(
+            p.run(&frame_input(bytes.view()), 999).unwrap(),
+            as_f32,
+            "{}: byte-held frames",
+            path.display()
+        );
         let whole = p.run(&input, n).unwrap();
         assert!(
             whole.iter().zip(&actions).any(|(a, b)| a != b),

@@ -10,6 +10,7 @@ use crate::batch::Labelled;
 use crate::env::Env;
 use crate::eval::mean_std;
 use crate::learner::{LabelKind, SideTable, TrainingSet};
+use crate::obs::{NextSlice, NextStates, Observations};
 use crate::policy::Policy;
 use anyhow::{ensure, Context};
 use serde::{Deserialize, Serialize};
@@ -80,17 +81,22 @@ impl DemoMeta {
 }
 
 /// A demonstration set. Rewards are kept for reporting the expert's return only: no learner
-/// reads them.
-#[derive(Debug, Clone, PartialEq)]
+/// reads them. States are [`Observations`]: image frames whose values are all exactly
+/// `k / 255` (Atari's, CARLA's) are held as one byte per value, anything else as `f32`; next
+/// states are [`NextStates`], stored only where they are not the next transition's state
+/// (episode ends). Learners read the same `f32` values either way. Equality compares values.
+#[derive(Debug, Clone)]
 pub struct Demonstrations {
     /// What produced the set.
     pub meta: DemoMeta,
-    /// States, row-major `steps × state_dim`.
-    pub states: Vec<f32>,
+    /// States, `steps` rows of `state_dim`.
+    pub states: Observations,
     /// The expert's actions.
     pub actions: Vec<u32>,
-    /// Next states, row-major.
-    pub next_states: Vec<f32>,
+    /// Next states, one per transition (read them with [`Demonstrations::next_view`]). Those
+    /// that are the next transition's state are read from `states`: changing a state changes
+    /// them too.
+    pub next_states: NextStates,
     /// The transition reached a terminal state (no value beyond it).
     pub terminated: Vec<bool>,
     /// The episode was cut after this transition (the environment's time limit, or the end of
@@ -102,7 +108,42 @@ pub struct Demonstrations {
     pub side: Vec<f32>,
 }
 
+impl PartialEq for Demonstrations {
+    fn eq(&self, other: &Self) -> bool {
+        self.meta == other.meta
+            && self.states == other.states
+            && self.actions == other.actions
+            && self.next_view().eq_values(&other.next_view())
+            && self.terminated == other.terminated
+            && self.truncated == other.truncated
+            && self.rewards == other.rewards
+            && self.side == other.side
+    }
+}
+
 impl Demonstrations {
+    /// The next states, read with the states.
+    ///
+    /// # Panics
+    /// If `next_states` marks a transition as followed by a state `states` lacks.
+    pub fn next_view(&self) -> NextSlice<'_> {
+        self.next_states.view(self.states.view())
+    }
+
+    /// Keep the first `n` transitions (and their side rows; `meta.steps` follows). The
+    /// episode statistics in `meta` are left as they are.
+    pub fn truncate(&mut self, n: usize) {
+        let n = n.min(self.len());
+        self.next_states.truncate(n, self.states.view());
+        self.states.truncate(n);
+        self.actions.truncate(n);
+        self.terminated.truncate(n);
+        self.truncated.truncate(n);
+        self.rewards.truncate(n);
+        self.side.truncate(n * self.meta.side_columns.len());
+        self.meta.steps = n;
+    }
+
     /// Number of transitions.
     pub fn len(&self) -> usize {
         self.actions.len()
@@ -122,12 +163,11 @@ impl Demonstrations {
     ) -> TrainingSet<'a> {
         TrainingSet {
             samples: Labelled {
-                states: &self.states,
-                state_dim: self.meta.state_dim,
+                states: self.states.view(),
                 labels,
                 num_classes: self.meta.num_actions,
             },
-            next_states: &self.next_states,
+            next_states: self.next_view(),
             terminated: &self.terminated,
             truncated: &self.truncated,
             state_shape: &self.meta.state_shape,
@@ -167,9 +207,9 @@ impl Demonstrations {
                 source: None,
                 checksum: None,
             },
-            states: Vec::new(),
+            states: Observations::new(d),
             actions: Vec::new(),
-            next_states: Vec::new(),
+            next_states: NextStates::new(d),
             terminated: Vec::new(),
             truncated: Vec::new(),
             rewards: Vec::new(),
@@ -193,23 +233,27 @@ impl Demonstrations {
                 let action = expert.act(&state);
                 let outcome = env.step(action)?;
                 total += outcome.reward;
-                demos.states.extend_from_slice(&state);
+                demos.states.push(&state);
                 demos.actions.push(action);
-                demos.next_states.extend_from_slice(env.observation());
                 demos.terminated.push(outcome.terminated);
                 demos
                     .truncated
                     .push(outcome.truncated && !outcome.terminated);
                 demos.rewards.push(outcome.reward as f32);
                 if outcome.done() {
+                    demos.next_states.push_own(env.observation());
                     demos.meta.episode_returns.push(total);
                     break;
                 }
                 if matches!(budget, Budget::Steps(n) if demos.len() >= n) {
                     // The budget cuts the episode here.
                     *demos.truncated.last_mut().expect("a transition was pushed") = true;
+                    demos.next_states.push_own(env.observation());
                     break;
                 }
+                // The episode goes on: its next state is the next transition's state, read
+                // from this same observation at the top of the loop.
+                demos.next_states.push_following();
             }
         }
         demos.meta.steps = demos.len();
@@ -224,30 +268,59 @@ impl Demonstrations {
     /// Fail if a state, next state or side value is NaN or infinite (a learner must never
     /// train on them).
     pub fn check_finite(&self) -> anyhow::Result<()> {
-        for (name, values) in [
-            ("states", &self.states),
-            ("next_states", &self.next_states),
-            ("side", &self.side),
+        let side = self
+            .side
+            .iter()
+            .position(|v| !v.is_finite())
+            .map(|i| (i, self.side[i]));
+        for (name, bad) in [
+            ("states", self.states.first_non_finite()),
+            ("next_states", self.next_states.first_non_finite()),
+            ("side", side),
         ] {
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                anyhow::bail!(
-                    "`{name}` holds a non-finite value ({}) at index {i}",
-                    values[i]
-                );
+            if let Some((i, v)) = bad {
+                anyhow::bail!("`{name}` holds a non-finite value ({v}) at index {i}");
             }
         }
         Ok(())
     }
 
-    /// Write the set into the folder `dir`: `states.npy` (f32, steps × dim), `actions.npy`
-    /// (u32), `next_states.npy`, `terminated.npy` and `truncated.npy` (bool), `rewards.npy`
-    /// (f32), `side.npy` (f32, steps × columns, only with side columns) and `meta.json`.
+    /// Bytes the set's arrays hold (states and next states as stored — bytes or `f32` —,
+    /// actions, flags, rewards and side columns; not the metadata).
+    pub fn bytes(&self) -> usize {
+        self.states.bytes()
+            + self.next_states.bytes()
+            + self.actions.len() * 4
+            + self.terminated.len()
+            + self.truncated.len()
+            + self.rewards.len() * 4
+            + self.side.len() * 4
+    }
+
+    /// Write the set into the folder `dir`: `states.npy` (steps × dim: f32, or u8 when the
+    /// states are held as bytes — byte `k` is the value `k / 255`), `actions.npy` (u32),
+    /// `next_states.npy` (every next state written out, steps × dim: u8 when all of them are
+    /// held as bytes, else f32), `terminated.npy` and `truncated.npy` (bool),
+    /// `rewards.npy` (f32), `side.npy` (f32, steps × columns, only with side columns) and
+    /// `meta.json`.
     pub fn save(&self, dir: &Path) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         let (n, d) = (self.len(), self.meta.state_dim);
-        npy::write_f32(&dir.join("states.npy"), &self.states, &[n, d])?;
+        ensure!(
+            self.states.len() == n && self.next_states.len() == n,
+            "{} states and {} next states for {n} actions",
+            self.states.len(),
+            self.next_states.len()
+        );
+        ensure!(
+            self.states.dim() == d && self.next_states.dim() == d,
+            "rows of {} and {} values for states of dimension {d}",
+            self.states.dim(),
+            self.next_states.dim()
+        );
+        npy::write_observations(&dir.join("states.npy"), &self.states)?;
         npy::write_u32(&dir.join("actions.npy"), &self.actions, &[n])?;
-        npy::write_f32(&dir.join("next_states.npy"), &self.next_states, &[n, d])?;
+        npy::write_next_states(&dir.join("next_states.npy"), self.next_view())?;
         npy::write_bool(&dir.join("terminated.npy"), &self.terminated, &[n])?;
         npy::write_bool(&dir.join("truncated.npy"), &self.truncated, &[n])?;
         npy::write_f32(&dir.join("rewards.npy"), &self.rewards, &[n])?;
@@ -268,7 +341,8 @@ impl Demonstrations {
         dir.join("dones.npy").exists() && !dir.join("terminated.npy").exists()
     }
 
-    /// Read a set written by [`Demonstrations::save`].
+    /// Read a set written by [`Demonstrations::save`] (states in f32 or u8 files; f32 frames
+    /// whose values are all `k / 255`, as older versions wrote them, are held as bytes).
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
         let meta_path = dir.join("meta.json");
         let mut meta: DemoMeta = serde_json::from_str(
@@ -294,10 +368,13 @@ impl Demonstrations {
         meta.checksum = None;
         let (n, d, w) = (meta.steps, meta.state_dim, meta.side_columns.len());
         meta.state_shape = meta.shape();
+        let states = npy::read_observations(&dir.join("states.npy"), [n, d])?;
+        let next_states =
+            npy::read_next_states(&dir.join("next_states.npy"), [n, d], states.view())?;
         let demos = Self {
-            states: npy::read_f32(&dir.join("states.npy"), &[n, d])?,
+            states,
             actions: npy::read_u32(&dir.join("actions.npy"), &[n])?,
-            next_states: npy::read_f32(&dir.join("next_states.npy"), &[n, d])?,
+            next_states,
             terminated: npy::read_bool(&dir.join("terminated.npy"), &[n])?,
             truncated: npy::read_bool(&dir.join("truncated.npy"), &[n])?,
             rewards: npy::read_f32(&dir.join("rewards.npy"), &[n])?,
@@ -352,10 +429,20 @@ fn content_checksum(dir: &Path, meta: &DemoMeta) -> anyhow::Result<String> {
     h.update(serde_json::to_string(&plain)?.as_bytes());
     for name in array_files(meta) {
         let path = dir.join(name);
-        let bytes = std::fs::read(&path).with_context(|| format!("reading {}", path.display()))?;
+        let mut file =
+            std::fs::File::open(&path).with_context(|| format!("reading {}", path.display()))?;
         h.update(name.as_bytes());
-        h.update((bytes.len() as u64).to_le_bytes());
-        h.update(&bytes);
+        h.update(file.metadata()?.len().to_le_bytes());
+        // In pieces: a set's frames need not be in memory twice to be checked.
+        let mut buf = vec![0u8; 1 << 20];
+        loop {
+            let got = std::io::Read::read(&mut file, &mut buf)
+                .with_context(|| format!("reading {}", path.display()))?;
+            if got == 0 {
+                break;
+            }
+            h.update(&buf[..got]);
+        }
     }
     Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
 }
@@ -380,9 +467,26 @@ mod tests {
         assert_eq!(d.len(), 1200);
         assert_eq!(d.meta.episodes, 3); // 500 + 500 + 200 (cut)
         assert_eq!(d.meta.episode_returns, vec![500.0, 500.0]);
-        assert_eq!(d.states.len(), 1200 * 4);
+        assert_eq!((d.states.len(), d.states.dim()), (1200, 4));
+        // Vector observations stay f32.
+        assert_eq!(d.states.encoding(), crate::obs::Encoding::F32);
         // s'_i = s_{i+1} inside an episode.
-        assert_eq!(&d.next_states[..4], &d.states[4..8]);
+        let mut next = [0.0; 4];
+        d.next_view().row_into(0, &mut next);
+        assert_eq!(next, *d.states.row(1));
+        // Stored only at the three episode ends.
+        assert_eq!((d.next_states.len(), d.next_states.stored()), (1200, 3));
+        // Cut inside an episode: the last next state (state 700) is kept, now stored.
+        let mut cut = d.clone();
+        cut.truncate(700);
+        assert_eq!(
+            (cut.len(), cut.meta.steps, cut.next_states.stored()),
+            (700, 700, 2)
+        );
+        assert_eq!(
+            cut.next_view().to_f32_vec(),
+            d.next_view().to_f32_vec()[..700 * 4]
+        );
         // Both 500-step episodes hit the time limit; the budget cuts the third.
         let cut: Vec<usize> = (0..d.len()).filter(|&i| d.truncated[i]).collect();
         assert_eq!(cut, vec![499, 999, 1199]);
@@ -396,7 +500,10 @@ mod tests {
         )
         .unwrap();
         assert_eq!(e.len(), 1000);
-        assert_eq!(&e.states[..], &d.states[..4000]);
+        assert_eq!(
+            &*e.states.view().rows(0..1000),
+            &*d.states.view().rows(0..1000)
+        );
 
         let dir = tempfile::tempdir().unwrap();
         d.save(dir.path()).unwrap();
