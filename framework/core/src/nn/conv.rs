@@ -135,7 +135,8 @@ impl Conv {
             if s == 1 {
                 cols.extend_from_slice(&x[i..i + ow]);
             } else {
-                cols.extend(x[i..].iter().step_by(s).take(ow));
+                let row = &x[i..i + (ow - 1) * s + 1];
+                cols.extend((0..ow).map(|j| row[j * s]));
             }
         });
     }
@@ -166,8 +167,9 @@ impl Conv {
         let (ow, s) = (self.output.2, self.spec.stride);
         self.for_each_tap_row(|start, i| {
             let from = &cols[start..start + ow];
-            for (d, &c) in dx[i..].iter_mut().step_by(s).zip(from) {
-                *d += c;
+            let row = &mut dx[i..i + (ow - 1) * s + 1];
+            for (j, &c) in from.iter().enumerate() {
+                row[j * s] += c;
             }
         });
     }
