@@ -6,13 +6,15 @@
 //! and its element-wise kernels walk generic strided indices. On the paper's small networks
 //! that bookkeeping cost more than the arithmetic (issue 14's profile). Here the whole stack is
 //! one tape entry: the forward pass keeps its activations in plain buffers, and the backward
-//! pass walks them in reverse, writing the parameters' gradients into dfdx's gradient store
-//! (so [`super::Grads`], [`super::Adam`] and every composition of graphs work unchanged).
+//! pass walks them in reverse, writing the input's gradient into dfdx's gradient store and the
+//! parameters' into a [`ParamGrads`] (so [`super::Grads`], [`super::Adam`] and every
+//! composition of graphs work unchanged).
 //!
 //! The arithmetic is dfdx's, operation for operation and in the same order, so results are
 //! bit-identical to the op-by-op graph (`nn/pinned.rs` pins them):
 //! - the products call `gemm` with the arguments dfdx's matmul kernel passes (the same
-//!   operand strides, accumulation into zeroed buffers, `Parallelism::Rayon(threads)`);
+//!   operand strides, accumulation into zeroed buffers, `Parallelism::Rayon(threads)`; on the
+//!   calling thread alone inside [`super::with_subnormals_flushed`]);
 //! - ReLU is `max(x, 0)` forward and `0 + [x > 0]·g` backward;
 //! - the bias is added row by row after the product, its gradient summed over rows in order;
 //! - dropout draws its seed from the device generator as dfdx's does and replays dfdx's mask
