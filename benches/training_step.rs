@@ -5,9 +5,10 @@
 //!
 //!     cargo bench --bench training_step
 //!
-//! Every measured step starts from the same freshly initialised model and optimiser (cloned
-//! outside the timing): stepping one model millions of times on one batch would drive its
-//! gradients towards zero (denormal floats) and measure that instead.
+//! Every measured step starts from the same freshly initialised model and optimiser (copied
+//! outside the timing, the model with buffers of its own): stepping one model millions of
+//! times on one batch would drive its gradients towards zero (denormal floats) and measure
+//! that instead.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use rand::Rng;
@@ -67,7 +68,7 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
         let mut loss_rng = rng_from(2);
         group.bench_function(*name, |bench| {
             bench.iter_batched(
-                || (model.clone(), adam.clone()),
+                || (owned(&model), adam.clone()),
                 |(mut model, mut adam)| {
                     let logits = model.forward_taped(&states, b, true);
                     let (value, _) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);
@@ -80,6 +81,20 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
         });
     }
     group.finish();
+}
+
+/// A copy of `model` with parameter buffers of its own: a clone shares them copy-on-write,
+/// and the timed step's first write (Adam's) would copy every weight of the original.
+fn owned(model: &Network) -> Network {
+    let mut m = model.clone();
+    m.set_parameters(
+        model
+            .named_parameters()
+            .into_iter()
+            .map(|(_, _, v)| v)
+            .collect(),
+    );
+    m
 }
 
 criterion_group!(benches, step);

@@ -135,8 +135,9 @@ impl Conv {
             if s == 1 {
                 cols.extend_from_slice(&x[i..i + ow]);
             } else {
-                let row = &x[i..i + (ow - 1) * s + 1];
-                cols.extend((0..ow).map(|j| row[j * s]));
+                // Chunks of `s` starting at each tap: an exact-size source, so `extend` writes
+                // without a capacity check per value.
+                cols.extend(x[i..i + (ow - 1) * s + 1].chunks(s).map(|c| c[0]));
             }
         });
     }
@@ -168,8 +169,8 @@ impl Conv {
         self.for_each_tap_row(|start, i| {
             let from = &cols[start..start + ow];
             let row = &mut dx[i..i + (ow - 1) * s + 1];
-            for (j, &c) in from.iter().enumerate() {
-                row[j * s] += c;
+            for (d, &c) in row.chunks_mut(s).zip(from) {
+                d[0] += c;
             }
         });
     }
