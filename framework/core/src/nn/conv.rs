@@ -14,6 +14,7 @@
 //! features, which the dense head's dfdx graph provides (see [`super::Grads`]). The gradient
 //! is checked against finite differences in the tests.
 
+use super::gemm::{matmul, Threads::Caller};
 use serde::{Deserialize, Serialize};
 
 /// One convolution of a torso: `out_channels` square `kernel × kernel` filters applied with
@@ -156,7 +157,17 @@ impl Conv {
             }
             let c = &cols[i * rows * p..(i + 1) * rows * p];
             let y = &mut out[i * o * p..(i + 1) * o * p];
-            matmul((o, rows, p), &self.w, (rows, 1), c, (p, 1), y, true);
+            matmul(
+                (o, rows, p),
+                true,
+                &self.w,
+                [rows, 1],
+                c,
+                [p, 1],
+                y,
+                [p, 1],
+                Caller,
+            );
         }
         out.iter_mut().for_each(|v| *v = v.max(0.0));
         (cols, out)
@@ -173,55 +184,6 @@ impl Conv {
                 d[0] += c;
             }
         });
-    }
-}
-
-/// `c = a·b` (or `c += a·b` when `accumulate`), `a: m × k`, `b: k × n`, `c: m × n`, each
-/// given with its row and column strides. Single-threaded, so results do not depend on the
-/// machine's core count.
-#[allow(clippy::too_many_arguments)]
-fn matmul(
-    (m, k, n): (usize, usize, usize),
-    a: &[f32],
-    (a_rs, a_cs): (usize, usize),
-    b: &[f32],
-    (b_rs, b_cs): (usize, usize),
-    c: &mut [f32],
-    accumulate: bool,
-) {
-    let last = |rows: usize, cols: usize, rs: usize, cs: usize| {
-        if rows == 0 || cols == 0 {
-            0
-        } else {
-            (rows - 1) * rs + (cols - 1) * cs + 1
-        }
-    };
-    assert!(a.len() >= last(m, k, a_rs, a_cs) && b.len() >= last(k, n, b_rs, b_cs));
-    assert!(c.len() >= m * n);
-    // SAFETY: the asserts above keep every index gemm reads (a, b) and writes (c, dense
-    // row-major m × n) inside the slices; c does not alias a or b (it is borrowed mutably).
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            a.as_ptr(),
-            a_cs as isize,
-            a_rs as isize,
-            b.as_ptr(),
-            b_cs as isize,
-            b_rs as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
     }
 }
 
@@ -361,17 +323,29 @@ impl Torso {
                     *g += row.iter().sum::<f32>();
                 }
                 // dW (o × rows) += dZ (o × p) · colsᵀ (p × rows).
-                matmul((o, p, rows), dz, (p, 1), cols, (1, p), dw, true);
+                matmul(
+                    (o, p, rows),
+                    true,
+                    dz,
+                    [p, 1],
+                    cols,
+                    [1, p],
+                    dw,
+                    [rows, 1],
+                    Caller,
+                );
                 if li > 0 {
                     // dcols (rows × p) = Wᵀ (rows × o) · dZ (o × p), folded back onto the image.
                     matmul(
                         (rows, o, p),
-                        &layer.w,
-                        (1, rows),
-                        dz,
-                        (p, 1),
-                        &mut d_cols,
                         false,
+                        &layer.w,
+                        [1, rows],
+                        dz,
+                        [p, 1],
+                        &mut d_cols,
+                        [p, 1],
+                        Caller,
                     );
                     layer.col2im(&d_cols, &mut d_in[i * in_len..(i + 1) * in_len]);
                 }

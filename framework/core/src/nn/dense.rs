@@ -21,6 +21,7 @@
 //!   (`StdRng` from that seed, one Bernoulli draw per value in order): forward `x / (1 − p)`
 //!   or 0, backward `0 + (1/(1 − p) or 0)·g`.
 
+use super::gemm::{matmul, Threads};
 use super::Device;
 use dfdx::shapes::HasShape;
 use dfdx::tensor::{Cpu, PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec};
@@ -171,62 +172,6 @@ pub(crate) fn values<S: dfdx::shapes::Shape, T>(t: &Tensor<S, f32, Cpu, T>) -> V
     out
 }
 
-/// `c = a·b`, or `c += a·b` when `accumulate`: `(m, k, n)` with `a: m × k`, `b: k × n`,
-/// `c: m × n`, each given by its `[row, column]` strides, as dfdx's CPU matmul kernel calls
-/// `gemm` (which these arguments reproduce bit for bit).
-#[allow(clippy::too_many_arguments)]
-fn matmul(
-    (m, k, n): (usize, usize, usize),
-    accumulate: bool,
-    a: &[f32],
-    a_strides: [usize; 2],
-    b: &[f32],
-    b_strides: [usize; 2],
-    c: &mut [f32],
-    c_strides: [usize; 2],
-) {
-    let span = |rows: usize, cols: usize, s: [usize; 2]| {
-        if rows == 0 || cols == 0 {
-            0
-        } else {
-            (rows - 1) * s[0] + (cols - 1) * s[1] + 1
-        }
-    };
-    assert!(a.len() >= span(m, k, a_strides) && b.len() >= span(k, n, b_strides));
-    assert!(c.len() >= span(m, n, c_strides));
-    // SAFETY: the asserts keep every index gemm reads (a, b) and writes (c) inside the
-    // slices; c does not alias a or b (it is borrowed mutably).
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            c_strides[1] as isize,
-            c_strides[0] as isize,
-            accumulate,
-            a.as_ptr(),
-            a_strides[1] as isize,
-            a_strides[0] as isize,
-            b.as_ptr(),
-            b_strides[1] as isize,
-            b_strides[0] as isize,
-            if accumulate { 1.0 } else { 0.0 },
-            1.0,
-            false,
-            false,
-            false,
-            // Inside `with_subnormals_flushed`, on this thread only: other threads run in
-            // their own floating-point mode.
-            if super::flush::active() {
-                gemm::Parallelism::None
-            } else {
-                gemm::Parallelism::Rayon(rayon::current_num_threads())
-            },
-        );
-    }
-}
-
 /// Dropout of probability `p` with dfdx's mask for `seed`: each value in order is zeroed
 /// with probability `p` (one Bernoulli draw each).
 struct Mask {
@@ -314,6 +259,7 @@ where
                 [fo, 1],
                 &mut z,
                 [fo, 1],
+                Threads::AsDfdx,
             );
             for row in z.chunks_mut(fo) {
                 for (v, &bj) in row.iter_mut().zip(layer.b.iter()) {
@@ -383,6 +329,7 @@ where
                             [1, fo],
                             gx,
                             [fi, 1],
+                            Threads::AsDfdx,
                         )
                     };
                     let next = if i > 0 {
@@ -410,6 +357,7 @@ where
                             [fo, 1],
                             gw,
                             [fo, 1],
+                            Threads::AsDfdx,
                         );
                     });
                     if let Some(gx) = next {

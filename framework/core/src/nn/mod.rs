@@ -23,6 +23,7 @@ mod checkpoint;
 mod conv;
 mod dense;
 mod flush;
+mod gemm;
 mod inference;
 mod loss_graph;
 mod multihead;
