@@ -2,10 +2,11 @@
 //! [`Network`] ([`Adam::new`], [`Adam::step`]) or over several parameter sets updated by one
 //! step ([`Adam::for_sets`], [`Adam::step_sets`]; e.g. a Q-network and ICM's networks).
 //!
-//! The update runs as one fused loop over each parameter's values (read from and written back
-//! to the dfdx tensors) rather than as a chain of dfdx tensor ops: each dfdx op allocates a
-//! new tensor, and the op-by-op version (14 ops per parameter) made Adam the larger part of
-//! a 64-sample training step of the paper's MLP (see `benches/training_step.rs`).
+//! The update runs as one fused loop over each parameter's values, in place (the dense
+//! layers' and the torso's plain buffers, their gradients read where the back-propagation left
+//! them), rather than as a chain of dfdx tensor ops: each dfdx op allocates a new tensor, and
+//! the op-by-op version (14 ops per parameter) made Adam the larger part of a 64-sample
+//! training step of the paper's MLP (see `benches/training_step.rs`).
 
 use super::{Grads, Network};
 

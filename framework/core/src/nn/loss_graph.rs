@@ -189,7 +189,8 @@ impl Loss {
     }
 
     /// Back-propagate: the gradient of the loss with respect to every parameter used (the
-    /// dense layers' by dfdx, then a torso's by hand from its features' gradient).
+    /// dense layers' by dfdx's tape, through their recorded operations, then a torso's by hand
+    /// from its features' gradient).
     ///
     /// # Panics
     /// If a forward pass this loss depends on (a [`super::MultiHead`]'s trunk, a forked

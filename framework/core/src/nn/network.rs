@@ -1,7 +1,8 @@
-//! The policy/value network on dfdx tensors with run-time sizes: an optional convolutional
-//! torso for image observations ([`super::conv`], e.g. the Nature-DQN one), then
-//! `Linear → ReLU (→ dropout)` per hidden layer, then a linear output layer of logits. With no
-//! torso it is a multi-layer perceptron (the paper's 3 × 32 MLP).
+//! The policy/value network with run-time sizes, its recorded passes on dfdx's tape: an
+//! optional convolutional torso for image observations ([`super::conv`], e.g. the Nature-DQN
+//! one), then `Linear → ReLU (→ dropout)` per hidden layer, then a linear output layer of
+//! logits ([`super::dense`]). With no torso it is a multi-layer perceptron (the paper's 3 × 32
+//! MLP).
 
 use super::conv::{ConvSpec, Torso};
 pub(crate) use super::dense::{dense_forward, Dense};
@@ -468,8 +469,8 @@ mod tests {
         }
     }
 
-    /// The whole chain (torso by hand, dense head by dfdx, CE loss) against central finite
-    /// differences of the loss in a filter weight of each torso layer and a dense weight.
+    /// The whole chain (torso by hand, dense head as one recorded op, CE loss) against central
+    /// finite differences of the loss in a filter weight of each torso layer and a dense weight.
     #[test]
     fn cnn_gradient_through_the_torso_matches_finite_differences() {
         use crate::nn::{LossGraph, PositiveKind};
