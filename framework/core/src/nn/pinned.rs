@@ -149,3 +149,50 @@ fn bc_training_steps_are_bit_identical_to_the_captured_ones() {
         "CNN parameters after three steps"
     );
 }
+
+/// Two CE steps of the Nature-DQN torso on Atari-sized frames (batch 3): the torso's real
+/// product shapes (`gemm` takes other paths for them than for [`cnn_run`]'s small ones).
+fn nature_cnn_run() -> (Vec<u64>, u64) {
+    let arch = super::Architecture {
+        input_shape: vec![4, 84, 84],
+        conv: super::NATURE_CNN.to_vec(),
+        hidden: vec![16],
+        outputs: 6,
+        dropout: 0.0,
+    };
+    let mut net = Network::build(&arch, 9).unwrap();
+    let mut adam = Adam::new(&net, AdamConfig::default());
+    let mut rng = crate::rng::derived_rng(6, &["pinned-nature-cnn"]);
+    let b = 3;
+    let mut losses = Vec::new();
+    for _ in 0..2 {
+        let states: Vec<f32> = (0..b * 4 * 84 * 84)
+            .map(|_| f32::from(rng.gen_range(0u8..=255)) / 255.0)
+            .collect();
+        let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..6)).collect();
+        let loss = LossGraph::new(
+            net.forward_taped(&states, b, false),
+            &labels,
+            PositiveKind::Ce,
+        )
+        .finish(None);
+        losses.push(loss.value().to_bits());
+        adam.step(&mut net, &loss.backward());
+    }
+    (losses, parameter_hash(&net))
+}
+
+/// Captured from the code at commit `34d5963` (per-image products, im2col by rows).
+#[test]
+fn nature_cnn_training_steps_are_bit_identical_to_the_captured_ones() {
+    let (losses, hash) = nature_cnn_run();
+    assert_eq!(
+        losses,
+        [0x3ffb_d8a9_4341_a9f0, 0x3ffc_5da9_a384_2a20],
+        "Nature-CNN loss values"
+    );
+    assert_eq!(
+        hash, 0x94cd_5e02_a787_7a35,
+        "Nature-CNN parameters after two steps"
+    );
+}
