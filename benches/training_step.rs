@@ -1,7 +1,11 @@
 //! One BC training step (batch 64, the paper's 3×32 MLP, |S| = 8, |A| = 4) with CE and with
 //! USN (ECE estimator): forward, loss, backward, Adam. Target: USN ≤ 1.3× CE.
 //! Also the Atari-sized step: batch 32 of 4 × 84 × 84 frames through the Nature-DQN torso
-//! and its 512-unit layer, |A| = 6 (`bc_cnn_training_step`).
+//! and its 512-unit layer, |A| = 6 (`bc_cnn_training_step`). That group states its steps in
+//! floating-point operations per second (the products' multiply-adds; criterion's
+//! "elem/s") and times the single-core GEMM peak's 512³ product next to them
+//! (`gemm_512_peak`, as `gemm_peak`), so the step's fraction of the peak is the ratio of two
+//! figures of one run.
 //!
 //!     cargo bench --bench training_step
 //!
@@ -10,7 +14,7 @@
 //! times on one batch would drive its gradients towards zero (denormal floats) and measure
 //! that instead.
 
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 use rand::Rng;
 use std::sync::Arc;
 use usn_core::batch::Labelled;
@@ -20,6 +24,9 @@ use usn_core::obs::ObsSlice;
 use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
 
+#[path = "common/gemm_512.rs"]
+mod gemm_512;
+
 fn step(c: &mut Criterion) {
     // As `usn run` trains: network arithmetic with subnormals flushed to zero.
     usn_core::nn::with_subnormals_flushed(|| step_all(c));
@@ -27,7 +34,7 @@ fn step(c: &mut Criterion) {
 
 fn step_all(c: &mut Criterion) {
     let model = Network::new(&[8, 32, 32, 32, 4], 0.0, 1);
-    bench_steps(c, "bc_training_step", model, 64);
+    bench_steps(c, "bc_training_step", model, 64, None);
     let cnn = Architecture {
         input_shape: vec![4, 84, 84],
         conv: NATURE_CNN.to_vec(),
@@ -36,10 +43,36 @@ fn step_all(c: &mut Criterion) {
         dropout: 0.0,
     };
     let model = Network::build(&cnn, 1).unwrap();
-    bench_steps(c, "bc_cnn_training_step", model, 32);
+    bench_steps(
+        c,
+        "bc_cnn_training_step",
+        model,
+        32,
+        Some(nature_cnn_step_flop(32)),
+    );
 }
 
-fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
+/// Floating-point operations of the matrix products of one Nature-CNN training step on `b`
+/// frames (4 × 84 × 84): per layer a forward product and the weights' gradient, and the
+/// input's gradient but for the first convolution's; 2 per multiply-add. 1.585 G at
+/// `b = 32`.
+fn nature_cnn_step_flop(b: u64) -> u64 {
+    // (filters, in·k², output positions) of the three convolutions.
+    let conv = [
+        (32u64, 4 * 8 * 8, 20 * 20),
+        (64, 32 * 4 * 4, 9 * 9),
+        (64, 64 * 3 * 3, 7 * 7),
+    ];
+    let conv: u64 = conv
+        .iter()
+        .enumerate()
+        .map(|(i, &(o, rows, p))| if i == 0 { 2 } else { 3 } * o * rows * p)
+        .sum();
+    let dense = 3 * (3136 * 512 + 512 * 6);
+    2 * b * (conv + dense)
+}
+
+fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize, flop: Option<u64>) {
     let (d, k) = (model.input_dim(), model.output_dim());
     let mut rng = rng_from(0);
     let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(0.0..1.0)).collect();
@@ -64,6 +97,9 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
         ),
     ];
     let mut group = c.benchmark_group(group);
+    if let Some(flop) = flop {
+        group.throughput(Throughput::Elements(flop));
+    }
     for (name, loss) in &losses {
         let mut loss_rng = rng_from(2);
         group.bench_function(*name, |bench| {
@@ -79,6 +115,10 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize) {
                 BatchSize::SmallInput,
             )
         });
+    }
+    if flop.is_some() {
+        group.throughput(Throughput::Elements(gemm_512::FLOP));
+        gemm_512::bench(&mut group, "gemm_512_peak");
     }
     group.finish();
 }

@@ -9,10 +9,17 @@
 //! gives 64 × 7 × 7 = 3 136 features.
 //!
 //! dfdx 0.13 offers its convolution only on nightly Rust, so the torso computes by itself:
-//! each layer is `im2col` then one matrix product (the `gemm` crate, which dfdx's own matrix
-//! products use), and [`Torso::backward`] back-propagates by hand from the gradient of the
-//! features, which the dense head's dfdx graph provides (see [`super::Grads`]). The gradient
-//! is checked against finite differences in the tests.
+//! each layer unfolds one image at a time (`im2col`, into a buffer that stays in cache) and
+//! multiplies it by the filters (the `gemm` crate, which dfdx's own matrix products use), and
+//! [`Torso::backward`] back-propagates by hand from the gradient of the features, which the
+//! dense head's dfdx graph provides (see [`super::Grads`]), unfolding each image again. The
+//! gradient is checked against finite differences in the tests, the unfolding against its
+//! definition.
+//!
+//! Unfolding goes through a *phase layout* of the image ([`Conv::to_phases`]: each row split
+//! into its `stride` interleaved phases), in which every row of one filter tap is a
+//! contiguous run: the unfolded image is built from copies of runs, and its adjoint adds runs.
+//! Every value and every sum is the same, in the same order, as unfolding pixel by pixel.
 
 use super::gemm::{matmul, Threads::Caller};
 use serde::{Deserialize, Serialize};
@@ -109,60 +116,94 @@ impl Conv {
         self.output.1 * self.output.2
     }
 
-    /// Calls `f(start, i)` for every row of filter positions of the unfolded image: the entries
-    /// `start..start + ow` of `cols` copy the pixels `i, i + s, …, i + (ow − 1)·s` of `x`, i.e.
+    /// Values per row of the phase layout (see [`Conv::to_phases`]): `s` phases of
+    /// `⌈w / s⌉` values.
+    fn phase_row(&self) -> usize {
+        let s = self.spec.stride;
+        s * self.input.2.div_ceil(s)
+    }
+
+    /// Calls `f(run, src)` for every run of `ow` unfolded values, in the order of `cols`:
+    /// run `run` of `cols` (`cols[run·ow..(run + 1)·ow]`) holds the values at
+    /// `src..src + ow` of the image in its phase layout, i.e.
     /// `cols[(ci·k + ki)·k + kj][oy·ow + ox] = x[ci][oy·s + ki][ox·s + kj]`.
-    fn for_each_tap_row(&self, mut f: impl FnMut(usize, usize)) {
-        let ((c, h, w), (_, oh, ow)) = (self.input, self.output);
+    fn for_each_run(&self, mut f: impl FnMut(usize, usize)) {
+        let ((c, h, w), (_, oh, _)) = (self.input, self.output);
         let (k, s) = (self.spec.kernel, self.spec.stride);
-        let mut col = 0;
+        let (g, row) = (w.div_ceil(s), self.phase_row());
+        let mut run = 0;
         for ci in 0..c {
             for ki in 0..k {
                 for kj in 0..k {
+                    // Tap `kj` reads pixels kj, kj + s, …: phase kj mod s from index ⌊kj / s⌋.
+                    let lane = (kj % s) * g + kj / s;
                     for oy in 0..oh {
-                        f(col, (ci * h + oy * s + ki) * w + kj);
-                        col += ow;
+                        f(run, (ci * h + oy * s + ki) * row + lane);
+                        run += 1;
                     }
                 }
             }
         }
     }
 
-    /// Unfold one image `x` onto the end of `cols` (`in·k·k` rows of `oh·ow`), see
-    /// [`Conv::for_each_tap_row`].
-    fn im2col(&self, x: &[f32], cols: &mut Vec<f32>) {
-        let (ow, s) = (self.output.2, self.spec.stride);
-        self.for_each_tap_row(|_, i| {
-            if s == 1 {
-                cols.extend_from_slice(&x[i..i + ow]);
-            } else {
-                // Chunks of `s` starting at each tap: an exact-size source, so `extend` writes
-                // without a capacity check per value.
-                cols.extend(x[i..i + (ow - 1) * s + 1].chunks(s).map(|c| c[0]));
+    /// Image `x` in the phase layout: each row of `w` pixels split into its `s` phases,
+    /// `phases[(ci·h + y)·s·g + r·g + j] = x[ci][y][j·s + r]` (`g = ⌈w / s⌉`; slots past the
+    /// row's end are never read), so that every run of a filter tap is contiguous. At
+    /// stride 1 this is the image itself.
+    fn to_phases<'a>(&self, x: &'a [f32], phases: &'a mut Vec<f32>) -> &'a [f32] {
+        let (w, s) = (self.input.2, self.spec.stride);
+        if s == 1 {
+            return x;
+        }
+        let (g, row) = (w.div_ceil(s), self.phase_row());
+        phases.resize(x.len() / w * row, 0.0);
+        for (pixels, out) in x.chunks_exact(w).zip(phases.chunks_exact_mut(row)) {
+            match s {
+                2 => split_phases::<2>(pixels, out, g),
+                4 => split_phases::<4>(pixels, out, g),
+                _ => {
+                    for (j, group) in pixels.chunks(s).enumerate() {
+                        for (r, &v) in group.iter().enumerate() {
+                            out[r * g + j] = v;
+                        }
+                    }
+                }
             }
+        }
+        phases
+    }
+
+    /// Unfold one image `x` into `cols` (`in·k·k` rows of `oh·ow`), see
+    /// [`Conv::for_each_run`]; `phases` is scratch space.
+    fn im2col(&self, x: &[f32], cols: &mut [f32], phases: &mut Vec<f32>) {
+        let ow = self.output.2;
+        let src = self.to_phases(x, phases);
+        self.for_each_run(|run, at| {
+            copy_run(&mut cols[run * ow..(run + 1) * ow], &src[at..at + ow])
         });
     }
 
-    /// `ReLU(W·im2col(x) + b)` for a batch of `n` images, with the unfolded batch.
-    fn forward(&self, x: &[f32], n: usize) -> (Vec<f32>, Vec<f32>) {
+    /// `ReLU(W·im2col(x) + b)` for a batch of `n` images, one image at a time through one
+    /// unfolded image's worth of scratch space (which stays in cache).
+    fn forward(&self, x: &[f32], n: usize) -> Vec<f32> {
         let (rows, p, o) = (self.patch(), self.positions(), self.spec.out_channels);
-        // Both buffers are written in full before they are read: no zeroing first.
-        let mut cols = Vec::with_capacity(n * rows * p);
+        let mut cols = vec![0.0; rows * p];
+        let mut phases = Vec::new();
+        // Written in full before it is read: no zeroing first.
         let mut out = Vec::with_capacity(n * o * p);
         let in_len = x.len() / n;
         for i in 0..n {
-            self.im2col(&x[i * in_len..(i + 1) * in_len], &mut cols);
+            self.im2col(&x[i * in_len..(i + 1) * in_len], &mut cols, &mut phases);
             for &b in &self.b {
                 out.extend(std::iter::repeat_n(b, p));
             }
-            let c = &cols[i * rows * p..(i + 1) * rows * p];
             let y = &mut out[i * o * p..(i + 1) * o * p];
             matmul(
                 (o, rows, p),
                 true,
                 &self.w,
                 [rows, 1],
-                c,
+                &cols,
                 [p, 1],
                 y,
                 [p, 1],
@@ -170,20 +211,123 @@ impl Conv {
             );
         }
         out.iter_mut().for_each(|v| *v = v.max(0.0));
-        (cols, out)
+        out
     }
 
-    /// The adjoint of [`Conv::im2col`]: add `cols` back onto the image gradient `dx`, entry
-    /// by entry in `cols`' order.
-    fn col2im(&self, cols: &[f32], dx: &mut [f32]) {
-        let (ow, s) = (self.output.2, self.spec.stride);
-        self.for_each_tap_row(|start, i| {
-            let from = &cols[start..start + ow];
-            let row = &mut dx[i..i + (ow - 1) * s + 1];
-            for (d, &c) in row.chunks_mut(s).zip(from) {
-                d[0] += c;
+    /// The adjoint of [`Conv::im2col`]: the image gradient `dx` of one image from its
+    /// unfolded gradient `cols`. Every pixel sums its entries of `cols` from zero in `cols`'
+    /// order (one run at a time, so the runs of one pixel in the order of their taps); at
+    /// stride > 1 in the phase layout (`phases`, scratch), then written back to `dx`.
+    fn col2im(&self, cols: &[f32], dx: &mut [f32], phases: &mut Vec<f32>) {
+        let (w, s, ow) = (self.input.2, self.spec.stride, self.output.2);
+        let acc: &mut [f32] = if s == 1 {
+            dx.fill(0.0);
+            dx
+        } else {
+            phases.clear();
+            phases.resize(dx.len() / w * self.phase_row(), 0.0);
+            phases
+        };
+        self.for_each_run(|run, at| {
+            let from = &cols[run * ow..(run + 1) * ow];
+            for (d, &c) in acc[at..at + ow].iter_mut().zip(from) {
+                *d += c;
             }
         });
+        if s > 1 {
+            let (g, row) = (w.div_ceil(s), self.phase_row());
+            for (pixels, sums) in dx.chunks_exact_mut(w).zip(phases.chunks_exact(row)) {
+                match s {
+                    2 => join_phases::<2>(sums, pixels, g),
+                    4 => join_phases::<4>(sums, pixels, g),
+                    _ => {
+                        for (j, group) in pixels.chunks_mut(s).enumerate() {
+                            for (r, v) in group.iter_mut().enumerate() {
+                                *v = sums[r * g + j];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// One row of [`Conv::to_phases`] at stride `S`: `out[r·g + j] = pixels[j·S + r]`.
+fn split_phases<const S: usize>(pixels: &[f32], out: &mut [f32], g: usize) {
+    let mut lanes = out.chunks_exact_mut(g);
+    let mut lanes: [&mut [f32]; S] = std::array::from_fn(|_| lanes.next().expect("S phases"));
+    let mut groups = pixels.chunks_exact(S);
+    for (j, group) in (&mut groups).enumerate() {
+        for (lane, &v) in lanes.iter_mut().zip(group) {
+            lane[j] = v;
+        }
+    }
+    let j = pixels.len() / S;
+    for (lane, &v) in lanes.iter_mut().zip(groups.remainder()) {
+        lane[j] = v;
+    }
+}
+
+/// The inverse of [`split_phases`]: `pixels[j·S + r] = phases[r·g + j]`.
+fn join_phases<const S: usize>(phases: &[f32], pixels: &mut [f32], g: usize) {
+    let mut lanes = phases.chunks_exact(g);
+    let lanes: [&[f32]; S] = std::array::from_fn(|_| lanes.next().expect("S phases"));
+    let j_end = pixels.len() / S;
+    let (full, rest) = pixels.split_at_mut(j_end * S);
+    for (j, group) in full.chunks_exact_mut(S).enumerate() {
+        for (v, lane) in group.iter_mut().zip(&lanes) {
+            *v = lane[j];
+        }
+    }
+    for (v, lane) in rest.iter_mut().zip(&lanes) {
+        *v = lane[j_end];
+    }
+}
+
+/// `dst.copy_from_slice(src)` in copies of a constant size (eight values, the last one
+/// overlapping its predecessor; four for shorter runs): the runs are a few values long, and
+/// `copy_from_slice` would call `memcpy` for each of them.
+#[inline(always)]
+fn copy_run(dst: &mut [f32], src: &[f32]) {
+    fn copy<const N: usize>(dst: &mut [f32], src: &[f32], at: usize) {
+        let d: &mut [f32; N] = (&mut dst[at..at + N]).try_into().expect("N values");
+        let s: &[f32; N] = src[at..at + N].try_into().expect("N values");
+        *d = *s;
+    }
+    let n = dst.len();
+    assert_eq!(n, src.len());
+    if n >= 8 {
+        for at in (0..n - 7).step_by(8) {
+            copy::<8>(dst, src, at);
+        }
+        if !n.is_multiple_of(8) {
+            copy::<8>(dst, src, n - 8);
+        }
+    } else if n >= 4 {
+        copy::<4>(dst, src, 0);
+        copy::<4>(dst, src, n - 4);
+    } else {
+        for (d, &v) in dst.iter_mut().zip(src) {
+            *d = v;
+        }
+    }
+}
+
+/// `db[f] += Σ_j dz[f][j]` for every filter `f` (rows of `p` values of `dz`), each row summed
+/// in order from −0.0 as `Iterator::sum` does; eight rows at a time, so the additions of
+/// different rows overlap.
+fn add_row_sums(db: &mut [f32], dz: &[f32], p: usize) {
+    for (db, rows) in db.chunks_mut(8).zip(dz.chunks(8 * p)) {
+        let mut acc = [-0.0f32; 8];
+        for j in 0..p {
+            for (a, row) in acc.iter_mut().zip(rows.chunks_exact(p)) {
+                *a += row[j];
+            }
+        }
+        for (g, a) in db.iter_mut().zip(acc) {
+            *g += a;
+        }
     }
 }
 
@@ -193,11 +337,13 @@ pub(crate) struct Torso {
     pub(crate) layers: Vec<Conv>,
 }
 
-/// What a recorded forward pass keeps for [`Torso::backward`]: per layer, the unfolded input
-/// and the (post-ReLU) output of every image of the batch.
+/// What a recorded forward pass keeps for [`Torso::backward`]: the batch of images and every
+/// layer's (post-ReLU) output. The backward pass unfolds each layer's input again, image by
+/// image, rather than keeping the unfolded batch (`in·k²` times larger than the input, it
+/// would not stay in cache).
 pub(crate) struct TorsoTape {
     n: usize,
-    cols: Vec<Vec<f32>>,
+    input: Vec<f32>,
     outputs: Vec<Vec<f32>>,
 }
 
@@ -248,7 +394,7 @@ impl Torso {
     pub(crate) fn forward_taped(&self, x: &[f32], n: usize) -> (Vec<f32>, TorsoTape) {
         let mut tape = TorsoTape {
             n,
-            cols: Vec::with_capacity(self.layers.len()),
+            input: x.to_vec(),
             outputs: Vec::with_capacity(self.layers.len()),
         };
         let features = self.run(x, n, Some(&mut tape));
@@ -269,12 +415,9 @@ impl Torso {
                 (_, Some(t)) => t.outputs.last().expect("the previous layer's output"),
                 (_, None) => &previous,
             };
-            let (cols, out) = layer.forward(input, n);
+            let out = layer.forward(input, n);
             match tape.as_deref_mut() {
-                Some(t) => {
-                    t.cols.push(cols);
-                    t.outputs.push(out);
-                }
+                Some(t) => t.outputs.push(out),
                 None => previous = out,
             }
         }
@@ -303,10 +446,9 @@ impl Torso {
             let (rows, p) = (layer.patch(), layer.positions());
             let o = layer.spec.out_channels;
             // Through the ReLU: zero where the output was clamped.
+            // (A select and an unconditional store, which vectorise.)
             for (d, &y) in d_out.iter_mut().zip(&tape.outputs[li]) {
-                if y <= 0.0 {
-                    *d = 0.0;
-                }
+                *d = if y <= 0.0 { 0.0 } else { *d };
             }
             let (dw, db) = &mut grads[li];
             let mut d_in = if li > 0 {
@@ -314,24 +456,31 @@ impl Torso {
             } else {
                 Vec::new()
             };
-            let in_len = d_in.len() / n;
+            let input: &[f32] = if li == 0 {
+                &tape.input
+            } else {
+                &tape.outputs[li - 1]
+            };
+            let in_len = input.len() / n;
+            let mut cols = vec![0.0f32; rows * p];
+            let mut dw_t = vec![0.0f32; rows * o];
             let mut d_cols = vec![0.0f32; rows * p];
+            let mut phases = Vec::new();
             for i in 0..n {
                 let dz = &d_out[i * o * p..(i + 1) * o * p];
-                let cols = &tape.cols[li][i * rows * p..(i + 1) * rows * p];
-                for (g, row) in db.iter_mut().zip(dz.chunks(p)) {
-                    *g += row.iter().sum::<f32>();
-                }
-                // dW (o × rows) += dZ (o × p) · colsᵀ (p × rows).
+                layer.im2col(&input[i * in_len..(i + 1) * in_len], &mut cols, &mut phases);
+                add_row_sums(db, dz, p);
+                // dW (o × rows) += dZ (o × p) · colsᵀ (p × rows), into dW's transpose: written
+                // column by column, gemm reads `cols` where it lies instead of packing it.
                 matmul(
                     (o, p, rows),
                     true,
                     dz,
                     [p, 1],
-                    cols,
+                    &cols,
                     [1, p],
-                    dw,
-                    [rows, 1],
+                    &mut dw_t,
+                    [1, o],
                     Caller,
                 );
                 if li > 0 {
@@ -347,7 +496,13 @@ impl Torso {
                         [p, 1],
                         Caller,
                     );
-                    layer.col2im(&d_cols, &mut d_in[i * in_len..(i + 1) * in_len]);
+                    let dx = &mut d_in[i * in_len..(i + 1) * in_len];
+                    layer.col2im(&d_cols, dx, &mut phases);
+                }
+            }
+            for (r, column) in dw_t.chunks_exact(o).enumerate() {
+                for (i, &v) in column.iter().enumerate() {
+                    dw[i * rows + r] = v;
                 }
             }
             d_out = d_in;
@@ -402,6 +557,64 @@ mod tests {
         let x: Vec<f32> = (0..16).map(|v| v as f32).collect();
         // Sums of the four 2×2 blocks of [[0 1 2 3] [4 5 6 7] [8 9 10 11] [12 13 14 15]].
         assert_eq!(t.forward(&x, 1), vec![10.0, 18.0, 42.0, 50.0]);
+    }
+
+    /// `im2col` puts every pixel where the definition says, and `col2im` sums each pixel's
+    /// entries in `cols`' order, bit for bit, on shapes that take every path: strides 1–5
+    /// (2 and 4 have their own phase splitting), runs shorter than 4, of 4–7 and of 8 or
+    /// more values, widths that strides do not divide, pixels no filter reaches.
+    #[test]
+    fn unfolding_and_its_adjoint_match_their_definitions() {
+        use rand::Rng;
+        let mut rng = crate::rng::derived_rng(11, &["unfold"]);
+        // (channels, height, width, kernel, stride)
+        for (c, h, w, k, s) in [
+            (2, 9, 9, 3, 1),
+            (3, 5, 4, 2, 1),
+            (2, 20, 20, 4, 2),
+            (1, 7, 11, 3, 2),
+            (4, 84, 84, 8, 4),
+            (2, 13, 19, 5, 4),
+            (2, 17, 16, 3, 3),
+            (1, 12, 29, 4, 5),
+        ] {
+            let layer = &torso((c, h, w), &[spec(2, k, s)], 0).layers[0];
+            let (oh, ow) = (layer.output.1, layer.output.2);
+            let (rows, p) = (layer.patch(), layer.positions());
+            let x: Vec<f32> = (0..c * h * w).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let mut cols = vec![f32::NAN; rows * p];
+            let mut phases = Vec::new();
+            layer.im2col(&x, &mut cols, &mut phases);
+            let g: Vec<f32> = (0..rows * p).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            let mut expected_dx = vec![0.0f32; c * h * w];
+            for ci in 0..c {
+                for ki in 0..k {
+                    for kj in 0..k {
+                        for oy in 0..oh {
+                            for ox in 0..ow {
+                                let r = (ci * k + ki) * k + kj;
+                                let pixel = (ci * h + oy * s + ki) * w + ox * s + kj;
+                                let at = r * p + oy * ow + ox;
+                                assert_eq!(
+                                    cols[at].to_bits(),
+                                    x[pixel].to_bits(),
+                                    "{c}x{h}x{w} k{k} s{s}"
+                                );
+                                expected_dx[pixel] += g[at];
+                            }
+                        }
+                    }
+                }
+            }
+            let mut dx = vec![f32::NAN; c * h * w];
+            layer.col2im(&g, &mut dx, &mut phases);
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&dx),
+                bits(&expected_dx),
+                "col2im {c}x{h}x{w} k{k} s{s}"
+            );
+        }
     }
 
     /// Two channels in, two layers, a batch of 2: the hand-written backward pass equals
