@@ -8,7 +8,7 @@
 
 use super::conv::{Torso, TorsoTape};
 use super::{Matrix, Tape, TapedMatrix};
-use dfdx::shapes::{Axis, HasShape, Rank0};
+use dfdx::shapes::{HasShape, Rank0};
 use dfdx::tensor::{
     Cpu, Gradients, Merge, PutTape, SplitTape, Tensor, TensorFromVec, Trace, WithEmptyTape,
 };
@@ -366,26 +366,15 @@ impl LossGraph {
             "{} labels for a batch of {rows}",
             labels.len()
         );
-        let dev = logits.t.device().clone();
-        let mut onehot = vec![0.0f32; rows * cols];
-        for (i, &a) in labels.iter().enumerate() {
-            onehot[i * cols + a as usize] = 1.0;
-        }
-        let onehot = dev.tensor_from_vec(onehot, (rows, cols));
-        let probs = super::softmax_rows(&logits.values(), cols);
-        // The logits are used twice: the second use gets a copy with an empty tape, and the
-        // two tapes merge when the terms are added.
+        // The logits are used twice: the negative term's use gets a copy with an empty tape,
+        // and the two tapes merge when the terms are added.
         let Logits { t: logits, pending } = logits;
         let for_negative = logits.with_empty_tape();
-        let log_p_label = (logits.log_softmax::<Axis<1>>() * onehot).sum::<(usize,), Axis<1>>();
-        let per = match kind {
-            PositiveKind::Ce => log_p_label.negate(),
-            // p^q as exp(q·ln p): `exp(ln p).powf(q)` has the gradient q·p^(q−1)·p, which is
-            // ∞·0 = NaN once p underflows to 0 (a confidently wrong label, e.g. on LunarLander).
-            PositiveKind::Gce { q } => ((log_p_label * q).exp().negate() + 1.0) * (1.0 / q),
-        };
-        let per_sample = super::dense::values(&per);
-        let positive_sum = per.sum::<Rank0, Axis<0>>();
+        let super::positive::Positive {
+            sum: positive_sum,
+            per_sample,
+            probs,
+        } = super::positive::positive_sum(logits, labels, kind);
         Self {
             for_negative,
             pending,

@@ -31,6 +31,7 @@ mod network;
 mod ops;
 #[cfg(test)]
 mod pinned;
+mod positive;
 #[cfg(test)]
 pub(crate) mod testutil;
 
