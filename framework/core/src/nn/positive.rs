@@ -7,7 +7,8 @@
 //! operations, each with its tensor, its zeroed gradient buffer and its boxed closure, which
 //! cost a small network's training step more than its matrix products. This operation does
 //! the same arithmetic in the same order, value by value (`x.max`, `exp`, sums from `+0`,
-//! `ln`, gradients accumulated from zero as `+= df·g` as dfdx's kernels do), so every loss,
+//! `ln`, gradients accumulated from zero as `+= df·g` as dfdx's kernels do; a product by
+//! ±1 is written as the sign it is, which is exact), so every loss,
 //! probability and gradient is bit-identical to that graph's (pinned in `nn/pinned.rs`).
 //! It also gives the softmax probabilities `e_ij / s_i` that [`super::softmax_rows`]
 //! computes, from the same exponentials and sums.
@@ -86,11 +87,11 @@ pub(crate) fn positive_sum(logits: TapedMatrix, labels: &[u32], kind: PositiveKi
             // The batch sum, then CE's negation or GCE's chain: each gradient from zero.
             let d_per = 0.0 + g_sum * 1.0;
             let d_r = match kind {
-                PositiveKind::Ce => 0.0 + -1.0 * d_per,
+                PositiveKind::Ce => 0.0 - d_per,
                 PositiveKind::Gce { q } => {
                     let d_scaled = 0.0 + (1.0 / q) * d_per;
                     let d_plus_one = 0.0 + 1.0 * d_scaled;
-                    let d_exp = 0.0 + -1.0 * d_plus_one;
+                    let d_exp = 0.0 - d_plus_one;
                     let d_product = 0.0 + gce_exp[i] * d_exp;
                     0.0 + q * d_product
                 }
@@ -104,7 +105,7 @@ pub(crate) fn positive_sum(logits: TapedMatrix, labels: &[u32], kind: PositiveKi
                 let onehot = if j == labels[i] as usize { 1.0 } else { 0.0 };
                 let d_lp = 0.0 + onehot * d_masked;
                 *g += 1.0 * d_lp;
-                d_ln += -1.0 * d_lp;
+                d_ln += -d_lp;
             }
             // ln, the row sum, exp (whose derivative is its output).
             let d_s = 0.0 + s[i].recip() * d_ln;
