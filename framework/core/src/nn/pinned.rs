@@ -83,15 +83,30 @@ fn mlp_run() -> (Vec<u64>, u64, Vec<u32>, Vec<u32>) {
 
 /// Runs three CE steps of a small torso network; returns the loss bits and parameter hash.
 fn cnn_run() -> (Vec<u64>, u64) {
-    let arch = super::testutil::small_cnn();
-    let mut net = Network::build(&arch, 4).unwrap();
-    let mut adam = Adam::new(&net, AdamConfig::default());
     let mut rng = crate::rng::derived_rng(5, &["pinned-cnn"]);
-    let b = 4;
+    let pixel = |rng: &mut _| Rng::gen_range(rng, 0.0..1.0);
+    ce_steps(&super::testutil::small_cnn(), 4, 4, 3, &mut rng, pixel)
+}
+
+/// `steps` CE steps (no dropout) of the network of `arch` built with seed `seed`, each on a
+/// fresh batch of `b` inputs drawn value by value by `value`, then labels, from `rng`; the
+/// loss bits of every step and the parameter hash after the last.
+fn ce_steps<R: Rng>(
+    arch: &super::Architecture,
+    seed: u64,
+    b: usize,
+    steps: usize,
+    rng: &mut R,
+    value: impl Fn(&mut R) -> f32,
+) -> (Vec<u64>, u64) {
+    let mut net = Network::build(arch, seed).unwrap();
+    let mut adam = Adam::new(&net, AdamConfig::default());
     let mut losses = Vec::new();
-    for _ in 0..3 {
-        let states: Vec<f32> = (0..b * 128).map(|_| rng.gen_range(0.0..1.0)).collect();
-        let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..3)).collect();
+    for _ in 0..steps {
+        let states: Vec<f32> = (0..b * net.input_dim()).map(|_| value(rng)).collect();
+        let labels: Vec<u32> = (0..b)
+            .map(|_| rng.gen_range(0..arch.outputs as u32))
+            .collect();
         let loss = LossGraph::new(
             net.forward_taped(&states, b, false),
             &labels,
@@ -160,26 +175,9 @@ fn nature_cnn_run() -> (Vec<u64>, u64) {
         outputs: 6,
         dropout: 0.0,
     };
-    let mut net = Network::build(&arch, 9).unwrap();
-    let mut adam = Adam::new(&net, AdamConfig::default());
     let mut rng = crate::rng::derived_rng(6, &["pinned-nature-cnn"]);
-    let b = 3;
-    let mut losses = Vec::new();
-    for _ in 0..2 {
-        let states: Vec<f32> = (0..b * 4 * 84 * 84)
-            .map(|_| f32::from(rng.gen_range(0u8..=255)) / 255.0)
-            .collect();
-        let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..6)).collect();
-        let loss = LossGraph::new(
-            net.forward_taped(&states, b, false),
-            &labels,
-            PositiveKind::Ce,
-        )
-        .finish(None);
-        losses.push(loss.value().to_bits());
-        adam.step(&mut net, &loss.backward());
-    }
-    (losses, parameter_hash(&net))
+    let frame = |rng: &mut _| f32::from(Rng::gen_range(rng, 0u8..=255)) / 255.0;
+    ce_steps(&arch, 9, 3, 2, &mut rng, frame)
 }
 
 /// Captured from the code at commit `34d5963` (per-image products, im2col by rows).
