@@ -9,22 +9,28 @@ use usn_core::registry::Registry;
 use usn_experiment::recipe::Recipe;
 use usn_experiment::runner::{self, trial};
 
-/// What to export.
-#[derive(Debug, Clone)]
+/// What to export: also the arguments of `usn demos export`, whose help the field docs give.
+#[derive(Debug, Clone, clap::Args)]
 pub struct ExportArgs {
-    /// The recipe whose demonstrations are exported.
+    /// The recipe file.
     pub recipe: PathBuf,
-    /// The noise entry, by its label (`name`, else `kind`).
+    /// The noise entry (its `name`, else its `kind`).
+    #[arg(long)]
     pub noise: String,
     /// The noise rate ε.
+    #[arg(long)]
     pub epsilon: f64,
     /// The trial seed (with ε and the noise entry it gives the noise instance's seed).
+    #[arg(long)]
     pub seed: u64,
-    /// The Minari dataset id to write (`namespace/name-v0`).
+    /// The Minari dataset id to create (e.g. `usn/cartpole-symmetric-0.2-v0`).
+    #[arg(long)]
     pub dataset_id: String,
-    /// The datasets folder (default `$MINARI_DATASETS_PATH`, else `~/.minari/datasets`).
+    /// The datasets folder (default: $MINARI_DATASETS_PATH, else ~/.minari/datasets).
+    #[arg(long)]
     pub root: Option<PathBuf>,
-    /// Minari's storage format (`hdf5` or `arrow`; default Minari's).
+    /// Minari's storage format: `hdf5` or `arrow` (default: Minari's).
+    #[arg(long, value_parser = ["hdf5", "arrow"])]
     pub data_format: Option<String>,
 }
 

@@ -123,28 +123,7 @@ enum DemosCommand {
     /// dataset: `actions` are the clean labels, `infos["noisy_actions"]` the noisy labels of
     /// one noise setting, exactly as the recipe's trial with that noise, ε and seed corrupts
     /// them (needs --features gym).
-    Export {
-        /// The recipe file.
-        recipe: PathBuf,
-        /// The noise entry (its `name`, else its `kind`).
-        #[arg(long)]
-        noise: String,
-        /// The noise rate ε.
-        #[arg(long)]
-        epsilon: f64,
-        /// The trial seed.
-        #[arg(long)]
-        seed: u64,
-        /// The Minari dataset id to create (e.g. `usn/cartpole-symmetric-0.2-v0`).
-        #[arg(long)]
-        dataset_id: String,
-        /// The datasets folder (default: $MINARI_DATASETS_PATH, else ~/.minari/datasets).
-        #[arg(long)]
-        root: Option<PathBuf>,
-        /// Minari's storage format: `hdf5` or `arrow` (default: Minari's).
-        #[arg(long, value_parser = ["hdf5", "arrow"])]
-        data_format: Option<String>,
-    },
+    Export(usn::demos_export::ExportArgs),
 }
 
 #[derive(Subcommand)]
@@ -448,28 +427,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
         }
         Command::Demos {
-            command:
-                DemosCommand::Export {
-                    recipe,
-                    noise,
-                    epsilon,
-                    seed,
-                    dataset_id,
-                    root,
-                    data_format,
-                },
+            command: DemosCommand::Export(args),
         } => {
-            let args = usn::demos_export::ExportArgs {
-                recipe: recipe.clone(),
-                noise,
-                epsilon,
-                seed,
-                dataset_id,
-                root,
-                data_format,
-            };
-            let e = usn::demos_export::export(&registry, &args)
-                .with_context(|| format!("exporting the demonstrations of {}", recipe.display()))?;
+            let e = usn::demos_export::export(&registry, &args).with_context(|| {
+                format!("exporting the demonstrations of {}", args.recipe.display())
+            })?;
             println!(
                 "wrote {} transitions to the Minari dataset `{}` at {} (noisy labels in \
                  infos[\"noisy_actions\"], realised flip rate {:.4})",
