@@ -180,13 +180,8 @@ episodes = 2
 
 #[test]
 fn a_bcq_recipe_is_deterministic_and_resumes() {
-    let registry = usn::registry();
-    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let load = |dir: &std::path::Path| {
-        Recipe::load(&common::write_recipe(dir, &recipe_text(dir, "")), &registry).unwrap()
-    };
-    let (serial, parallel) = (load(a.path()), load(b.path()));
-    let x = common::assert_resumes_and_matches_parallel(&serial, &parallel, 3, 8);
+    let run = common::recipe_resumes_and_matches_parallel(|dir| recipe_text(dir, ""), 3, 8);
+    let (x, serial) = (&run.records, &run.serial);
     // Every method ran, with its own per-interval metrics.
     let summary = std::fs::read_to_string(serial.output.join("summary.md")).unwrap();
     for m in ["BCQ_ICM", "BCQ_ICM-GCE", "BCQ_ICM-USN", "UWAC"] {

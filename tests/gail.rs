@@ -231,13 +231,8 @@ episodes = 2
 
 #[test]
 fn a_gail_recipe_is_deterministic_and_resumes() {
-    let registry = usn::registry();
-    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let load = |dir: &std::path::Path| {
-        Recipe::load(&common::write_recipe(dir, &recipe_text(dir, "")), &registry).unwrap()
-    };
-    let (serial, parallel) = (load(a.path()), load(b.path()));
-    let x = common::assert_resumes_and_matches_parallel(&serial, &parallel, 3, 8);
+    let run = common::recipe_resumes_and_matches_parallel(|dir| recipe_text(dir, ""), 3, 8);
+    let (x, serial) = (&run.records, &run.serial);
     // Two iterations each, with the learners' own metrics, drawn as learning curves.
     assert!(x.iter().all(|r| r.epochs.len() == 2));
     assert!(x

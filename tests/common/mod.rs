@@ -187,3 +187,34 @@ pub fn assert_resumes_and_matches_parallel(
     assert_eq!(records, sorted_records(&parallel.output));
     records
 }
+
+/// What [`recipe_resumes_and_matches_parallel`] ran: the records, and the serial run's
+/// recipe, whose output folder lives as long as this value.
+pub struct CheckedRun {
+    /// Every trial's record, sorted by key.
+    pub records: Vec<TrialRecord>,
+    /// The recipe run serially in two goes (its `output` holds the report).
+    pub serial: usn_experiment::recipe::Recipe,
+    _dirs: [tempfile::TempDir; 2],
+}
+
+/// [`assert_resumes_and_matches_parallel`] on the recipe `text(dir)` for two fresh temporary
+/// folders, one for the serial run in two goes and one for the parallel run.
+pub fn recipe_resumes_and_matches_parallel(
+    text: impl Fn(&Path) -> String,
+    first: usize,
+    total: usize,
+) -> CheckedRun {
+    let registry = usn::registry();
+    let dirs = [tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap()];
+    let load = |dir: &Path| {
+        usn_experiment::recipe::Recipe::load(&write_recipe(dir, &text(dir)), &registry).unwrap()
+    };
+    let (serial, parallel) = (load(dirs[0].path()), load(dirs[1].path()));
+    let records = assert_resumes_and_matches_parallel(&serial, &parallel, first, total);
+    CheckedRun {
+        records,
+        serial,
+        _dirs: dirs,
+    }
+}
