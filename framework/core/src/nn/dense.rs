@@ -24,7 +24,7 @@
 use super::gemm::{matmul, Threads};
 use super::Device;
 use dfdx::shapes::HasShape;
-use dfdx::tensor::{Cpu, PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec};
+use dfdx::tensor::{PutTape, RandomU64, SplitTape, Tape, Tensor, TensorFromVec};
 use rand::SeedableRng;
 use rand_distr::Distribution;
 use std::sync::Arc;
@@ -163,15 +163,6 @@ impl ParamGrads {
     }
 }
 
-/// The values of a contiguous tensor (every tensor `nn` makes: leaves, parameters, the
-/// outputs of its operations), by one copy of its buffer; dfdx's `as_vec` walks strided
-/// indices one value at a time.
-pub(crate) fn values<S: dfdx::shapes::Shape, T>(t: &Tensor<S, f32, Cpu, T>) -> Vec<f32> {
-    let mut out = vec![0.0; t.shape().num_elements()];
-    t.copy_into(&mut out);
-    out
-}
-
 /// Dropout of probability `p` with dfdx's mask for `seed`: each value in order is zeroed
 /// with probability `p` (one Bernoulli draw each).
 struct Mask {
@@ -245,7 +236,7 @@ where
         let dev = x.device().clone();
         let record = T::OWNS_TAPE;
         let last = layers.len() - 1;
-        let mut a = values(&x);
+        let mut a = super::values(&x);
         let mut saved = Vec::with_capacity(if record { layers.len() } else { 0 });
         for (i, layer) in layers.iter().enumerate() {
             let (fi, fo) = layer.dims();

@@ -50,7 +50,7 @@ pub(crate) struct TorsoGraph {
 impl TorsoGraph {
     /// The torso's gradients from those of the dense graph.
     fn backward(self, dense: &Gradients<f32, Cpu>) -> Vec<(Vec<f32>, Vec<f32>)> {
-        let d_features = super::dense::values(&dense.get(&self.features));
+        let d_features = super::values(&dense.get(&self.features));
         self.torso.backward(&self.tape, &d_features)
     }
 }
@@ -130,7 +130,7 @@ impl Logits {
 
     /// The values, row-major.
     pub fn values(&self) -> Vec<f32> {
-        super::dense::values(&self.t)
+        super::values(&self.t)
     }
 
     /// Two handles on these outputs, for two losses on them (e.g. a head's CE and

@@ -47,6 +47,7 @@ pub use loss_graph::{
 pub use multihead::{HeadOutputs, HeadSpec, MultiHead, MultiHeadArchitecture};
 pub use network::{Activation, Architecture, Network, TorsoKind};
 
+use dfdx::shapes::HasShape;
 use dfdx::tensor::{Cpu, OwnedTape, Tensor};
 
 pub(crate) type Device = Cpu;
@@ -76,6 +77,15 @@ pub fn softmax_rows(logits: &[f32], cols: usize) -> Vec<f32> {
             *v /= z;
         }
     }
+    out
+}
+
+/// The values of a contiguous tensor (every tensor `nn` makes: leaves, parameters, the
+/// outputs of its operations), by one copy of its buffer; dfdx's `as_vec` walks strided
+/// indices one value at a time.
+pub(crate) fn values<S: dfdx::shapes::Shape, T>(t: &Tensor<S, f32, Cpu, T>) -> Vec<f32> {
+    let mut out = vec![0.0; t.shape().num_elements()];
+    t.copy_into(&mut out);
     out
 }
 

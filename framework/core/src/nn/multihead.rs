@@ -12,12 +12,12 @@
 //! and the gradients of all heads flow into the trunk.
 
 use super::conv::{ConvSpec, Torso};
-use super::dense::values;
 use super::loss_graph::{Pending, SharedPass};
 use super::network::check_batch;
 use super::network::torso_parameters;
 use super::network::{check_input, dense_forward, dense_parameters, feature_len, image};
 use super::network::{Dense, TorsoKind};
+use super::values;
 use super::{Device, Logits, Matrix};
 use dfdx::tensor::{SplitTape, Tape as _, TensorFromVec, Trace};
 use rand::Rng;

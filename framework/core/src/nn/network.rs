@@ -356,7 +356,7 @@ impl Network {
             None => self.matrix(states.to_vec(), n),
             Some(torso) => self.matrix(torso.forward(states, n), n),
         };
-        super::dense::values(&self.forward_dense(x, stochastic, false))
+        super::values(&self.forward_dense(x, stochastic, false))
     }
 
     /// `n` rows of the dense part's input width.

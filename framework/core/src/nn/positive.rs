@@ -33,7 +33,7 @@ pub(crate) fn positive_sum(logits: TapedMatrix, labels: &[u32], kind: PositiveKi
     let (rows, cols) = *logits.shape();
     assert_eq!(labels.len(), rows, "one label per row");
     let (z, mut tape) = logits.split_tape();
-    let zv = super::dense::values(&z);
+    let zv = super::values(&z);
     // Saved for the backward pass: the exponentials e_ij = exp(z_ij − m_i), their row sums
     // s_i, and (GCE) exp(q·ln p_a) per row.
     let mut e = vec![0.0f32; rows * cols];
