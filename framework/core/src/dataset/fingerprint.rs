@@ -64,7 +64,8 @@ pub fn of_files(files: &[PathBuf], cache_dir: &Path) -> anyhow::Result<Fingerpri
     })
 }
 
-fn hex(bytes: &[u8]) -> String {
+/// Lower-case hex of `bytes` (a digest).
+pub(crate) fn hex(bytes: &[u8]) -> String {
     bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
@@ -94,13 +95,20 @@ fn memo_entry(path: &Path, cache_dir: &Path) -> anyhow::Result<(PathBuf, Option<
 
 /// SHA-256 of a file's length and bytes.
 fn file_hash(path: &Path) -> anyhow::Result<String> {
+    let mut h = Sha256::new();
+    hash_file_into(&mut h, path)?;
+    Ok(hex(&h.finalize()))
+}
+
+/// Feeds `h` the length of the file at `path` (8 bytes, little-endian), then its bytes, read
+/// in pieces of 1 MiB: a large file (a demonstration set's frames) is never in memory whole.
+pub(crate) fn hash_file_into(h: &mut Sha256, path: &Path) -> anyhow::Result<()> {
     let mut file =
         std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
     let len = file
         .metadata()
         .with_context(|| format!("reading {}", path.display()))?
         .len();
-    let mut h = Sha256::new();
     h.update(len.to_le_bytes());
     let mut buf = vec![0u8; 1 << 20];
     loop {
@@ -112,7 +120,7 @@ fn file_hash(path: &Path) -> anyhow::Result<String> {
         }
         h.update(&buf[..n]);
     }
-    Ok(hex(&h.finalize()))
+    Ok(())
 }
 
 #[cfg(test)]

@@ -428,23 +428,10 @@ fn content_checksum(dir: &Path, meta: &DemoMeta) -> anyhow::Result<String> {
     };
     h.update(serde_json::to_string(&plain)?.as_bytes());
     for name in array_files(meta) {
-        let path = dir.join(name);
-        let mut file =
-            std::fs::File::open(&path).with_context(|| format!("reading {}", path.display()))?;
         h.update(name.as_bytes());
-        h.update(file.metadata()?.len().to_le_bytes());
-        // In pieces: a set's frames need not be in memory twice to be checked.
-        let mut buf = vec![0u8; 1 << 20];
-        loop {
-            let got = std::io::Read::read(&mut file, &mut buf)
-                .with_context(|| format!("reading {}", path.display()))?;
-            if got == 0 {
-                break;
-            }
-            h.update(&buf[..got]);
-        }
+        crate::dataset::fingerprint::hash_file_into(&mut h, &dir.join(name))?;
     }
-    Ok(h.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    Ok(crate::dataset::fingerprint::hex(&h.finalize()))
 }
 
 #[cfg(test)]
