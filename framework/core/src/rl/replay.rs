@@ -70,8 +70,9 @@ impl ReplayBuffer {
 
     /// A full buffer holding exactly the given offline transitions (capacity = their number),
     /// transition `i` in slot `i`: `states` and `next_states` `n` rows of `dim` (copied in
-    /// their storage: frames held as bytes stay bytes), the other slices of length `n`. The rewards are the caller's (demonstrations carry no reward a
-    /// learner may read, SPEC §1: an offline learner supplies its own, e.g. an intrinsic one).
+    /// their storage: frames held as bytes stay bytes), the other slices of length `n`. The
+    /// rewards are the caller's (demonstrations carry no reward a learner may read, SPEC §1:
+    /// an offline learner supplies its own, e.g. an intrinsic one).
     ///
     /// Fails if the lengths disagree or there is no transition.
     pub fn from_transitions(
@@ -94,6 +95,12 @@ impl ReplayBuffer {
             next_states.num_values(),
             next_states.dim()
         );
+        ensure!(
+            rewards.len() == n && terminated.len() == n,
+            "{n} transitions need {n} rewards and terminal flags; got {} and {}",
+            rewards.len(),
+            terminated.len()
+        );
         let mut states_copy = Observations::with_capacity(dim, n);
         states_copy.extend_from(states, 0..n);
         let mut next_copy = Observations::with_capacity(dim, n);
@@ -102,12 +109,6 @@ impl ReplayBuffer {
             next_states.row_into(i, &mut row);
             next_copy.push(&row);
         }
-        ensure!(
-            rewards.len() == n && terminated.len() == n,
-            "{n} transitions need {n} rewards and terminal flags; got {} and {}",
-            rewards.len(),
-            terminated.len()
-        );
         Ok(Self {
             dim,
             capacity: n,
