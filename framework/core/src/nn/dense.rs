@@ -197,13 +197,25 @@ impl Mask {
 }
 
 /// What the backward pass needs of one layer: its input (after the previous layer's dropout),
-/// its weights, its output after ReLU (before dropout) when it has one, and its dropout mask.
+/// its weights, where its output after ReLU (before dropout) is when it has one, and its
+/// dropout mask.
 struct LayerTape {
     input: Vec<f32>,
     w: Arc<Vec<f32>>,
     dims: (usize, usize),
-    relu_output: Option<Vec<f32>>,
+    relu_output: ReluOutput,
     mask: Option<Mask>,
+}
+
+/// Where the backward pass reads a layer's output after its ReLU.
+enum ReluOutput {
+    /// No ReLU (the output layer).
+    None,
+    /// A copy of its own: dropout changed the values the next layer received, or no layer
+    /// follows.
+    Kept(Vec<f32>),
+    /// The next layer's input, the same values (no dropout).
+    NextInput,
 }
 
 /// `x` through `layers` (`x·W + b` each), with a ReLU (then dropout of probability `p` when
@@ -258,7 +270,7 @@ where
                 }
             }
             let activated = i < last || activate_last;
-            let mut relu_output = None;
+            let mut relu_output = ReluOutput::None;
             let mut mask = None;
             if activated {
                 z.iter_mut().for_each(|v| *v = v.max(0.0));
@@ -268,12 +280,16 @@ where
                         p: f64::from(p),
                     };
                     if record {
-                        relu_output = Some(z.clone());
+                        relu_output = ReluOutput::Kept(z.clone());
                     }
                     m.apply(&mut z);
                     mask = Some(m);
                 } else if record {
-                    relu_output = Some(z.clone());
+                    relu_output = if i < last {
+                        ReluOutput::NextInput
+                    } else {
+                        ReluOutput::Kept(z.clone())
+                    };
                 }
             }
             let input = std::mem::replace(&mut a, z);
@@ -300,7 +316,12 @@ where
                     if let Some(m) = &layer.mask {
                         m.backward(&mut g);
                     }
-                    match &layer.relu_output {
+                    let relu_output = match &layer.relu_output {
+                        ReluOutput::None => None,
+                        ReluOutput::Kept(r) => Some(r),
+                        ReluOutput::NextInput => Some(&saved[i + 1].input),
+                    };
+                    match relu_output {
                         Some(r) => {
                             for (gi, &ri) in g.iter_mut().zip(r) {
                                 *gi = 0.0 + if ri > 0.0 { 1.0 } else { 0.0 } * *gi;
