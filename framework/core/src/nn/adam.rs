@@ -240,10 +240,8 @@ mod tests {
             .layers
             .iter()
             .flat_map(|l| {
-                [
-                    l.gradients(&grads).0.to_vec(),
-                    l.gradients(&grads).1.to_vec(),
-                ]
+                let (w, b) = l.gradients(&grads);
+                [w.to_vec(), b.to_vec()]
             })
             .collect();
         let mut adam = Adam::new(

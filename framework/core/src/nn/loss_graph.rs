@@ -713,10 +713,8 @@ mod tests {
         let base = mlp.named_parameters();
         let h = 1e-2f32;
         for layer in [0usize, 2] {
-            let analytic = mlp.layers[if layer == 0 { 0 } else { 1 }]
-                .gradients(&grads)
-                .0
-                .to_vec();
+            // Parameter `layer` of `named_parameters` is the weight of dense layer `layer / 2`.
+            let analytic = mlp.layers[layer / 2].gradients(&grads).0.to_vec();
             for idx in 0..analytic.len() {
                 let value_with = |delta: f32| {
                     let mut m = mlp.clone();

@@ -494,10 +494,8 @@ mod tests {
             .iter()
             .flat_map(|(w, b)| [w.clone(), b.clone()])
             .chain(net.layers.iter().flat_map(|l| {
-                [
-                    l.gradients(&grads).0.to_vec(),
-                    l.gradients(&grads).1.to_vec(),
-                ]
+                let (w, b) = l.gradients(&grads);
+                [w.to_vec(), b.to_vec()]
             }))
             .collect();
         assert_eq!(analytic.len(), params.len());

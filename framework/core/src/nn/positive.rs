@@ -27,11 +27,11 @@ pub(crate) struct Positive {
     pub(crate) probs: Vec<f32>,
 }
 
-/// `Σ_i L_pos,i` of `logits` (`B × K`) against `labels`, recorded as one operation whose
-/// backward pass adds `∂/∂z` of its output's gradient onto the logits' gradient.
+/// `Σ_i L_pos,i` of `logits` (`B × K`) against `labels` (one per row, as
+/// [`super::LossGraph::new`] checks), recorded as one operation whose backward pass adds
+/// `∂/∂z` of its output's gradient onto the logits' gradient.
 pub(crate) fn positive_sum(logits: TapedMatrix, labels: &[u32], kind: PositiveKind) -> Positive {
     let (rows, cols) = *logits.shape();
-    assert_eq!(labels.len(), rows, "one label per row");
     let (z, mut tape) = logits.split_tape();
     let zv = super::values(&z);
     // Saved for the backward pass: the exponentials e_ij = exp(z_ij − m_i), their row sums
