@@ -190,6 +190,19 @@ fn open_rows(
     path: &Path,
     shape: [usize; 2],
 ) -> anyhow::Result<(std::io::BufReader<std::fs::File>, Encoding)> {
+    let (file, dict, payload) = open(path)?;
+    let (descr, encoding) = if dict.contains("'|u1'") {
+        ("|u1", Encoding::U8)
+    } else {
+        ("<f4", Encoding::F32)
+    };
+    check_payload(path, &dict, payload, descr, &shape)?;
+    Ok((file, encoding))
+}
+
+/// Open a `.npy` file and read its header: the reader at the first value, the header
+/// dictionary, and the payload's length in bytes.
+fn open(path: &Path) -> anyhow::Result<(std::io::BufReader<std::fs::File>, String, usize)> {
     let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
     let total = file.metadata()?.len() as usize;
     let mut file = std::io::BufReader::new(file);
@@ -200,7 +213,8 @@ fn open_rows(
     let (len, at) = match start[6] {
         1 => (u16::from_le_bytes([start[8], start[9]]) as usize, 10),
         2 | 3 => {
-            file.read_exact(&mut start[10..12])?;
+            file.read_exact(&mut start[10..12])
+                .context("truncated header")?;
             (
                 u32::from_le_bytes([start[8], start[9], start[10], start[11]]) as usize,
                 12,
@@ -211,20 +225,7 @@ fn open_rows(
     let mut dict = vec![0u8; len];
     file.read_exact(&mut dict).context("truncated header")?;
     let dict = String::from_utf8(dict)?;
-    let (descr, encoding) = if dict.contains("'|u1'") {
-        ("|u1", Encoding::U8)
-    } else {
-        ("<f4", Encoding::F32)
-    };
-    check_dict(path, &dict, descr, &shape)?;
-    let item = if encoding == Encoding::U8 { 1 } else { 4 };
-    ensure!(
-        total == at + len + shape[0] * shape[1] * item,
-        "{}: {} bytes of data for shape {shape:?}",
-        path.display(),
-        total.saturating_sub(at + len)
-    );
-    Ok((file, encoding))
+    Ok((file, dict, total.saturating_sub(at + len)))
 }
 
 /// Call `each` with every row of an `f32` file's payload (the reader at its first value).
@@ -246,25 +247,6 @@ fn read_f32_rows(
     Ok(())
 }
 
-/// The header dictionary of a file's bytes and where its payload starts.
-fn header_of<'b>(path: &Path, bytes: &'b [u8]) -> anyhow::Result<(&'b str, usize)> {
-    ensure!(
-        bytes.len() >= 10 && &bytes[..6] == MAGIC,
-        "{}: not a .npy file",
-        path.display()
-    );
-    let (len, start) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        2 | 3 => (
-            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
-            12,
-        ),
-        v => bail!("{}: unsupported .npy version {v}", path.display()),
-    };
-    let dict = std::str::from_utf8(bytes.get(start..start + len).context("truncated header")?)?;
-    Ok((dict, start + len))
-}
-
 /// Fail unless the header dictionary `dict` is that of `descr` values of `shape`.
 fn check_dict(path: &Path, dict: &str, descr: &str, shape: &[usize]) -> anyhow::Result<()> {
     let expected = String::from_utf8(header(descr, shape)[10..].to_vec())?;
@@ -279,32 +261,33 @@ fn check_dict(path: &Path, dict: &str, descr: &str, shape: &[usize]) -> anyhow::
     Ok(())
 }
 
-/// The payload of a file whose header is `dict`, checking its dtype and shape.
-fn payload<'b>(
+/// Fail unless the header dictionary `dict` is that of `descr` values of `shape` and the
+/// payload is `payload` bytes long, as many as those values take.
+fn check_payload(
     path: &Path,
-    bytes: &'b [u8],
     dict: &str,
-    start: usize,
+    payload: usize,
     descr: &str,
     shape: &[usize],
-) -> anyhow::Result<&'b [u8]> {
+) -> anyhow::Result<()> {
     check_dict(path, dict, descr, shape)?;
-    let payload = &bytes[start..];
     let item = if descr.starts_with('|') { 1 } else { 4 };
     ensure!(
-        payload.len() == shape.iter().product::<usize>() * item,
-        "{}: {} bytes of data for shape {shape:?}",
-        path.display(),
-        payload.len()
+        payload == shape.iter().product::<usize>() * item,
+        "{}: {payload} bytes of data for shape {shape:?}",
+        path.display()
     );
-    Ok(payload)
+    Ok(())
 }
 
 /// Read a file's payload, checking its dtype and shape.
 fn read(path: &Path, descr: &str, shape: &[usize]) -> anyhow::Result<Vec<u8>> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let (dict, start) = header_of(path, &bytes)?;
-    Ok(payload(path, &bytes, dict, start, descr, shape)?.to_vec())
+    let (mut file, dict, payload) = open(path)?;
+    check_payload(path, &dict, payload, descr, shape)?;
+    let mut bytes = Vec::with_capacity(payload);
+    file.read_to_end(&mut bytes)
+        .with_context(|| format!("reading {}", path.display()))?;
+    Ok(bytes)
 }
 
 /// Read `u8` values, checking the shape.
@@ -355,5 +338,38 @@ mod tests {
         );
         assert!(read_f32(&p, &[2, 3]).is_err());
         assert!(read_u32(&p, &[3, 2]).is_err());
+    }
+
+    /// Whole-file and row-streaming reads share one header parser: the same errors for a file
+    /// that is not `.npy`, a cut header (also a version-2 one cut inside its length, which
+    /// used to index past the end of the whole-file read's bytes), a wrong shape and a cut
+    /// payload.
+    #[test]
+    fn broken_files_are_errors_naming_the_problem() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.npy");
+        let error = |bytes: &[u8]| {
+            std::fs::write(&p, bytes).unwrap();
+            let whole = format!("{:#}", read_f32(&p, &[3, 2]).unwrap_err());
+            let rows = format!("{:#}", read_observations(&p, [3, 2]).unwrap_err());
+            (whole, rows)
+        };
+        for (bytes, want) in [
+            (b"not numpy at all".to_vec(), "not a .npy file"),
+            (
+                b"\x93NUMPY\x02\x00\x10\x00\x00".to_vec(),
+                "truncated header",
+            ),
+            (header("<f4", &[3, 2])[..30].to_vec(), "truncated header"),
+            (header("<f4", &[2, 3]), "does not match the expected"),
+            (
+                [header("<f4", &[3, 2]), vec![0u8; 20]].concat(),
+                "20 bytes of data for shape",
+            ),
+        ] {
+            let (whole, rows) = error(&bytes);
+            assert!(whole.contains(want), "{whole}");
+            assert!(rows.contains(want), "{rows}");
+        }
     }
 }
