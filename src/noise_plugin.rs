@@ -110,12 +110,56 @@ pub struct Inspect {
     pub params: String,
 }
 
+/// The most synthetic samples `usn noise inspect` draws.
+pub const MAX_INSPECT_SAMPLES: usize = 10_000_000;
+
+/// The most synthetic state values (samples × state size) it holds: 2²⁷, half a GiB of `f32`.
+pub const MAX_INSPECT_VALUES: usize = 1 << 27;
+
+impl Inspect {
+    /// Fail, naming the flag, unless every option is in range (before anything is allocated).
+    pub fn check(&self) -> anyhow::Result<()> {
+        use usn_core::demos::{MAX_CLASSES, MAX_STATE_DIM};
+        if !(2..=MAX_CLASSES).contains(&self.actions) {
+            bail!(
+                "--actions: expected a number of actions in 2..={MAX_CLASSES}, got {}",
+                self.actions
+            );
+        }
+        if !(1..=MAX_STATE_DIM).contains(&self.state_dim) {
+            bail!(
+                "--state-dim: expected a state size in 1..={MAX_STATE_DIM}, got {}",
+                self.state_dim
+            );
+        }
+        if !(1..=MAX_INSPECT_SAMPLES).contains(&self.samples) {
+            bail!(
+                "--samples: expected a number of samples in 1..={MAX_INSPECT_SAMPLES}, got {}",
+                self.samples
+            );
+        }
+        if self.samples.saturating_mul(self.state_dim) > MAX_INSPECT_VALUES {
+            bail!(
+                "--samples × --state-dim = {} × {} is more than the {MAX_INSPECT_VALUES} \
+                 synthetic state values `usn noise inspect` draws; lower one of them",
+                self.samples,
+                self.state_dim
+            );
+        }
+        if !(self.epsilon.is_finite() && (0.0..=1.0).contains(&self.epsilon)) {
+            bail!(
+                "--epsilon: expected a noise rate in [0, 1], got {}",
+                self.epsilon
+            );
+        }
+        Ok(())
+    }
+}
+
 /// Load the plugin, run it on synthetic states (uniform in [−1, 1]) with uniform actions, and
 /// describe what it did.
 pub fn inspect(o: &Inspect) -> anyhow::Result<String> {
-    if o.actions < 2 {
-        bail!("--actions must be at least 2");
-    }
+    o.check()?;
     let params: serde_json::Value = serde_json::from_str(&o.params)
         .context("--params must be JSON (e.g. '{\"width\": 0.1}')")?;
     let start = std::time::Instant::now();

@@ -4,6 +4,25 @@
 use std::path::Path;
 use usn_experiment::record::TrialRecord;
 
+/// The address-space limit [`limit_memory`] sets, in KiB (4 GiB).
+pub const LIMIT_KIB: u64 = 4 << 20;
+
+/// Put this test process under [`LIMIT_KIB`] of address space (once; for the binaries whose
+/// every test runs under it): a defect that allocates what a file claims then fails the
+/// test (an abort) instead of growing until the OOM killer.
+pub fn limit_memory() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let bytes = LIMIT_KIB * 1024;
+        let lim = libc::rlimit {
+            rlim_cur: bytes,
+            rlim_max: bytes,
+        };
+        // SAFETY: setrlimit with a valid struct.
+        assert_eq!(unsafe { libc::setrlimit(libc::RLIMIT_AS, &lim) }, 0);
+    });
+}
+
 /// `steps` demonstration steps of the CartPole heuristic in `env` (CartPole-v1 or -v0),
 /// collected from seed 0.
 pub fn heuristic_demos(

@@ -249,8 +249,13 @@ pub(crate) enum Miss {
 /// The module of a cache entry, if the entry's file carries a valid tag.
 pub(crate) fn load(engine: &Engine, entry: &Entry) -> Result<Module, Miss> {
     let mut bytes = Vec::new();
-    let read = std::fs::File::open(&entry.file).and_then(|f| {
-        if f.metadata()?.len() > MAX_ENTRY_BYTES {
+    // A regular file only (a pipe would block the open, a device never end).
+    let read = std::fs::metadata(&entry.file).and_then(|m| {
+        if !m.is_file() {
+            return Err(std::io::Error::other("not a regular file"));
+        }
+        let f = std::fs::File::open(&entry.file)?;
+        if f.metadata()?.len() > MAX_ENTRY_BYTES || !f.metadata()?.is_file() {
             return Err(std::io::Error::other("too large"));
         }
         f.take(MAX_ENTRY_BYTES).read_to_end(&mut bytes)

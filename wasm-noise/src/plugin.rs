@@ -20,8 +20,22 @@ pub const ABI_VERSION: i32 = 1;
 const MAX_WASM_STACK: usize = 512 * 1024;
 /// The host's engine settings, part of every compiled-module cache key (wasmtime's own
 /// `precompile_compatibility_hash`, also part of it, covers the same settings and more).
-const ENGINE_SETTINGS: &str =
-    "fuel=1;max_wasm_stack=524288;opt=none;nan_canonicalization=1;relaxed_simd_deterministic=1";
+const ENGINE_SETTINGS: &str = "fuel=1;max_wasm_stack=524288;opt=none;nan_canonicalization=1;\
+     relaxed_simd_deterministic=1;memory_reservation=16777216;memory_guard=65536";
+
+/// The address space reserved for a plugin's linear memory: the default sandbox cap (16 MiB).
+/// wasmtime's default reserves 4 GiB (plus a 2 GiB guard) per memory so that it can elide
+/// bounds checks, which fails under an address-space limit (`ulimit -v`, common on batch
+/// nodes). With this reservation the compiled code checks bounds explicitly, and a memory
+/// that a raised `sandbox.memory_mib` lets grow past it is moved to a larger mapping.
+const MEMORY_RESERVATION: u64 = 16 << 20;
+
+/// The guard region after a linear memory: small accesses near the end trap in it without a
+/// check of their own.
+const MEMORY_GUARD: u64 = 64 << 10;
+
+/// The largest plugin file read (64 MiB; the examples are 20–200 KiB).
+pub const MAX_PLUGIN_BYTES: u64 = 64 << 20;
 
 /// The sandbox's limits (a recipe entry's `sandbox` table).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -90,7 +104,10 @@ fn engine() -> &'static Engine {
             .max_wasm_stack(MAX_WASM_STACK)
             .cranelift_opt_level(wasmtime::OptLevel::None)
             .cranelift_nan_canonicalization(true)
-            .relaxed_simd_deterministic(true);
+            .relaxed_simd_deterministic(true)
+            .memory_reservation(MEMORY_RESERVATION)
+            .memory_guard_size(MEMORY_GUARD)
+            .memory_reservation_for_growth(0);
         Engine::new(&c).expect("the wasmtime engine configuration is valid")
     })
 }
@@ -147,8 +164,8 @@ impl WasmNoise {
         cache: Option<&ModuleCache>,
     ) -> anyhow::Result<Self> {
         let file = path.display().to_string();
-        let bytes =
-            std::fs::read(path).with_context(|| format!("{file}: cannot read the plugin"))?;
+        let bytes = usn_core::files::read_bounded(path, MAX_PLUGIN_BYTES, "a WebAssembly plugin")
+            .with_context(|| format!("{file}: cannot read the plugin"))?;
         if !bytes.starts_with(b"\0asm") && !file.ends_with(".wat") {
             bail!("{file}: not a WebAssembly module (no `\\0asm` header); build the plugin with `cargo build --release --target wasm32-unknown-unknown` and point `path` at target/wasm32-unknown-unknown/release/<name>.wasm");
         }

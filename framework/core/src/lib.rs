@@ -31,6 +31,8 @@
 //! - [`obs`]: observation storage: [`obs::Observations`] (rows held as `f32`, or as bytes
 //!   `k` for frames whose values are exactly `k / 255`) and its view [`obs::ObsSlice`].
 //! - [`rng`]: how every seed is derived from the recipe seed and trial coordinates.
+//! - [`files`]: reading files from outside (only regular files, never more than a limit);
+//!   [`text`]: outside text made safe to print.
 
 pub mod batch;
 pub mod builtins;
@@ -39,6 +41,7 @@ pub mod demos;
 pub mod env;
 pub mod eval;
 pub mod expert;
+pub mod files;
 pub mod learner;
 pub mod loss;
 pub mod model;
@@ -50,4 +53,5 @@ pub mod policy;
 pub mod registry;
 pub mod rl;
 pub mod rng;
+pub mod text;
 pub mod uncertainty;

@@ -40,6 +40,37 @@ pub fn rename_into_place(tmp: &Path, path: &Path) -> anyhow::Result<()> {
     })
 }
 
+/// `path` with each `..` that follows a folder that does not exist (yet) resolved by
+/// dropping both: `a b/../x` is `x` when `a b` does not exist, so creating it makes no stray,
+/// empty `a b/`. A `..` after a folder that exists is kept (that folder may be a link, and the
+/// system resolves it as it does anywhere else).
+pub fn without_missing_parents(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        let last_is_missing = matches!(out.components().next_back(), Some(Component::Normal(_)))
+            && std::fs::symlink_metadata(&out).is_err();
+        match c {
+            Component::ParentDir if last_is_missing => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    if out.as_os_str().is_empty() {
+        out.push(".");
+    }
+    out
+}
+
+/// Create the output folder `path` (and its parents), after [`without_missing_parents`]; the
+/// folder as created.
+pub fn create_output_dir(path: &Path) -> anyhow::Result<PathBuf> {
+    let dir = without_missing_parents(path);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    Ok(dir)
+}
+
 /// An exclusive lock on an output folder (`<dir>/.usn-lock`), held while the value lives.
 /// The operating system releases it when the process ends, however it ends.
 #[derive(Debug)]
@@ -100,6 +131,28 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
         let err = write_atomic(&dir.path().join("missing/x.md"), "x").unwrap_err();
         assert!(format!("{err:#}").contains("missing/x.md"), "{err:#}");
+    }
+
+    #[test]
+    fn a_parent_step_after_a_missing_folder_leaves_no_stray_folder() {
+        let dir = tempfile::tempdir().unwrap();
+        let made = create_output_dir(&dir.path().join("a b/../x")).unwrap();
+        assert_eq!(made, dir.path().join("x"));
+        let mut names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["x"], "a stray folder was made");
+        // After a folder that exists, `..` is the system's to resolve.
+        std::fs::create_dir(dir.path().join("real")).unwrap();
+        let kept = without_missing_parents(&dir.path().join("real/../y"));
+        assert_eq!(kept, dir.path().join("real/../y"));
+        assert_eq!(without_missing_parents(Path::new("a/..")), Path::new("."));
+        assert_eq!(
+            without_missing_parents(Path::new("../a/../b")),
+            Path::new("../b")
+        );
     }
 
     #[test]

@@ -102,15 +102,14 @@ fn file_hash(path: &Path) -> anyhow::Result<String> {
 
 /// Feeds `h` the length of the file at `path` (8 bytes, little-endian), then its bytes, read
 /// in pieces of 1 MiB: a large file (a demonstration set's frames) is never in memory whole.
+/// Only a regular file is read ([`crate::files::open_regular`]), and no more than the length it
+/// had when opened.
 pub(crate) fn hash_file_into(h: &mut Sha256, path: &Path) -> anyhow::Result<()> {
-    let mut file =
-        std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
-    let len = file
-        .metadata()
-        .with_context(|| format!("reading {}", path.display()))?
-        .len();
+    // A regular file only: a link to a device (`/dev/zero`) would be hashed forever.
+    let (file, len) = crate::files::open_regular(path, "a dataset's or demonstration set's file")?;
     h.update(len.to_le_bytes());
     let mut buf = vec![0u8; 1 << 20];
+    let mut file = file.take(len);
     loop {
         let n = file
             .read(&mut buf)

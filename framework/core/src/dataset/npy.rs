@@ -42,14 +42,7 @@ impl NpyDataset {
             )));
         }
         let meta_path = dir.join("meta.json");
-        let text = std::fs::read_to_string(&meta_path)
-            .map_err(|e| bad(format!("cannot read `{}`: {e}", meta_path.display())))?;
-        let meta: DemoMeta = serde_json::from_str(&text).map_err(|e| {
-            bad(format!(
-                "`{}` is not usn's meta.json: {e}",
-                meta_path.display()
-            ))
-        })?;
+        let meta = DemoMeta::read(&meta_path).map_err(|e| bad(format!("{e:#}")))?;
         for f in array_files(&meta) {
             if !dir.join(f).is_file() {
                 return Err(bad(format!(
@@ -87,12 +80,13 @@ impl DatasetPlugin for NpyDataset {
             transitions: true,
             env_id: (!meta.env_id.is_empty()).then(|| meta.env_id.clone()),
             files,
+            // The ids are the file's text: shown escaped, never obeyed by a terminal.
             source: format!(
                 "the usn demonstration folder {} ({} steps of `{}` from expert `{}`)",
-                dir.display(),
+                crate::text::printable(&dir.display().to_string()),
                 meta.steps,
-                meta.env_id,
-                meta.expert_id
+                crate::text::markdown_inline(&meta.env_id),
+                crate::text::markdown_inline(&meta.expert_id)
             ),
         })
     }

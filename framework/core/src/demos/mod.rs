@@ -69,7 +69,76 @@ pub struct DemoMeta {
     pub checksum: Option<String>,
 }
 
+/// The most label classes (actions or commands) a set may have: 1024. Noise reports hold
+/// |A|² counts and policies |A| logits; Atari has 18 actions, CARLA 4 commands.
+pub const MAX_CLASSES: usize = 1024;
+
+/// The longest state, in values (2²⁴: a 3 × 2048 × 2048 image is under it; Atari's stacked
+/// frames are 28 224).
+pub const MAX_STATE_DIM: usize = 1 << 24;
+
+/// The most side columns a set may have.
+pub const MAX_SIDE_COLUMNS: usize = 1024;
+
+/// The largest `meta.json` read (64 MiB: a million episode returns fit in a fifth of it).
+pub const MAX_META_BYTES: u64 = 64 * crate::files::MIB;
+
 impl DemoMeta {
+    /// Read and check the `meta.json` at `path`: a regular file of at most
+    /// [`MAX_META_BYTES`], usn's fields, and sizes that agree ([`DemoMeta::check`]).
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = crate::files::read_text_bounded(
+            path,
+            MAX_META_BYTES,
+            "a demonstration set's meta.json",
+        )?;
+        let meta: Self = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not usn's meta.json", path.display()))?;
+        meta.check()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        Ok(meta)
+    }
+
+    /// Fail unless the sizes are usable and agree: `state_dim` in 1..=[`MAX_STATE_DIM`],
+    /// `state_shape` (when recorded) without zeros and with `state_dim` as its product
+    /// (computed without overflow), `num_actions` in 1..=[`MAX_CLASSES`], at most
+    /// [`MAX_SIDE_COLUMNS`] side columns. The message names the key.
+    pub fn check(&self) -> Result<(), String> {
+        if !(1..=MAX_STATE_DIM).contains(&self.state_dim) {
+            return Err(format!(
+                "`state_dim` is {}, expected 1..={MAX_STATE_DIM}",
+                self.state_dim
+            ));
+        }
+        if !self.state_shape.is_empty() {
+            let product = self
+                .state_shape
+                .iter()
+                .try_fold(1usize, |n, &d| n.checked_mul(d));
+            if self.state_shape.contains(&0) || product != Some(self.state_dim) {
+                return Err(format!(
+                    "`state_shape` {:?} does not match `state_dim` {} (its product is {})",
+                    self.state_shape,
+                    self.state_dim,
+                    product.map_or("too large to compute".to_string(), |p| p.to_string())
+                ));
+            }
+        }
+        if !(1..=MAX_CLASSES).contains(&self.num_actions) {
+            return Err(format!(
+                "`num_actions` is {}, expected 1..={MAX_CLASSES} label classes",
+                self.num_actions
+            ));
+        }
+        if self.side_columns.len() > MAX_SIDE_COLUMNS {
+            return Err(format!(
+                "`side_columns` has {} names, at most {MAX_SIDE_COLUMNS} are allowed",
+                self.side_columns.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// The state's shape: `state_shape`, or `[state_dim]` when it was not recorded.
     pub fn shape(&self) -> Vec<usize> {
         if self.state_shape.is_empty() {
@@ -265,18 +334,20 @@ impl Demonstrations {
         Ok(demos)
     }
 
-    /// Fail if a state, next state or side value is NaN or infinite (a learner must never
-    /// train on them).
+    /// Fail if a state, next state, side value or reward is NaN or infinite (a learner must
+    /// never train on them, and a report must never average them).
     pub fn check_finite(&self) -> anyhow::Result<()> {
-        let side = self
-            .side
-            .iter()
-            .position(|v| !v.is_finite())
-            .map(|i| (i, self.side[i]));
+        let first = |values: &[f32]| {
+            values
+                .iter()
+                .position(|v| !v.is_finite())
+                .map(|i| (i, values[i]))
+        };
         for (name, bad) in [
             ("states", self.states.first_non_finite()),
             ("next_states", self.next_states.first_non_finite()),
-            ("side", side),
+            ("side", first(&self.side)),
+            ("rewards", first(&self.rewards)),
         ] {
             if let Some((i, v)) = bad {
                 anyhow::bail!("`{name}` holds a non-finite value ({v}) at index {i}");
@@ -345,11 +416,7 @@ impl Demonstrations {
     /// whose values are all `k / 255`, as older versions wrote them, are held as bytes).
     pub fn load(dir: &Path) -> anyhow::Result<Self> {
         let meta_path = dir.join("meta.json");
-        let mut meta: DemoMeta = serde_json::from_str(
-            &std::fs::read_to_string(&meta_path)
-                .with_context(|| format!("reading {}", meta_path.display()))?,
-        )
-        .with_context(|| format!("parsing {}", meta_path.display()))?;
+        let mut meta = DemoMeta::read(&meta_path)?;
         match meta.checksum.clone() {
             None => anyhow::bail!(
                 "{}: no checksum (written by an older version), so its content cannot be trusted",

@@ -200,21 +200,27 @@ fn open_rows(
     Ok((file, encoding))
 }
 
+/// The longest header dictionary read, in bytes (64 KiB). NumPy writes a few hundred bytes
+/// and reads at most 10 000 by default; a longer claimed length is refused before anything is
+/// allocated for it.
+pub const MAX_HEADER_BYTES: usize = 1 << 16;
+
 /// Open a `.npy` file and read its header: the reader at the first value, the header
-/// dictionary, and the payload's length in bytes.
+/// dictionary, and the payload's length in bytes. Only a regular file is opened
+/// ([`crate::files::open_regular`]); every error names the file.
 fn open(path: &Path) -> anyhow::Result<(std::io::BufReader<std::fs::File>, String, usize)> {
-    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
-    let total = file.metadata()?.len() as usize;
+    let (file, total) = crate::files::open_regular(path, "a .npy array")?;
     let mut file = std::io::BufReader::new(file);
     let mut start = [0u8; 12];
     file.read_exact(&mut start[..10])
         .with_context(|| format!("{}: not a .npy file", path.display()))?;
     ensure!(&start[..6] == MAGIC, "{}: not a .npy file", path.display());
+    let truncated = || format!("{}: truncated header", path.display());
     let (len, at) = match start[6] {
         1 => (u16::from_le_bytes([start[8], start[9]]) as usize, 10),
         2 | 3 => {
             file.read_exact(&mut start[10..12])
-                .context("truncated header")?;
+                .with_context(truncated)?;
             (
                 u32::from_le_bytes([start[8], start[9], start[10], start[11]]) as usize,
                 12,
@@ -222,10 +228,30 @@ fn open(path: &Path) -> anyhow::Result<(std::io::BufReader<std::fs::File>, Strin
         }
         v => bail!("{}: unsupported .npy version {v}", path.display()),
     };
+    ensure!(
+        len <= MAX_HEADER_BYTES,
+        "{}: the header claims {len} bytes, more than the {MAX_HEADER_BYTES} a .npy header may \
+         have here (NumPy writes a few hundred): a damaged file",
+        path.display()
+    );
+    ensure!(
+        (at + len) as u64 <= total,
+        "{}: truncated header (it claims {len} bytes, the file has {} after the preamble)",
+        path.display(),
+        total.saturating_sub(at as u64)
+    );
     let mut dict = vec![0u8; len];
-    file.read_exact(&mut dict).context("truncated header")?;
-    let dict = String::from_utf8(dict)?;
-    Ok((file, dict, total.saturating_sub(at + len)))
+    file.read_exact(&mut dict).with_context(truncated)?;
+    let dict = String::from_utf8(dict).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: the header is not text (invalid UTF-8 at byte {})",
+            path.display(),
+            e.utf8_error().valid_up_to()
+        )
+    })?;
+    let payload = usize::try_from(total - (at + len) as u64)
+        .with_context(|| format!("{}: too large for this machine", path.display()))?;
+    Ok((file, dict, payload))
 }
 
 /// Call `each` with every row of an `f32` file's payload (the reader at its first value).
@@ -271,9 +297,13 @@ fn check_payload(
     shape: &[usize],
 ) -> anyhow::Result<()> {
     check_dict(path, dict, descr, shape)?;
-    let item = if descr.starts_with('|') { 1 } else { 4 };
+    let item: usize = if descr.starts_with('|') { 1 } else { 4 };
+    let expected = shape
+        .iter()
+        .try_fold(item, |n, &d| n.checked_mul(d))
+        .with_context(|| format!("{}: the shape {shape:?} is too large", path.display()))?;
     ensure!(
-        payload == shape.iter().product::<usize>() * item,
+        payload == expected,
         "{}: {payload} bytes of data for shape {shape:?}",
         path.display()
     );

@@ -38,7 +38,7 @@ use crate::nn::{td_huber_loss, Adam, AdamConfig, Architecture, InferenceMlp, Net
 use crate::params::{params_from_table, ParamError};
 use crate::policy::Policy;
 use crate::rl::{td_targets, Batch, NextAction, ReplayBuffer, TargetNetwork};
-use anyhow::{bail, Context};
+use anyhow::{bail, ensure, Context};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
@@ -359,27 +359,28 @@ pub fn load_or_train(
         cache_dir.join(format!("{key}.safetensors")),
         cache_dir.join(format!("{key}.json")),
     );
-    if meta_path.exists() && weights.exists() {
-        let meta: CacheMeta = serde_json::from_str(
-            &std::fs::read_to_string(&meta_path)
-                .with_context(|| format!("reading {}", meta_path.display()))?,
-        )
-        .with_context(|| format!("parsing {}", meta_path.display()))?;
-        let q = Network::load(&weights, params.seed)?;
-        return Ok(TrainedDqn {
-            q,
-            mean_return: meta.mean_return,
-            train_seconds: meta.train_seconds,
-            source: DqnOrigin::Cached,
-        });
-    }
-    eprintln!(
-        "dqn: no network for {env_id} in {} (key {key}): training {} steps",
-        cache_dir.display(),
-        params.train_steps
-    );
-    let start = std::time::Instant::now();
     let mut env = make_env()?;
+    if meta_path.exists() || weights.exists() {
+        // An entry is used only when it is the network this key promises; a damaged, foreign
+        // or edited one (another environment's network copied over the key, a truncated file)
+        // is trained again and replaced, as a damaged demonstration set is collected again.
+        let expected = architecture(env.as_ref(), params);
+        match load_cached(&meta_path, &weights, env_id, env_params, params, &expected) {
+            Ok(trained) => return Ok(trained),
+            Err(e) => eprintln!(
+                "dqn: the cached network {} cannot be used ({}); training it again",
+                weights.display(),
+                crate::text::printable(&format!("{e:#}"))
+            ),
+        }
+    } else {
+        eprintln!(
+            "dqn: no network for {env_id} in {} (key {key}): training {} steps",
+            cache_dir.display(),
+            params.train_steps
+        );
+    }
+    let start = std::time::Instant::now();
     let q = train_logged(env.as_mut(), params, true)?;
     let train_seconds = start.elapsed().as_secs_f64();
     let eval_seeds: Vec<u64> = (0..params.eval_episodes as u64)
@@ -442,6 +443,70 @@ pub fn load_or_train(
     })
 }
 
+/// The largest cache entry's JSON read.
+const MAX_CACHE_META_BYTES: u64 = crate::files::MIB;
+
+/// The cache entry (`meta_path`, `weights`) if it holds a DQN trained for `(env_id,
+/// env_params, params)` with the architecture `expected`; why not otherwise.
+fn load_cached(
+    meta_path: &Path,
+    weights: &Path,
+    env_id: &str,
+    env_params: &toml::Table,
+    params: &DqnParams,
+    expected: &Architecture,
+) -> anyhow::Result<TrainedDqn> {
+    let text = crate::files::read_text_bounded(
+        meta_path,
+        MAX_CACHE_META_BYTES,
+        "a DQN cache entry's JSON",
+    )?;
+    let meta: CacheMeta = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a DQN cache entry", meta_path.display()))?;
+    ensure!(
+        meta.env == env_id && meta.env_params == *env_params && meta.params == *params,
+        "{} was trained for `{}` with other parameters",
+        meta_path.display(),
+        meta.env
+    );
+    ensure!(
+        meta.mean_return.is_finite(),
+        "{}: its mean return is {}",
+        meta_path.display(),
+        meta.mean_return
+    );
+    let q = Network::load(weights, params.seed)?;
+    ensure!(
+        q.architecture() == expected,
+        "{} is a network of another shape ({:?} inputs, hidden {:?}, {} outputs) than this \
+         environment's DQN ({:?} inputs, hidden {:?}, {} outputs)",
+        weights.display(),
+        q.architecture().input_shape,
+        q.architecture().hidden,
+        q.architecture().outputs,
+        expected.input_shape,
+        expected.hidden,
+        expected.outputs
+    );
+    Ok(TrainedDqn {
+        q,
+        mean_return: meta.mean_return,
+        train_seconds: meta.train_seconds,
+        source: DqnOrigin::Cached,
+    })
+}
+
+/// The Q-network's architecture for `env` under `params`.
+fn architecture(env: &dyn Env, params: &DqnParams) -> Architecture {
+    Architecture::for_observations(
+        params.torso,
+        &env.observation_shape(),
+        params.hidden.clone(),
+        env.num_actions(),
+        0.0,
+    )
+}
+
 /// The `[expert] params` of `kind = "dqn"`, parsed and range-checked (what validation runs).
 pub fn params_of(args: &ExpertArgs<'_>) -> Result<DqnParams, ParamError> {
     let params: DqnParams = params_from_table(args.params)?;
@@ -475,13 +540,7 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
     params.check().map_err(anyhow::Error::msg)?;
     let start = std::time::Instant::now();
     let (dim, n_actions) = (env.observation_dim(), env.num_actions());
-    let arch = Architecture::for_observations(
-        params.torso,
-        &env.observation_shape(),
-        params.hidden.clone(),
-        n_actions,
-        0.0,
-    );
+    let arch = architecture(&*env, params);
     let mut q = Network::build(&arch, params.seed)
         .map_err(|e| anyhow::anyhow!("dqn on {}: {e}", env.id()))?;
     let mut target = TargetNetwork::new(&q, params.target_update);

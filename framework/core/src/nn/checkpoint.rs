@@ -35,9 +35,13 @@ fn write(
         .with_context(|| format!("writing {}", path.display()))
 }
 
-/// The file's bytes and metadata.
+/// The largest network file read (2 GiB; the Nature-DQN network is 7 MB).
+pub const MAX_CHECKPOINT_BYTES: u64 = 2 << 30;
+
+/// The file's bytes and metadata (a regular file of at most [`MAX_CHECKPOINT_BYTES`]).
 fn read(path: &Path) -> anyhow::Result<(Vec<u8>, HashMap<String, String>)> {
-    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let bytes =
+        crate::files::read_bounded(path, MAX_CHECKPOINT_BYTES, "a saved network (safetensors)")?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
         .with_context(|| format!("{}: not a safetensors file", path.display()))?;
     let meta = header.metadata().clone().unwrap_or_default();

@@ -195,7 +195,12 @@ fn saved_origin(path: &Path) -> Option<PathBuf> {
     if path.file_name()? != "recipe.toml" {
         return None;
     }
-    let text = std::fs::read_to_string(path.parent()?.join(ORIGIN_FILE)).ok()?;
+    let text = usn_core::files::read_text_bounded(
+        &path.parent()?.join(ORIGIN_FILE),
+        64 << 10,
+        "a run's recipe-dir.txt",
+    )
+    .ok()?;
     let dir = text.trim_end_matches('\n');
     (!dir.is_empty()).then(|| PathBuf::from(dir))
 }

@@ -101,24 +101,42 @@ impl ResultSet {
             .first()
             .map(|r| r.metric.clone())
             .unwrap_or_else(|| usn_core::learner::RETURN.to_string());
-        let mut methods: BTreeMap<(usize, String), String> = BTreeMap::new();
-        let mut noise: BTreeMap<(usize, String), Vec<f64>> = BTreeMap::new();
+        // A method is its name and a noise entry its label (what the trial key holds); the
+        // positions only order them (the smallest seen, should records of two orders of the
+        // recipe meet; a run or report with the recipe re-stamps them first, see
+        // `runner::trial::restamp`).
+        let mut methods: Vec<(usize, MethodInfo)> = Vec::new();
+        let mut noise: Vec<(usize, String, Vec<f64>)> = Vec::new();
         for r in &recs {
-            methods
-                .entry((r.method_index, r.method.clone()))
-                .or_insert_with(|| r.loss.clone());
-            let rates = noise.entry((r.noise_index, r.noise.clone())).or_default();
-            if !rates.contains(&r.epsilon) {
-                rates.push(r.epsilon);
+            match methods.iter_mut().find(|(_, m)| m.name == r.method) {
+                Some((at, _)) => *at = (*at).min(r.method_index),
+                None => methods.push((
+                    r.method_index,
+                    MethodInfo {
+                        name: r.method.clone(),
+                        loss: r.loss.clone(),
+                    },
+                )),
+            }
+            let at = match noise.iter().position(|(_, label, _)| *label == r.noise) {
+                Some(at) => at,
+                None => {
+                    noise.push((r.noise_index, r.noise.clone(), Vec::new()));
+                    noise.len() - 1
+                }
+            };
+            let entry = &mut noise[at];
+            entry.0 = entry.0.min(r.noise_index);
+            if !entry.2.contains(&r.epsilon) {
+                entry.2.push(r.epsilon);
             }
         }
-        let methods: Vec<MethodInfo> = methods
-            .into_iter()
-            .map(|((_, name), loss)| MethodInfo { name, loss })
-            .collect();
+        methods.sort_by_key(|(at, _)| *at);
+        noise.sort_by_key(|(at, _, _)| *at);
+        let methods: Vec<MethodInfo> = methods.into_iter().map(|(_, m)| m).collect();
         let noise = noise
             .into_iter()
-            .map(|((_, label), mut rates)| {
+            .map(|(_, label, mut rates)| {
                 rates.sort_by(f64::total_cmp);
                 let mut returns = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut flips = vec![Vec::new(); rates.len()];

@@ -8,69 +8,144 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// The longest line a journal record may have (64 MiB; a record of 10 000 epochs has a few
+/// MiB). A longer line is skipped with a warning without being held in memory.
+pub const MAX_LINE_BYTES: usize = 64 << 20;
+
+/// At most this many unreadable lines are named one by one in warnings; the rest are counted.
+const NAMED_WARNINGS: usize = 10;
+
 /// Read the complete records of a journal without changing it. An incomplete last line (left
 /// by a crash), unreadable lines and repeated records of one trial (two runs on one folder)
 /// are skipped with a warning.
 pub fn read(path: &Path) -> anyhow::Result<Vec<TrialRecord>> {
-    Ok(parse(path, &complete_text(path)?))
+    Ok(dedup(path, scan(path, Tail::Warn)?.records))
 }
 
 /// Every complete, readable record of a journal with its 1-based line number, repeats
 /// included (what `usn merge` compares). An incomplete last line and unreadable lines are
 /// skipped with a warning, as [`read`] does.
 pub fn read_numbered(path: &Path) -> anyhow::Result<Vec<(usize, TrialRecord)>> {
-    Ok(parse_numbered(path, &complete_text(path)?))
+    Ok(scan(path, Tail::Warn)?.records)
 }
 
-/// The complete lines of the journal at `path` (warning about an incomplete last one).
-fn complete_text(path: &Path) -> anyhow::Result<Vec<u8>> {
-    let mut text = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-    let complete = complete_len(&text);
-    if complete < text.len() {
-        eprintln!(
-            "warning: {}: ignoring an incomplete last line ({} bytes) left by an interrupted run",
-            path.display(),
-            text.len() - complete
-        );
-        text.truncate(complete);
-    }
-    Ok(text)
+/// What [`scan`] says of an incomplete last line.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Tail {
+    /// "ignoring" it (the file is left as it is).
+    Warn,
+    /// "dropping" it (the caller truncates the file to its complete lines).
+    Drop,
 }
 
-/// The length of the complete lines at the start of `text` (up to its last newline).
-fn complete_len(text: &[u8]) -> usize {
-    text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1)
+/// What a journal holds.
+struct Scan {
+    /// Its readable records with their 1-based line numbers.
+    records: Vec<(usize, TrialRecord)>,
+    /// The length of its complete lines, in bytes (up to its last newline).
+    complete: u64,
 }
 
-/// The readable records of `text` with their 1-based line numbers (unreadable lines are
-/// skipped with a warning naming `path` and the line).
-fn parse_numbered(path: &Path, text: &[u8]) -> Vec<(usize, TrialRecord)> {
-    let mut out = Vec::new();
-    for (i, line) in String::from_utf8_lossy(text).lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
+/// Read the journal at `path` line by line: only a regular file, never a line of more than
+/// [`MAX_LINE_BYTES`] in memory. An incomplete last line is left out with a warning (as a
+/// crash leaves one); one longer than any record is an error, since such a file is no
+/// journal (and must not be truncated to make it one).
+fn scan(path: &Path, tail: Tail) -> anyhow::Result<Scan> {
+    use std::io::BufRead;
+    let (file, _) = usn_core::files::open_regular(path, "a run's trials.jsonl")?;
+    let mut reader = std::io::BufReader::with_capacity(1 << 20, file);
+    let (mut records, mut line, mut unreadable) = (Vec::new(), Vec::new(), 0usize);
+    let (mut number, mut complete, mut overlong) = (0usize, 0u64, false);
+    let mut tail_len = 0u64;
+    loop {
+        let buf = reader
+            .fill_buf()
+            .with_context(|| format!("reading {}", path.display()))?;
+        if buf.is_empty() {
+            break;
         }
-        match serde_json::from_str::<TrialRecord>(line) {
-            Ok(mut r) => {
-                r.upgrade();
-                out.push((i + 1, r));
+        let (piece, ends) = match buf.iter().position(|&b| b == b'\n') {
+            Some(i) => (&buf[..i], true),
+            None => (buf, false),
+        };
+        if !overlong && line.len() + piece.len() > MAX_LINE_BYTES {
+            overlong = true;
+            line = Vec::new();
+        }
+        if !overlong {
+            line.extend_from_slice(piece);
+        }
+        tail_len += piece.len() as u64;
+        let used = piece.len() + usize::from(ends);
+        reader.consume(used);
+        if ends {
+            number += 1;
+            complete += tail_len + 1;
+            tail_len = 0;
+            let bad = if overlong {
+                Some(format!("longer than {MAX_LINE_BYTES} bytes"))
+            } else {
+                parse_line(&line)
+                    .map(|r| records.extend(r.map(|r| (number, r))))
+                    .err()
+            };
+            if let Some(e) = bad {
+                unreadable += 1;
+                if unreadable <= NAMED_WARNINGS {
+                    eprintln!(
+                        "warning: {}:{number}: ignoring an unreadable record ({})",
+                        path.display(),
+                        usn_core::text::printable(&e)
+                    );
+                }
             }
-            Err(e) => eprintln!(
-                "warning: {}:{}: ignoring an unreadable record ({e})",
-                path.display(),
-                i + 1
-            ),
+            line.clear();
+            overlong = false;
         }
     }
-    out
+    if unreadable > NAMED_WARNINGS {
+        eprintln!(
+            "warning: {}: ignoring {} more unreadable record(s)",
+            path.display(),
+            unreadable - NAMED_WARNINGS
+        );
+    }
+    if tail_len > 0 {
+        anyhow::ensure!(
+            tail_len <= MAX_LINE_BYTES as u64,
+            "{}: ends with {tail_len} bytes without a line end, more than any record has: this \
+             is not a journal written by usn (move it away, or pass another output folder)",
+            path.display()
+        );
+        eprintln!(
+            "warning: {}: {} an incomplete last line ({tail_len} bytes) left by an interrupted run",
+            path.display(),
+            match tail {
+                Tail::Warn => "ignoring",
+                Tail::Drop => "dropping",
+            }
+        );
+    }
+    Ok(Scan { records, complete })
 }
 
-/// The readable records of `text`, each result of a trial once.
-fn parse(path: &Path, text: &[u8]) -> Vec<TrialRecord> {
+/// One line as a record (upgraded to the current form), or why it is unreadable.
+fn parse_line(line: &[u8]) -> Result<Option<TrialRecord>, String> {
+    let text = std::str::from_utf8(line).map_err(|e| format!("not UTF-8 text: {e}"))?;
+    if text.trim().is_empty() {
+        return Ok(None);
+    }
+    let mut r: TrialRecord = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    r.upgrade();
+    Ok(Some(r))
+}
+
+/// `records` (from the journal at `path`), each result of a trial once.
+fn dedup(path: &Path, numbered: Vec<(usize, TrialRecord)>) -> Vec<TrialRecord> {
     let mut records: Vec<TrialRecord> = Vec::new();
     let mut seen: std::collections::HashMap<String, Vec<usize>> = Default::default();
     let mut duplicates = 0usize;
-    for (_, r) in parse_numbered(path, text) {
+    for (_, r) in numbered {
         let same_key = seen.entry(r.key.clone()).or_default();
         if same_key.iter().any(|&j| same_result(&records[j], &r)) {
             duplicates += 1;
@@ -106,23 +181,17 @@ pub struct Journal {
 impl Journal {
     /// Open (or create) the journal at `path` and read back its complete records.
     pub fn open(path: &Path) -> anyhow::Result<(Self, Vec<TrialRecord>)> {
-        let text = match std::fs::read(path) {
-            Ok(bytes) => bytes,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
-            Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
-        };
-        let complete = complete_len(&text);
-        if complete < text.len() {
-            eprintln!(
-                "warning: {}: dropping an incomplete last line ({} bytes) left by an interrupted run",
-                path.display(),
-                text.len() - complete
-            );
+        let records = if path.exists() {
+            let scan = scan(path, Tail::Drop)?;
             let f = OpenOptions::new().write(true).open(path)?;
-            f.set_len(complete as u64)
-                .with_context(|| format!("truncating {}", path.display()))?;
-        }
-        let records = parse(path, &text[..complete]);
+            if f.metadata()?.len() > scan.complete {
+                f.set_len(scan.complete)
+                    .with_context(|| format!("truncating {}", path.display()))?;
+            }
+            dedup(path, scan.records)
+        } else {
+            Vec::new()
+        };
         let file = OpenOptions::new()
             .create(true)
             .append(true)

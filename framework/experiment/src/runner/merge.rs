@@ -16,7 +16,6 @@ use crate::files::{write_atomic, DirLock};
 use crate::recipe::Recipe;
 use crate::record::{Status, TrialRecord};
 use crate::report::ResultSet;
-use anyhow::Context;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use usn_core::demos::DemoMeta;
@@ -70,9 +69,12 @@ struct Found {
 }
 
 /// Merge the output folders `dirs` (each with a `trials.jsonl`) of runs of `recipe` into
-/// `out` (whose own `trials.jsonl`, when it has one, is merged too). Fails before writing
-/// anything on conflicting records or an unreadable folder.
+/// `out` (whose own `trials.jsonl`, when it has one, is merged too; its records of trials
+/// the recipe does not have are kept after the merged ones). Reads and checks every file
+/// (journals, `shard.json`, `demonstrations.json`) before it writes anything, so a failed
+/// merge leaves `out` as it was.
 pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<MergeReport> {
+    let out = &crate::files::without_missing_parents(out);
     anyhow::ensure!(
         !dirs.is_empty(),
         "nothing to merge: name the folders to merge"
@@ -91,6 +93,13 @@ pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<Me
         }
     }
 
+    // Another run or merge into `out` must not change it while it is read and rewritten.
+    // (A folder that does not exist yet is made only once everything has been checked.)
+    let mut lock = if out.is_dir() {
+        Some(DirLock::acquire(out)?)
+    } else {
+        None
+    };
     let trials = trial::expand(recipe);
     let order: BTreeMap<&str, usize> = trials
         .iter()
@@ -102,7 +111,9 @@ pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<Me
     let (mut duplicates, mut foreign) = (0usize, 0usize);
     let mut read = Vec::new();
     let mut shard_counts = BTreeSet::new();
-    let mut meta: Option<(PathBuf, String)> = None;
+    let mut meta: Option<(PathBuf, String, DemoMeta)> = None;
+    // Records of `out`'s own journal that are no trials of this recipe: kept as they are.
+    let mut kept: Vec<TrialRecord> = Vec::new();
     for dir in &sources {
         let file = dir.join("trials.jsonl");
         anyhow::ensure!(
@@ -112,9 +123,13 @@ pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<Me
         );
         let records = journal::read_numbered(&file)?;
         read.push((dir.clone(), records.len()));
+        let own = same(dir, out);
         for (line, record) in records {
             let Some(&i) = order.get(record.key.as_str()) else {
                 foreign += 1;
+                if own {
+                    kept.push(record);
+                }
                 continue;
             };
             let found = Found {
@@ -138,24 +153,16 @@ pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<Me
         }
         // The folder merged into is no shard (it may hold an earlier merge).
         let named = dirs.iter().any(|d| same(d, dir));
-        match std::fs::read_to_string(dir.join(SHARD_FILE)) {
-            _ if !named => {}
-            Ok(text) => {
-                let file = dir.join(SHARD_FILE);
-                let s: Shard = serde_json::from_str(&text)
-                    .map_err(|e| e.to_string())
-                    .and_then(|s: Shard| Shard::new(s.index, s.count))
-                    .map_err(|e| anyhow::anyhow!("reading {}: {e}", file.display()))?;
-                shard_counts.insert(Some(s.count));
-            }
-            Err(_) => {
-                shard_counts.insert(None);
-            }
+        let shard_file = dir.join(SHARD_FILE);
+        if named {
+            shard_counts.insert(shard::read_file(&shard_file)?.map(|s| s.count));
         }
-        if let Ok(text) = std::fs::read_to_string(dir.join("demonstrations.json")) {
+        let demos_file = dir.join("demonstrations.json");
+        if demos_file.exists() {
+            let (text, parsed) = super::read_demos_meta(&demos_file)?;
             match &meta {
-                None => meta = Some((dir.clone(), text)),
-                Some((first, t)) if *t != text => eprintln!(
+                None => meta = Some((dir.clone(), text, parsed)),
+                Some((first, t, _)) if *t != text => eprintln!(
                     "warning: {} and {} describe different demonstrations; the first is \
                      reported",
                     first.join("demonstrations.json").display(),
@@ -200,33 +207,38 @@ pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<Me
             .join(", ")
     );
 
-    // In recipe order: a trial's result, else its last failure.
+    // In recipe order: a trial's result, else its last failure; then the records of other
+    // trials that `out` held, unchanged (a merge never removes a record it does not rewrite).
     let mut merged: Vec<TrialRecord> = Vec::new();
     for i in 0..trials.len() {
         if let Some(f) = ok.get(&i).or_else(|| failed.get(&i)) {
             merged.push(f.record.clone());
         }
     }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let _lock = DirLock::acquire(out)?;
+    trial::restamp(recipe, &trials, &mut merged);
     let mut text = String::new();
-    for r in &merged {
+    for r in merged.iter().chain(&kept) {
         text.push_str(&serde_json::to_string(r)?);
         text.push('\n');
     }
+    let head = match &meta {
+        Some((_, _, meta)) => header(&recipe.name, meta, &recipe.metric, recipe.eval_seeds.len()),
+        None => format!("# {}\n\n", usn_core::text::printable(&recipe.name)),
+    };
+    let results = ResultSet::from_records(&merged);
+
+    // Everything is read and checked: only now is anything written.
+    if lock.is_none() {
+        crate::files::create_output_dir(out)?;
+        lock = Some(DirLock::acquire(out)?);
+    }
     write_atomic(&out.join("trials.jsonl"), text)?;
     recipe.save_copy(out)?;
-    let head = match &meta {
-        Some((dir, text)) => {
-            write_atomic(&out.join("demonstrations.json"), text)?;
-            let meta: DemoMeta = serde_json::from_str(text).with_context(|| {
-                format!("reading {}", dir.join("demonstrations.json").display())
-            })?;
-            header(&recipe.name, &meta, &recipe.metric, recipe.eval_seeds.len())
-        }
-        None => format!("# {}\n\n", recipe.name),
-    };
-    let summary = crate::report::write(out, &ResultSet::from_records(&merged), &head)?;
+    if let Some((_, text, _)) = &meta {
+        write_atomic(&out.join("demonstrations.json"), text)?;
+    }
+    let summary = crate::report::write(out, &results, &head)?;
+    drop(lock);
     Ok(MergeReport {
         sources: read,
         trials: trials.len(),

@@ -114,8 +114,28 @@ pub fn demonstrations_at(
     }
 }
 
-/// The report's title and context line.
+/// The largest `demonstrations.json` read from an output folder.
+const MAX_DEMOS_JSON_BYTES: u64 = usn_core::demos::MAX_META_BYTES;
+
+/// Read an output folder's `demonstrations.json` (a regular file of bounded size, with usn's
+/// fields): its text and what it says.
+pub(crate) fn read_demos_meta(path: &std::path::Path) -> anyhow::Result<(String, DemoMeta)> {
+    let text = usn_core::files::read_text_bounded(
+        path,
+        MAX_DEMOS_JSON_BYTES,
+        "a run's demonstrations.json",
+    )?;
+    let meta = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not usn's demonstrations.json", path.display()))?;
+    Ok((text, meta))
+}
+
+/// The report's title and context line. The names in it come from files (a dataset's
+/// `meta.json`): they are written escaped ([`usn_core::text`]), so that they can neither drive
+/// a terminal nor start a heading of their own in `summary.md`.
 pub fn header(name: &str, demos: &DemoMeta, metric: &str, eval_episodes: usize) -> String {
+    use usn_core::text::{markdown_inline, printable};
+    let name = printable(name);
     let expert = demos
         .expert_return_mean
         .map(|m| format!(", return {m:.1}"))
@@ -127,8 +147,9 @@ pub fn header(name: &str, demos: &DemoMeta, metric: &str, eval_episodes: usize) 
     };
     let from = match &demos.source {
         Some(source) => format!(
-            "{} demonstration steps from {source}{}",
+            "{} demonstration steps from {}{}",
             demos.steps,
+            printable(source),
             demos
                 .expert_return_mean
                 .map(|m| format!("; mean return of its episodes {m:.1}"))
@@ -136,7 +157,9 @@ pub fn header(name: &str, demos: &DemoMeta, metric: &str, eval_episodes: usize) 
         ),
         None => format!(
             "Environment `{}`, {} demonstration steps from expert `{}`{expert}",
-            demos.env_id, demos.steps, demos.expert_id
+            markdown_inline(&demos.env_id),
+            demos.steps,
+            markdown_inline(&demos.expert_id)
         ),
     };
     format!(
@@ -153,9 +176,11 @@ pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<
     let journal_path = out.join("trials.jsonl");
     let mut records = journal::read(&journal_path)?;
     if let Some(recipe) = recipe {
-        let keys: BTreeSet<String> = trial::expand(recipe).into_iter().map(|t| t.key).collect();
-        let (mine, others): (Vec<TrialRecord>, Vec<TrialRecord>) =
-            records.into_iter().partition(|r| keys.contains(&r.key));
+        let trials = trial::expand(recipe);
+        let keys: BTreeSet<&str> = trials.iter().map(|t| t.key.as_str()).collect();
+        let (mine, others): (Vec<TrialRecord>, Vec<TrialRecord>) = records
+            .into_iter()
+            .partition(|r| keys.contains(r.key.as_str()));
         if !others.is_empty() {
             eprintln!(
                 "note: {}: {} record(s) are not trials of {} and are left out of the report:",
@@ -165,8 +190,11 @@ pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<
             );
             for r in others.iter().take(10) {
                 eprintln!(
-                    "  {} ε={} {} seed {} (key {})",
-                    r.noise, r.epsilon, r.method, r.seed, r.key
+                    "  {}",
+                    usn_core::text::printable(&format!(
+                        "{} ε={} {} seed {} (key {})",
+                        r.noise, r.epsilon, r.method, r.seed, r.key
+                    ))
                 );
             }
             if others.len() > 10 {
@@ -174,6 +202,7 @@ pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<
             }
         }
         records = mine;
+        trial::restamp(recipe, &trials, &mut records);
     }
     anyhow::ensure!(
         !records.is_empty(),
@@ -186,11 +215,8 @@ pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<
         }
     );
     let results = ResultSet::from_records(&records);
-    let header = match std::fs::read_to_string(out.join("demonstrations.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<DemoMeta>(&t).ok())
-    {
-        Some(meta) => header(
+    let header = match read_demos_meta(&out.join("demonstrations.json")).ok() {
+        Some((_, meta)) => header(
             &results.title,
             &meta,
             &results.metric,
@@ -205,7 +231,7 @@ pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<
 /// A sharded run also writes `<output>/shard.json` (`{"index": K, "count": N}`), which
 /// `usn merge` reads to say which shard to re-run for a missing trial.
 pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
-    let out = &recipe.output;
+    let out = &crate::files::without_missing_parents(&recipe.output);
     let all = trial::expand(recipe);
     let trials: Vec<trial::Trial> = match opts.shard {
         None => all,
@@ -222,10 +248,11 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
             s.select(&all).into_iter().cloned().collect()
         }
     };
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    crate::files::create_output_dir(out)?;
     // One run per output folder: a second one fails here, before it writes anything.
     let _lock = DirLock::acquire(out)?;
     recipe.save_copy(out)?;
+    shard::check_output(out, opts.shard)?;
     if let Some(s) = opts.shard {
         write_atomic(
             &out.join(merge::SHARD_FILE),
@@ -313,8 +340,12 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
                     }
                     if let Some(err) = &record.error {
                         bar.println(format!(
-                            "trial {} ε={} {} seed {} failed: {err}",
-                            record.noise, record.epsilon, record.method, record.seed
+                            "trial {} ε={} {} seed {} failed: {}",
+                            record.noise,
+                            record.epsilon,
+                            record.method,
+                            record.seed,
+                            usn_core::text::printable(err)
                         ));
                     }
                     bar.inc(1);
@@ -338,6 +369,7 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     // Only this recipe's trials: an output folder reused by an edited recipe keeps old lines.
     let keys: BTreeSet<&str> = trials.iter().map(|t| t.key.as_str()).collect();
     records.retain(|r| keys.contains(r.key.as_str()));
+    trial::restamp(recipe, &trials, &mut records);
     let md = crate::report::write(
         out,
         &ResultSet::from_records(&records),

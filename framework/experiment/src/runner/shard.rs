@@ -34,6 +34,58 @@ impl std::fmt::Display for Shard {
     }
 }
 
+/// The largest `shard.json` read (it holds two numbers).
+const MAX_SHARD_FILE_BYTES: u64 = 4096;
+
+/// The shard an output folder's `shard.json` at `path` names, or `None` when there is none; a
+/// file that is not a shard's (unreadable, malformed, out of range) is an error naming it.
+pub fn read_file(path: &std::path::Path) -> anyhow::Result<Option<Shard>> {
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text =
+        usn_core::files::read_text_bounded(path, MAX_SHARD_FILE_BYTES, "a run's shard.json")?;
+    let s: Shard = serde_json::from_str(&text)
+        .map_err(|e| e.to_string())
+        .and_then(|s: Shard| Shard::new(s.index, s.count))
+        .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    Ok(Some(s))
+}
+
+/// Refuse a run of `shard` (`None`: the whole recipe) into the output folder `out` when `out`
+/// holds another shard's run (its `shard.json`), or, for a shard, a whole run's trials: each
+/// shard has a folder of its own, and `usn merge` combines them.
+pub fn check_output(out: &std::path::Path, shard: Option<Shard>) -> anyhow::Result<()> {
+    let file = out.join(super::merge::SHARD_FILE);
+    let found = read_file(&file)?;
+    let journal = out.join("trials.jsonl");
+    let has_trials = std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0);
+    let name = |s: Option<Shard>| match s {
+        Some(s) => format!("shard {s}"),
+        None => "the whole recipe (no --shard)".to_string(),
+    };
+    match (found, shard) {
+        (Some(f), _) if Some(f) != shard => anyhow::bail!(
+            "{} holds the run of shard {f} ({}), so a run of {} cannot write there: give each \
+             shard an output folder of its own (the default, <output>/shards/{}) and combine \
+             them with `usn merge`",
+            out.display(),
+            file.display(),
+            name(shard),
+            shard.map_or_else(|| "shard-K-of-N".to_string(), |s| s.dir_name())
+        ),
+        (None, Some(s)) if has_trials => anyhow::bail!(
+            "{} holds the trials of a run of the whole recipe ({}), so shard {s} cannot write \
+             there: give the shard an output folder of its own (the default, \
+             <output>/shards/{}) and combine them with `usn merge`",
+            out.display(),
+            journal.display(),
+            s.dir_name()
+        ),
+        _ => Ok(()),
+    }
+}
+
 /// The environment variables [`Shard::from_env`] reads.
 pub const ENV_VARS: [&str; 5] = [
     "JOB_COMPLETION_INDEX",
@@ -97,7 +149,13 @@ impl Shard {
                      --shard K/N"
                 ))
             }
-            (Some(i), None) => i + 1,
+            (Some(i), None) => i.checked_add(1).ok_or_else(|| {
+                format!(
+                    "--shards {count}: $JOB_COMPLETION_INDEX = {i} is out of range; expected \
+                     0..={}",
+                    count - 1
+                )
+            })?,
             (None, Some(id)) => {
                 let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
                 let step = number("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
@@ -117,7 +175,12 @@ impl Shard {
                         count - 1
                     ));
                 }
-                (id - min) / step + 1
+                ((id - min) / step).checked_add(1).ok_or_else(|| {
+                    format!(
+                        "--shards {count}: $SLURM_ARRAY_TASK_ID = {id} is out of range for an \
+                         array of {count} tasks"
+                    )
+                })?
             }
             (None, None) => {
                 return Err(format!(

@@ -87,6 +87,31 @@ fn key(recipe: &Recipe, t: &Trial) -> String {
     digest.iter().take(12).map(|b| format!("{b:02x}")).collect()
 }
 
+/// Give every record of one of `trials` (the recipe's, [`expand`]) the coordinates the recipe
+/// gives that trial now: its noise entry's label and position, its method's name, position
+/// and loss, its rate, seed and the recipe's name. A record's identity is its key; what it
+/// says of its position is only what the recipe said when it was written, so records from
+/// before a reordering of `[[noise]]` or `[[methods]]`, or with a hand-edited `method`, are
+/// reported where the recipe puts their trial. Records of other trials are left as they are.
+pub fn restamp(recipe: &Recipe, trials: &[Trial], records: &mut [TrialRecord]) {
+    let by_key: std::collections::HashMap<&str, &Trial> =
+        trials.iter().map(|t| (t.key.as_str(), t)).collect();
+    for r in records {
+        let Some(t) = by_key.get(r.key.as_str()) else {
+            continue;
+        };
+        let method = &recipe.methods[t.method];
+        r.experiment.clone_from(&recipe.name);
+        r.noise.clone_from(&recipe.noise[t.noise].label);
+        r.noise_index = t.noise;
+        r.epsilon = t.epsilon;
+        r.method.clone_from(&method.name);
+        r.method_index = t.method;
+        r.loss = method.loss_kind.name().to_string();
+        r.seed = t.seed;
+    }
+}
+
 /// The seed of the noise instance of a trial: shared by every method at the same
 /// (noise, ε, seed), so methods are compared on the same noisy labels.
 pub fn noise_seed(recipe: &Recipe, t: &Trial) -> u64 {
