@@ -352,7 +352,7 @@ fn dataset_recipes_with_problems_are_rejected_naming_the_key() {
         &r,
     );
     assert!(
-        e.contains("cannot read `") && e.contains("meta.json`"),
+        e.contains("reading ") && e.contains("empty/meta.json: No such file"),
         "{e}"
     );
     // The environment's states and actions must be the dataset's.

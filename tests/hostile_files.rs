@@ -3,9 +3,10 @@
 //! now gives a clear error naming the file, key or flag — never a panic, an abort or a hang —
 //! and that nothing on disk is lost or overwritten.
 //!
-//! This binary runs under an address-space limit (`common::limit_memory`, 4 GiB): a defect that
-//! allocated what a file claims (4 GiB for a header, 8·10¹⁸ bytes for a shape) aborts it. The
-//! CLI runs as a child under `ulimit -v` where the defect was the CLI's.
+//! This binary runs under an address-space limit (`common::limit_memory`, 8 GiB): a defect that
+//! allocated what a file claims (8·10¹⁸ bytes for a shape, |A|² counts for millions of
+//! classes) aborts it. The CLI runs as a child under `ulimit -v` of 4 GiB (3 GB for the
+//! plugin test) where the defect was the CLI's.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! Fuzzing the readers of files usn did not write itself, under a 4 GiB address-space limit
+//! Fuzzing the readers of files usn did not write itself, under an 8 GiB address-space limit
 //! (`common::limit_memory`): a reader that allocates what a file claims aborts the test.
 //!
 //! - `.npy` arrays: valid files of small shapes with bytes overwritten, cut at any length, and

@@ -4,16 +4,20 @@
 use std::path::Path;
 use usn_experiment::record::TrialRecord;
 
-/// The address-space limit [`limit_memory`] sets, in KiB (4 GiB).
+/// An address-space limit for one CLI process under test (`ulimit -v`), in KiB (4 GiB).
 pub const LIMIT_KIB: u64 = 4 << 20;
 
-/// Put this test process under [`LIMIT_KIB`] of address space (once; for the binaries whose
-/// every test runs under it): a defect that allocates what a file claims then fails the
+/// The address-space limit [`limit_memory`] puts a whole test process under, in KiB (8 GiB:
+/// its tests run at once on threads of their own, each with its allocator arenas and stacks).
+pub const PROCESS_LIMIT_KIB: u64 = 8 << 20;
+
+/// Put this test process under [`PROCESS_LIMIT_KIB`] of address space (once; for the binaries
+/// whose every test runs under it): a defect that allocates what a file claims then fails the
 /// test (an abort) instead of growing until the OOM killer.
 pub fn limit_memory() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        let bytes = LIMIT_KIB * 1024;
+        let bytes = PROCESS_LIMIT_KIB * 1024;
         let lim = libc::rlimit {
             rlim_cur: bytes,
             rlim_max: bytes,

@@ -496,3 +496,43 @@ fn host_input_that_does_not_fit_is_an_error_not_a_panic() {
     expect(&e, &["does not fit ABI v1's 32-bit arguments"]);
     assert_eq!(p.corrupt(&input(&[0.0; 8], 4)).unwrap(), actions);
 }
+
+/// The engine reserves 16 MiB of address space per linear memory (so plugins run under
+/// `ulimit -v`): a memory that a raised cap lets grow past that is moved with its contents,
+/// and accesses past its end still trap (explicit bounds checks).
+#[test]
+fn memory_grows_past_the_reservation_and_bounds_still_hold() {
+    let limits = Limits {
+        memory_bytes: 64 << 20,
+        ..LIMITS
+    };
+    // Grow to 41 MiB, write near its end, copy the labels through, read the value back.
+    let grow = plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param $s i32) (param $n i32) (param $d i32) (param $a i32) (param $o i32) (param $f i64) (result i32)
+            (drop (memory.grow (i32.const 640)))
+            (i32.store (i32.const 41000000) (i32.const 7))
+            (memory.copy (local.get $o) (local.get $a) (i32.shl (local.get $n) (i32.const 2)))
+            (if (i32.ne (i32.load (i32.const 41000000)) (i32.const 7)) (then unreachable))
+            (i32.const 0))"#,
+    )]);
+    let (p, _f) = load_with(&grow, limits).unwrap();
+    let actions: Vec<u32> = (0..1000).map(|i| i % 4).collect();
+    let states = vec![0.0f32; 1000 * 2];
+    let input = NoiseInput {
+        samples: Labelled {
+            states: ObsSlice::f32(&states, 2),
+            labels: &actions,
+            num_classes: 4,
+        },
+        epsilon: 0.1,
+        seed: 0,
+    };
+    assert_eq!(p.corrupt(&input).unwrap(), actions);
+    // One byte past the end of a 1-page memory.
+    let e = run(&plugin(&[(
+        "batch",
+        r#"(func (export "usn_noise_batch") (param i32 i32 i32 i32 i32 i64) (result i32) (i32.load (i32.mul (memory.size) (i32.const 65536))))"#,
+    )]));
+    expect(&e, &["`usn_noise_batch`", "out of bounds"]);
+}

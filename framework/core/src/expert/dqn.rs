@@ -340,6 +340,9 @@ struct CacheMeta {
     mean_return: f64,
     #[serde(default)]
     train_seconds: Option<f64>,
+    /// The network's architecture (absent in entries written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    architecture: Option<Architecture>,
 }
 
 /// Load the DQN for `(env_id, env_params, params)` from `cache_dir` (the folder holding the
@@ -359,13 +362,11 @@ pub fn load_or_train(
         cache_dir.join(format!("{key}.safetensors")),
         cache_dir.join(format!("{key}.json")),
     );
-    let mut env = make_env()?;
     if meta_path.exists() || weights.exists() {
         // An entry is used only when it is the network this key promises; a damaged, foreign
         // or edited one (another environment's network copied over the key, a truncated file)
         // is trained again and replaced, as a damaged demonstration set is collected again.
-        let expected = architecture(env.as_ref(), params);
-        match load_cached(&meta_path, &weights, env_id, env_params, params, &expected) {
+        match load_cached(&meta_path, &weights, env_id, env_params, params, &make_env) {
             Ok(trained) => return Ok(trained),
             Err(e) => eprintln!(
                 "dqn: the cached network {} cannot be used ({}); training it again",
@@ -381,6 +382,7 @@ pub fn load_or_train(
         );
     }
     let start = std::time::Instant::now();
+    let mut env = make_env()?;
     let q = train_logged(env.as_mut(), params, true)?;
     let train_seconds = start.elapsed().as_secs_f64();
     let eval_seeds: Vec<u64> = (0..params.eval_episodes as u64)
@@ -420,6 +422,7 @@ pub fn load_or_train(
             params: params.clone(),
             mean_return,
             train_seconds: Some(train_seconds),
+            architecture: Some(q.architecture().clone()),
         };
         std::fs::write(&tmp_meta, serde_json::to_string_pretty(&meta)? + "\n")?;
         // Weights first: an entry counts once its JSON exists.
@@ -447,14 +450,16 @@ pub fn load_or_train(
 const MAX_CACHE_META_BYTES: u64 = crate::files::MIB;
 
 /// The cache entry (`meta_path`, `weights`) if it holds a DQN trained for `(env_id,
-/// env_params, params)` with the architecture `expected`; why not otherwise.
+/// env_params, params)` whose network has the architecture its entry records (entries from
+/// before architectures were recorded: the one an environment from `make_env` gives); why
+/// not otherwise. A cache hit builds no environment.
 fn load_cached(
     meta_path: &Path,
     weights: &Path,
     env_id: &str,
     env_params: &toml::Table,
     params: &DqnParams,
-    expected: &Architecture,
+    make_env: &impl Fn() -> anyhow::Result<Box<dyn Env>>,
 ) -> anyhow::Result<TrainedDqn> {
     let text = crate::files::read_text_bounded(
         meta_path,
@@ -476,6 +481,18 @@ fn load_cached(
         meta.mean_return
     );
     let q = Network::load(weights, params.seed)?;
+    let expected = match meta.architecture {
+        Some(a) => a,
+        None => architecture(make_env()?.as_ref(), params),
+    };
+    ensure!(
+        expected.hidden == params.hidden,
+        "{} records hidden layers {:?}, not the parameters' {:?}",
+        meta_path.display(),
+        expected.hidden,
+        params.hidden
+    );
+    let expected = &expected;
     ensure!(
         q.architecture() == expected,
         "{} is a network of another shape ({:?} inputs, hidden {:?}, {} outputs) than this \
