@@ -116,7 +116,7 @@ pub fn read_text_bounded(path: &Path, limit: u64, what: &str) -> anyhow::Result<
 
 /// A byte count in words (`16 MiB`, `300 bytes`).
 pub fn size(bytes: u64) -> String {
-    if bytes >= MIB && bytes % MIB == 0 {
+    if bytes >= MIB && bytes.is_multiple_of(MIB) {
         format!("{} MiB", bytes / MIB)
     } else {
         format!("{bytes} bytes")
