@@ -285,9 +285,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 report.output.display()
             );
             if report.failed > 0 {
+                let plural =
+                    |n: usize, thing: &str| format!("{n} {thing}{}", if n == 1 { "" } else { "s" });
+                eprintln!(
+                    "{} failed, with {}:",
+                    plural(report.failed, "trial"),
+                    plural(report.errors.len(), "distinct error")
+                );
+                for (e, n) in &report.errors {
+                    eprintln!(
+                        "  {}: {}",
+                        plural(*n, "trial"),
+                        usn_core::text::printable(e)
+                    );
+                }
                 anyhow::bail!(
-                    "{} trials failed (recorded in {}/trials.jsonl; re-run to retry them)",
-                    report.failed,
+                    "{} failed (recorded in {}/trials.jsonl, listed in its summary.md). A trial's \
+                     result is deterministic: re-running retries them, and repeats these errors \
+                     unless what caused them (a plugin, its params, the recipe, a full disk) has \
+                     changed",
+                    plural(report.failed, "trial"),
                     report.output.display()
                 );
             }

@@ -10,7 +10,41 @@ use usn_core::noise::{corrupt, NoiseInput};
 use usn_core::obs::ObsSlice;
 use usn_wasm_noise::{Limits, WasmNoise};
 
-/// Create the crate `dir/<name>` for a new noise plugin; returns its folder.
+/// The folder inside a scaffolded plugin crate that holds the guest SDK's source.
+const SDK_DIR: &str = "usn-noise-sdk";
+
+/// The guest SDK's source, compiled into this binary so that `usn noise new` works from the
+/// binary alone, on any machine (a scaffold must not point at the folder usn was built in).
+const SDK_SOURCE: &str = include_str!("../wasm-noise/sdk/src/lib.rs");
+
+/// Write the guest SDK (`usn-noise-sdk`, this build's version) as a crate at `dir`.
+fn write_sdk(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir.join("src"))
+        .with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::write(
+        dir.join("Cargo.toml"),
+        format!(
+            r#"[package]
+name = "usn-noise-sdk"
+description = "Guest SDK for usn noise-model plugins compiled to WebAssembly (ABI v1), as usn {version} ships it"
+version = "{version}"
+edition = "2021"
+license = "MIT OR Apache-2.0"
+
+[dependencies]
+serde = {{ version = "1", default-features = false, features = ["derive", "std"] }}
+serde_json = "1"
+"#,
+            version = env!("CARGO_PKG_VERSION")
+        ),
+    )?;
+    std::fs::write(dir.join("src/lib.rs"), SDK_SOURCE)?;
+    Ok(())
+}
+
+/// Create the crate `dir/<name>` for a new noise plugin, with the guest SDK's source in
+/// `dir/<name>/usn-noise-sdk/` (so it builds on any machine with the wasm32 target, from the
+/// `usn` binary alone); returns its folder.
 pub fn scaffold(parent: &Path, name: &str) -> anyhow::Result<PathBuf> {
     if name.is_empty()
         || !name
@@ -25,9 +59,9 @@ pub fn scaffold(parent: &Path, name: &str) -> anyhow::Result<PathBuf> {
         bail!("{} already exists", dir.display());
     }
     let lib = name.replace('-', "_");
-    let sdk = Path::new(env!("CARGO_MANIFEST_DIR")).join("wasm-noise/sdk");
     std::fs::create_dir_all(dir.join("src"))
         .with_context(|| format!("creating {}", dir.display()))?;
+    write_sdk(&dir.join(SDK_DIR))?;
     std::fs::write(
         dir.join("Cargo.toml"),
         format!(
@@ -40,7 +74,8 @@ edition = "2021"
 crate-type = ["cdylib"]
 
 [dependencies]
-usn-noise-sdk = {{ path = "{sdk}" }}
+# The guest SDK of this usn, written beside the plugin by `usn noise new` (no checkout needed).
+usn-noise-sdk = {{ path = "{SDK_DIR}" }}
 serde = {{ version = "1", features = ["derive"] }}
 
 [profile.release]
@@ -50,8 +85,7 @@ panic = "abort"
 
 # A standalone crate, not part of an enclosing workspace.
 [workspace]
-"#,
-            sdk = sdk.display()
+"#
         ),
     )?;
     std::fs::write(
@@ -84,7 +118,7 @@ export_noise_model!(MyNoise);
     std::fs::write(
         dir.join("README.md"),
         format!(
-            "# {name}\n\nA usn noise-model plugin. Build it:\n\n    rustup target add wasm32-unknown-unknown\n    cargo build --release --target wasm32-unknown-unknown\n\nCheck it:\n\n    usn noise inspect target/wasm32-unknown-unknown/release/{lib}.wasm --actions 4 --state-dim 8 --epsilon 0.3\n\nUse it in a recipe:\n\n    [[noise]]\n    kind = \"wasm\"\n    path = \"{name}/target/wasm32-unknown-unknown/release/{lib}.wasm\"\n    rates = [0.2, 0.4]\n    params = {{}}\n"
+            "# {name}\n\nA usn noise-model plugin. `usn-noise-sdk/` is the guest SDK of the usn that wrote this crate (its source, so that the crate builds anywhere). Build it:\n\n    rustup target add wasm32-unknown-unknown\n    cargo build --release --target wasm32-unknown-unknown\n\nCheck it:\n\n    usn noise inspect target/wasm32-unknown-unknown/release/{lib}.wasm --actions 4 --state-dim 8 --epsilon 0.3\n\nUse it in a recipe:\n\n    [[noise]]\n    kind = \"wasm\"\n    path = \"{name}/target/wasm32-unknown-unknown/release/{lib}.wasm\"\n    rates = [0.2, 0.4]\n    params = {{}}\n"
         ),
     )?;
     std::fs::write(dir.join(".gitignore"), "target/\nCargo.lock\n")?;
@@ -211,11 +245,16 @@ pub fn inspect(o: &Inspect) -> anyhow::Result<String> {
         o.samples,
         run.as_secs_f64() * 1e3
     );
-    let sigma = (o.epsilon * (1.0 - o.epsilon) / o.samples as f64).sqrt();
+    // The standard error of the realised rate itself: a model need not flip at rate ε
+    // (symmetric noise drawn over all |A| actions flips at ε·(1 − 1/|A|)), so a σ computed from
+    // ε would call a correct model many σ off.
+    let p = report.flip_rate;
+    let sigma = (p * (1.0 - p) / o.samples as f64).sqrt();
     let _ = writeln!(
         s,
-        "realised flip rate: {:.4} (ε = {}, binomial σ = {:.4})",
-        report.flip_rate, o.epsilon, sigma
+        "realised flip rate: {p:.4} ± {sigma:.4} (binomial standard error of the realised rate \
+         over {} samples; ε = {})",
+        o.samples, o.epsilon
     );
     let _ = writeln!(
         s,

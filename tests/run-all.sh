@@ -1,32 +1,73 @@
 #!/usr/bin/env bash
-# Every test: the default build (no Python) and the gymnasium bridge (`--features gym`) against
-# the repository's venv `.venv`, created from requirements.txt when missing.
+# The README's test command: every test, with the set-up it needs done first — the wasm32
+# target, the repository's venv `.venv` from requirements.txt, and (as root with apt) the HDF5
+# library. What cannot be set up here is skipped with one line saying what was skipped and the
+# command that enables it; everything else runs. It never fails late over set-up.
+#
+# Builds: the default test build (`cargo test --workspace`), then the feature tests (CARLA,
+# gymnasium bridge) with `--workspace` as well, so that dependencies resolve to the same
+# features and only the crates whose features differ are built again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+note() { echo "tests/run-all.sh: $*" >&2; }
+skipped=()
+
 # The WebAssembly example plugins are built and tested end to end (tests/wasm_plugins.rs).
 if ! rustup target list --installed | grep -qx wasm32-unknown-unknown; then
+    note "adding the wasm32-unknown-unknown target (the WebAssembly example plugins' tests)"
     rustup target add wasm32-unknown-unknown
 fi
-if [ ! -x .venv/bin/python ]; then
-    python3 -m venv .venv
+
+# The venv of the gymnasium bridge, the CARLA tests' h5py and the Ray test.
+venv=false
+if [ -x .venv/bin/python ] || python3 -m venv .venv >/dev/null 2>&1; then
+    # Also when .venv exists: requirements.txt may have grown since it was made (a no-op,
+    # without the network, when everything is installed).
+    if .venv/bin/pip install -q --disable-pip-version-check -r requirements.txt; then
+        venv=true
+    fi
 fi
-# Also when .venv exists: requirements.txt may have grown since it was made (a no-op, without
-# the network, when everything is installed).
-.venv/bin/pip install -q --disable-pip-version-check -r requirements.txt
-export VIRTUAL_ENV="$PWD/.venv"
-# Build against the venv's Python, so that its version is the linked one.
-export PYO3_PYTHON="$VIRTUAL_ENV/bin/python"
+if $venv; then
+    export VIRTUAL_ENV="$PWD/.venv"
+    # Build against the venv's Python, so that its version is the linked one.
+    export PYO3_PYTHON="$VIRTUAL_ENV/bin/python"
+else
+    rm -rf .venv
+    skipped+=("the gymnasium bridge's, the CARLA loader's and the Ray launcher's tests: no Python venv with requirements.txt; enable them with: sudo apt-get install python3-venv python3-dev && tests/run-all.sh")
+fi
+
+# The CARLA dataset loader (`--features carla`) links the HDF5 C library.
+have_hdf5() { pkg-config --exists hdf5 2>/dev/null || [ -e /usr/include/hdf5/serial/hdf5.h ]; }
+if ! have_hdf5 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    note "installing libhdf5-dev and pkg-config with apt-get (the CARLA loader's tests link the HDF5 library)"
+    if ! { apt-get update -qq && apt-get install -y -qq libhdf5-dev pkg-config; } >/dev/null; then
+        note "apt-get could not install libhdf5-dev"
+    fi
+fi
+features=()
+tests=()
+if $venv && have_hdf5; then
+    features+=(carla)
+    tests+=(--test carla)
+elif $venv; then
+    skipped+=("the CARLA loader's tests (tests/carla.rs): no HDF5 library; enable them with: sudo apt-get install libhdf5-dev pkg-config && tests/run-all.sh")
+fi
+if $venv; then
+    features+=(gym)
+    tests+=(--test gym_bridge)
+fi
+
 cargo test --workspace --release
-# The CARLA dataset loader (`--features carla`) against files h5py writes; it links the HDF5
-# C library (Debian/Ubuntu: `apt-get install libhdf5-dev`; .ci/run installs it).
-if ! pkg-config --exists hdf5 2>/dev/null && [ ! -e /usr/include/hdf5/serial/hdf5.h ]; then
-    echo "tests/run-all.sh: the CARLA loader's tests need the HDF5 library: apt-get install libhdf5-dev" >&2
-    exit 1
+if [ ${#features[@]} -gt 0 ]; then
+    cargo test --workspace --release --features "${features[*]}" "${tests[@]}"
 fi
-cargo test --release --features carla --test carla
-cargo test --release --features gym --test gym_bridge
-# The Ray launcher (examples/cluster/ray_sweep.py) on a local Ray instance with 2 workers
-# against a single-process run: identical merged report. `ray` is optional for users
-# (examples/cluster/requirements-ray.txt); the tests install it.
-.venv/bin/pip install -q --disable-pip-version-check -r examples/cluster/requirements-ray.txt
-.venv/bin/python tests/ray_sweep.py target/release/usn
+if $venv; then
+    # The Ray launcher (examples/cluster/ray_sweep.py) on a local Ray instance with 2 workers
+    # against a single-process run: identical merged report. `ray` is optional for users
+    # (examples/cluster/requirements-ray.txt); the tests install it.
+    .venv/bin/pip install -q --disable-pip-version-check -r examples/cluster/requirements-ray.txt
+    .venv/bin/python tests/ray_sweep.py target/release/usn
+fi
+for s in "${skipped[@]}"; do
+    note "SKIPPED $s"
+done

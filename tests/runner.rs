@@ -363,3 +363,41 @@ fn a_full_disk_stops_the_run_naming_the_file_and_keeps_finished_trials() {
     let complete = journal.iter().filter(|&&b| b == b'\n').count();
     assert!(complete < 16, "{complete} trials recorded on a 16 KiB disk");
 }
+
+/// With standard error not a terminal (a cluster job's log), a run prints plain progress
+/// lines (done/total, failed, rate, time left) instead of a bar that draws nothing; a clean
+/// exit leaves no lock file.
+#[test]
+fn a_run_logged_to_a_file_shows_progress_and_leaves_no_lock() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = common::write_recipe(dir.path(), &common::small_recipe(dir.path(), ""));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_usn"))
+        .args(["run", "--threads", "2", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("progress: "))
+        .collect();
+    assert!(lines.len() >= 2, "{stderr}");
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.starts_with("progress: 8/16 trials (0 failed), ")),
+        "{stderr}"
+    );
+    assert!(
+        lines
+            .last()
+            .unwrap()
+            .starts_with("progress: 16/16 trials (0 failed), ")
+            && lines.last().unwrap().ends_with(", done"),
+        "{stderr}"
+    );
+    assert!(
+        !dir.path().join("out/.usn-lock").exists(),
+        "the lock file was left"
+    );
+}

@@ -125,23 +125,77 @@ fn rust_symmetric_plugin_equals_its_native_reference_and_the_wat_version() {
     assert!(stdout.contains("empirical transition matrix"), "{stdout}");
 }
 
+/// A plugin that fails on every sample (here: it panics) is refused by `usn validate` and
+/// `usn run` before any work, naming the entry; one that fails only in the run fails its own
+/// trials, each error is printed once with its count, and the others still run.
 #[test]
 fn a_panicking_plugin_fails_its_own_trials_and_the_others_still_run() {
     let wasm = build(&example("symmetric"), "symmetric_noise");
     let boundary = build(&example("boundary"), "boundary_noise");
     let dir = tempfile::tempdir().unwrap();
-    let extra = format!(
-        "\n[[noise]]\nkind = \"wasm\"\nname = \"faulty\"\npath = \"{}\"\nrates = [0.2]\nparams = {{ panic = true }}\n\n[[noise]]\nkind = \"wasm\"\nname = \"boundary\"\npath = \"{}\"\nrates = [0.3]\nparams = {{ width = 0.05 }}\n",
-        wasm.display(),
-        boundary.display()
+    let entries = |faulty_params: &str| {
+        format!(
+            "\n[[noise]]\nkind = \"wasm\"\nname = \"faulty\"\npath = \"{}\"\nrates = [0.2]\nparams = {faulty_params}\n\n[[noise]]\nkind = \"wasm\"\nname = \"boundary\"\npath = \"{}\"\nrates = [0.3]\nparams = {{ width = 0.05 }}\n",
+            wasm.display(),
+            boundary.display()
+        )
+    };
+    let faulty = common::write_recipe(
+        dir.path(),
+        &common::small_recipe(dir.path(), &entries("{ panic = true }")),
     );
-    let path = common::write_recipe(dir.path(), &common::small_recipe(dir.path(), &extra));
-    let (ok, stdout, stderr) = usn(&["run", "--no-progress", path.to_str().unwrap()]);
-    assert!(!ok, "a run with failed trials must exit non-zero");
-    assert!(stderr.contains("4 trials failed"), "{stderr}");
+    for cmd in ["validate", "run"] {
+        let (ok, _, stderr) = usn(&[cmd, "--no-progress", faulty.to_str().unwrap()]
+            .into_iter()
+            .filter(|a| cmd == "run" || *a != "--no-progress")
+            .collect::<Vec<_>>());
+        assert!(!ok, "{stderr}");
+        assert!(
+            stderr.contains("`noise[2].params`")
+                && stderr.contains("the plugin fails on 32 synthetic samples of this recipe's sizes (|A| = 2, 4 state values) at ε = 0.2")
+                && stderr.contains("injected fault"),
+            "{stderr}"
+        );
+    }
+    assert!(!dir.path().join("out").exists(), "work started");
+
+    // A fault that shows only in the run: the validated recipe's plugin swapped for one that
+    // panics (what a plugin failing on real states only does).
+    let path = common::write_recipe(
+        dir.path(),
+        &common::small_recipe(dir.path(), &entries("{}")),
+    );
+    let mut recipe = usn_experiment::recipe::Recipe::load(&path, &usn::registry()).unwrap();
+    recipe.noise[2].model = std::sync::Arc::new(
+        WasmNoise::load(
+            &wasm,
+            br#"{"panic": true}"#.to_vec(),
+            Limits::default(),
+            None,
+        )
+        .unwrap(),
+    );
+    let report = usn_experiment::runner::run(
+        &recipe,
+        &usn_experiment::runner::RunOptions {
+            threads: Some(2),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!((report.executed, report.failed), (24, 4));
+    assert_eq!(report.errors.len(), 1, "{:?}", report.errors);
+    assert_eq!(report.errors[0].1, 4);
+    let summary = std::fs::read_to_string(dir.path().join("out/summary.md")).unwrap();
     assert!(
-        stdout.contains("## Noise: boundary") && stdout.contains("## Noise: faulty"),
-        "{stdout}"
+        summary.contains("**4 trials failed**, with 1 distinct error:")
+            && summary.contains("- 4 trials: `")
+            && summary.contains("repeats these errors unless what caused them"),
+        "{summary}"
+    );
+    assert!(
+        summary.contains("## Noise: boundary") && summary.contains("## Noise: faulty"),
+        "{summary}"
     );
     let journal = std::fs::read_to_string(dir.path().join("out/trials.jsonl")).unwrap();
     let records: Vec<serde_json::Value> = journal
@@ -168,6 +222,12 @@ fn a_panicking_plugin_fails_its_own_trials_and_the_others_still_run() {
         .map(|r| r["flip_rate"].as_f64().unwrap())
         .collect();
     assert!(flips.iter().all(|&f| f > 0.0 && f < 0.3), "{flips:?}");
+    // A report rebuilt from the journal alone lists them again.
+    let md = usn_experiment::runner::report(&dir.path().join("out"), Some(&recipe)).unwrap();
+    assert!(
+        md.contains("**4 trials failed**, with 1 distinct error:"),
+        "{md}"
+    );
 }
 
 #[test]
@@ -224,6 +284,20 @@ fn a_scaffolded_plugin_builds_and_runs() {
     );
     let lib = std::fs::read_to_string(dir.path().join("my-noise/src/lib.rs")).unwrap();
     assert!(lib.lines().count() <= 30, "the scaffold should stay short");
+    // It names nothing of the machine usn was built on: the SDK is written beside it.
+    let manifest = std::fs::read_to_string(dir.path().join("my-noise/Cargo.toml")).unwrap();
+    assert!(
+        !manifest.contains(env!("CARGO_MANIFEST_DIR"))
+            && manifest.contains("path = \"usn-noise-sdk\""),
+        "{manifest}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("my-noise/usn-noise-sdk/src/lib.rs")).unwrap(),
+        std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("wasm-noise/sdk/src/lib.rs")
+        )
+        .unwrap()
+    );
     let wasm = build(&dir.path().join("my-noise"), "my_noise");
     let (ok, stdout, stderr) = usn(&[
         "noise",

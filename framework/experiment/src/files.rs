@@ -72,48 +72,87 @@ pub fn create_output_dir(path: &Path) -> anyhow::Result<PathBuf> {
 }
 
 /// An exclusive lock on an output folder (`<dir>/.usn-lock`), held while the value lives.
-/// The operating system releases it when the process ends, however it ends.
+/// The operating system releases it when the process ends, however it ends; a holder that
+/// ends normally (the value dropped) also removes the file, so a finished run leaves none.
 #[derive(Debug)]
 pub struct DirLock {
-    _file: File,
+    file: File,
+    path: PathBuf,
 }
 
 impl DirLock {
     /// Take the lock on `dir`, or fail at once naming the process that holds it.
     pub fn acquire(dir: &Path) -> anyhow::Result<Self> {
         let path = dir.join(".usn-lock");
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .with_context(|| format!("opening the lock file {}", path.display()))?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => {
-                let mut holder = String::new();
-                file.read_to_string(&mut holder).ok();
-                let holder = holder.trim();
-                anyhow::bail!(
-                    "{} is in use by another `usn run`{}: wait for it to finish, or stop it, \
-                     then run this again (finished trials are kept and resumed)",
-                    dir.display(),
-                    if holder.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" (pid {holder})")
-                    }
-                );
+        // A holder that is finishing removes the file: a lock taken on a file that was
+        // removed meanwhile is no lock (a third process would create and lock a new one), so
+        // the lock must be on the file the path names, checked after locking.
+        for _ in 0..100 {
+            let mut file = OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .with_context(|| format!("opening the lock file {}", path.display()))?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(TryLockError::WouldBlock) => {
+                    let mut holder = String::new();
+                    file.read_to_string(&mut holder).ok();
+                    let holder = holder.trim();
+                    anyhow::bail!(
+                        "{} is in use by another `usn run`{}: wait for it to finish, or stop \
+                         it, then run this again (finished trials are kept and resumed)",
+                        dir.display(),
+                        if holder.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" (pid {holder})")
+                        }
+                    );
+                }
+                Err(TryLockError::Error(e)) => {
+                    return Err(e).with_context(|| format!("locking {}", path.display()))
+                }
             }
-            Err(TryLockError::Error(e)) => {
-                return Err(e).with_context(|| format!("locking {}", path.display()))
+            if !same_file(&file, &path) {
+                continue;
             }
+            file.set_len(0)?;
+            write!(file, "{}", std::process::id())?;
+            file.sync_data().ok();
+            return Ok(Self { file, path });
         }
-        file.set_len(0)?;
-        write!(file, "{}", std::process::id())?;
-        file.sync_data().ok();
-        Ok(Self { _file: file })
+        anyhow::bail!(
+            "{}: the lock file keeps being replaced; is another program removing it?",
+            path.display()
+        )
+    }
+}
+
+/// Whether the open `file` is the file `path` names now.
+fn same_file(file: &File, path: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (file.metadata(), std::fs::metadata(path)) {
+            (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = (file, path);
+        true
+    }
+}
+
+impl Drop for DirLock {
+    fn drop(&mut self) {
+        // Removed while still locked, so that no process locks it in between.
+        std::fs::remove_file(&self.path).ok();
+        self.file.unlock().ok();
     }
 }
 
@@ -165,6 +204,11 @@ mod tests {
             "{err}"
         );
         drop(first);
-        DirLock::acquire(dir.path()).unwrap();
+        // A holder that ends normally removes the file.
+        assert!(!dir.path().join(".usn-lock").exists());
+        let again = DirLock::acquire(dir.path()).unwrap();
+        assert!(dir.path().join(".usn-lock").exists());
+        drop(again);
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
     }
 }

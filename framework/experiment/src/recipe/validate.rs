@@ -423,6 +423,12 @@ pub(super) fn validate(
     }
     // [[noise]]
     let mut noise = Vec::new();
+    // The label classes and state size the noise models will see (to probe plugins with).
+    let sizes = match (&demo_source, &env) {
+        (Some(DemoSource::Dataset(ds)), _) => Some((ds.info.num_classes, ds.info.state_dim())),
+        (_, Some(env)) => Some((env.num_actions, env.state_dim)),
+        _ => None,
+    };
     // (index, kind, span) of the noise models that read transitions.
     let mut reads_transitions = Vec::new();
     let raw_noise: &[RawNoise] = raw.noise.as_ref().map_or(&[], |n| n.get_ref());
@@ -544,6 +550,18 @@ pub(super) fn validate(
                 Ok(model) => {
                     if model.needs_transitions() {
                         reads_transitions.push((i, kind.clone(), kind_at.span()));
+                    }
+                    // A plugin that rejects its params, or returns an out-of-range label,
+                    // would fail every trial: run it on a few samples of this recipe's sizes.
+                    if let (true, Some((classes, dim))) = (kind == "wasm", sizes) {
+                        let rates: Vec<f64> = rates.iter().map(|r| *r.get_ref()).collect();
+                        if let Err(e) = probe_plugin(model.as_ref(), classes, dim, &rates) {
+                            v.at(
+                                &n.params.as_ref().map_or(kind_at.span(), |p| p.span()),
+                                key("params"),
+                                e,
+                            );
+                        }
                     }
                     noise.push(NoiseSpec {
                         label,
@@ -1464,4 +1482,45 @@ fn selection_of(
         },
     };
     (v.list.len() == start).then_some((selection, negative))
+}
+
+/// Samples a plugin is probed with at validation.
+const PROBE_SAMPLES: usize = 32;
+
+/// Run `model` on [`PROBE_SAMPLES`] synthetic samples (states in [−1, 1], every label) of
+/// `classes` labels and `dim` state values at each of `rates`: why it fails, if it does.
+fn probe_plugin(
+    model: &dyn usn_core::noise::NoiseModel,
+    classes: usize,
+    dim: usize,
+    rates: &[f64],
+) -> Result<(), String> {
+    use usn_core::batch::Labelled;
+    use usn_core::noise::{corrupt, NoiseInput};
+    let dim = dim.clamp(1, 1 << 20);
+    let states: Vec<f32> = (0..PROBE_SAMPLES * dim)
+        .map(|i| ((i * 7919 + 13) % 2001) as f32 / 1000.0 - 1.0)
+        .collect();
+    let labels: Vec<u32> = (0..PROBE_SAMPLES)
+        .map(|i| (i % classes.max(1)) as u32)
+        .collect();
+    for &epsilon in rates {
+        let input = NoiseInput {
+            samples: Labelled {
+                states: usn_core::obs::ObsSlice::f32(&states, dim),
+                labels: &labels,
+                num_classes: classes,
+            },
+            epsilon,
+            seed: 0,
+        };
+        if let Err(e) = corrupt(model, &input) {
+            return Err(format!(
+                "the plugin fails on {PROBE_SAMPLES} synthetic samples of this recipe's sizes \
+                 (|A| = {classes}, {dim} state values) at ε = {epsilon}, so every trial of it \
+                 would fail: {e:#}"
+            ));
+        }
+    }
+    Ok(())
 }

@@ -70,6 +70,25 @@ pub struct ResultSet {
     pub noise: Vec<NoiseResults>,
     /// Trials that failed (with coordinates but no result).
     pub failed: usize,
+    /// The distinct errors of the failed trials, each with how many trials it ended, in the
+    /// order first met.
+    pub errors: Vec<(String, usize)>,
+}
+
+/// The distinct errors of the failed records among `records`, each with its count, in the
+/// order first met.
+pub fn distinct_errors<'a>(
+    records: impl IntoIterator<Item = &'a TrialRecord>,
+) -> Vec<(String, usize)> {
+    let mut out: Vec<(String, usize)> = Vec::new();
+    for r in records.into_iter().filter(|r| r.status == Status::Failed) {
+        let e = r.error.as_deref().unwrap_or("(no message)");
+        match out.iter_mut().find(|(x, _)| x == e) {
+            Some((_, n)) => *n += 1,
+            None => out.push((e.to_string(), 1)),
+        }
+    }
+    out
 }
 
 impl ResultSet {
@@ -211,6 +230,7 @@ impl ResultSet {
             methods,
             noise,
             failed,
+            errors: distinct_errors(recs.iter().copied()),
         }
     }
 }

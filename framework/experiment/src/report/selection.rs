@@ -111,6 +111,7 @@ mod tests {
                 ]],
             }],
             failed: 0,
+            errors: Vec::new(),
         };
         let md = super::markdown(&r);
         assert!(md.contains("| USN | 0.50 / 0.90 (0.50) |"), "{md}");

@@ -53,8 +53,12 @@ pub struct Improvement {
     pub baseline: usize,
     /// Settings with a higher USN mean and `reject`.
     pub significant: usize,
-    /// Settings where Tukey's p-value was defined.
+    /// Settings compared: those where Tukey's p-value was defined, and those where both
+    /// methods scored the same in every seed (`ties`) or each method scored one value in every
+    /// seed (no spread: a difference of means is then certain, and counts as significant).
     pub settings: usize,
+    /// Settings where both methods scored exactly the same in every seed.
+    pub ties: usize,
 }
 
 /// The ratio of significant improvements of every USN method over every other method, over
@@ -72,18 +76,24 @@ pub fn improvements(
                 baseline: b,
                 significant: 0,
                 settings: 0,
+                ties: 0,
             };
             for t in tests.iter().filter(|t| noise.is_none_or(|n| n == t.noise)) {
                 let Some(pair) = t.pairs.iter().find(|p| (p.i, p.j) == (u.min(b), u.max(b))) else {
                     continue;
                 };
-                let (Some(diff), Some(_)) = (pair.mean_diff, pair.p) else {
+                let Some(diff) = pair.mean_diff else {
                     continue;
                 };
-                imp.settings += 1;
                 // mean_diff = mean_i − mean_j: USN is better when its side is larger.
                 let usn_better = if u == pair.i { diff > 0.0 } else { diff < 0.0 };
-                imp.significant += usize::from(usn_better && pair.reject);
+                match pair.p {
+                    Some(_) => imp.significant += usize::from(usn_better && pair.reject),
+                    // No spread within either method (every seed the same value).
+                    None if diff == 0.0 => imp.ties += 1,
+                    None => imp.significant += usize::from(usn_better),
+                }
+                imp.settings += 1;
             }
             let _ = um;
             out.push(imp);
@@ -162,7 +172,7 @@ pub fn markdown_improvements(r: &ResultSet, tests: &[SettingTests]) -> String {
     if all.is_empty() {
         return String::new();
     }
-    let mut s = format!("## Ratio of significant improvements\n\nShare of settings (noise rate × noise entry) where the USN method's mean {} is higher than the baseline's and Tukey's HSD rejects equality at α = 0.05.\n\n| USN method | baseline |", r.metric_name());
+    let mut s = format!("## Ratio of significant improvements\n\nShare of settings (noise rate × noise entry) where the USN method's mean {} is higher than the baseline's and Tukey's HSD rejects equality at α = 0.05. A setting where both methods score the same in every seed is a *tie* (counted, never an improvement); one where each method scores a single value in every seed has no spread to test, and counts as an improvement when the USN method's value is higher.\n\n| USN method | baseline |", r.metric_name());
     for n in &r.noise {
         let _ = write!(s, " {} |", n.label);
     }
@@ -176,10 +186,15 @@ pub fn markdown_improvements(r: &ResultSet, tests: &[SettingTests]) -> String {
             "—".to_string()
         } else {
             format!(
-                "{}/{} ({:.2})",
+                "{}/{} ({:.2}{})",
                 i.significant,
                 i.settings,
-                i.significant as f64 / i.settings as f64
+                i.significant as f64 / i.settings as f64,
+                match i.ties {
+                    0 => String::new(),
+                    1 => "; 1 tie".to_string(),
+                    t => format!("; {t} ties"),
+                }
             )
         }
     };
@@ -275,6 +290,7 @@ mod tests {
                 returns,
             }],
             failed: 0,
+            errors: Vec::new(),
         }
     }
 
@@ -305,13 +321,15 @@ mod tests {
                     usn: 1,
                     baseline: 0,
                     significant: 1,
-                    settings: 2
+                    settings: 2,
+                    ties: 0
                 },
                 Improvement {
                     usn: 1,
                     baseline: 2,
                     significant: 0,
-                    settings: 2
+                    settings: 2,
+                    ties: 0
                 },
             ]
         );
@@ -322,6 +340,28 @@ mod tests {
         );
         let per = markdown_for_noise(&r, &t, 0);
         assert!(per.contains("| 0 | BC − BC-USN | -100.0 |"), "{per}");
+    }
+
+    /// Settings whose scores have no spread are counted, not dropped: identical scores are a
+    /// tie, a difference between single values is certain.
+    #[test]
+    fn settings_without_spread_count_as_ties_or_certain_differences() {
+        let r = results(vec![
+            vec![vec![5.0; 3], vec![5.0; 3], vec![7.0; 3]],
+            vec![vec![5.0; 3], vec![9.0; 3], vec![7.0; 3]],
+        ]);
+        let t = tests(&r);
+        let imp = improvements(&r, &t, None);
+        assert_eq!(
+            (imp[0].significant, imp[0].settings, imp[0].ties),
+            (1, 2, 1)
+        );
+        assert_eq!(
+            (imp[1].significant, imp[1].settings, imp[1].ties),
+            (1, 2, 0)
+        );
+        let md = markdown_improvements(&r, &t);
+        assert!(md.contains("| BC-USN | BC | 1/2 (0.50; 1 tie) |"), "{md}");
     }
 
     #[test]

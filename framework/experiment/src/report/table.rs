@@ -1,6 +1,6 @@
 //! The results table: one table per noise entry, one row per method, one column per noise
 //! rate, each cell `mean ± std (n=k)` over seeds of the trials' mean returns (std with
-//! n − 1); a dash where no trial finished.
+//! n − 1; `mean (n=1, no std)` for one seed); a dash where no trial finished.
 
 use super::ResultSet;
 use std::fmt::Write;
@@ -11,7 +11,20 @@ fn cell(values: &[f64]) -> String {
         return "—".to_string();
     }
     let (m, s) = mean_std(values);
-    format!("{m:.1} ± {s:.1} (n={})", values.len())
+    match values.len() {
+        // One seed has no standard deviation: none is shown.
+        1 => format!("{m:.1} (n=1, no std)"),
+        n => format!("{m:.1} ± {s:.1} (n={n})"),
+    }
+}
+
+/// `n thing` / `n things`.
+pub(crate) fn count(n: usize, thing: &str) -> String {
+    if n == 1 {
+        format!("1 {thing}")
+    } else {
+        format!("{n} {thing}s")
+    }
 }
 
 /// The Markdown tables, after `header` (a title and a line of context).
@@ -20,8 +33,23 @@ pub fn markdown(r: &ResultSet, header: &str) -> String {
     if r.failed > 0 {
         let _ = writeln!(
             s,
-            "**{} trials failed** (see `trials.jsonl`; re-run the recipe to retry them).\n",
-            r.failed
+            "**{} failed**, with {}:\n",
+            count(r.failed, "trial"),
+            count(r.errors.len(), "distinct error")
+        );
+        for (e, n) in &r.errors {
+            let _ = writeln!(
+                s,
+                "- {}: `{}`",
+                count(*n, "trial"),
+                usn_core::text::markdown_inline(e)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "\nA trial's result is deterministic: re-running the recipe retries these trials, and \
+             repeats these errors unless what caused them (a plugin, its params, the recipe, a full \
+             disk) has changed. Every record is in `trials.jsonl`.\n"
         );
     }
     for n in &r.noise {

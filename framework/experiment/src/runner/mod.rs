@@ -7,6 +7,7 @@
 //! differently), hence a parallel run gives bit-identical numbers to a serial one.
 
 pub mod journal;
+pub mod log_progress;
 pub mod merge;
 pub mod shard;
 pub mod trial;
@@ -47,6 +48,8 @@ pub struct RunReport {
     pub skipped: usize,
     /// Trials run now that failed.
     pub failed: usize,
+    /// The distinct errors of the trials run now that failed, with their counts.
+    pub errors: Vec<(String, usize)>,
     /// Trials still missing (not run because of `max_trials`).
     pub remaining: usize,
     /// Whether the demonstrations came from the cache.
@@ -286,8 +289,19 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         )
         .expect("valid template"),
     );
+    // Standard error not a terminal (a cluster job's log): plain lines instead of the bar.
+    let log = (opts.progress && !std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .then(|| Mutex::new(log_progress::LogProgress::new(todo.len())));
+    let say = |line: String| {
+        if log.is_some() {
+            eprintln!("{line}");
+        } else {
+            bar.println(line);
+        }
+    };
+    let started = std::time::Instant::now();
     if skipped > 0 {
-        bar.println(format!(
+        say(format!(
             "resuming: {skipped} of {} trials already in {}",
             trials.len(),
             out.join("trials.jsonl").display()
@@ -339,7 +353,7 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
                         ));
                     }
                     if let Some(err) = &record.error {
-                        bar.println(format!(
+                        say(format!(
                             "trial {} ε={} {} seed {} failed: {}",
                             record.noise,
                             record.epsilon,
@@ -349,6 +363,15 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
                         ));
                     }
                     bar.inc(1);
+                    if let Some(log) = &log {
+                        let line = log
+                            .lock()
+                            .expect("lock")
+                            .finished(record.status == Status::Failed, started.elapsed());
+                        if let Some(line) = line {
+                            eprintln!("{line}");
+                        }
+                    }
                     finished.lock().expect("lock").push(record);
                 }
             });
@@ -364,6 +387,7 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         .filter(|r| r.status == Status::Failed)
         .count();
     let executed = finished.len();
+    let errors = crate::report::distinct_errors(&finished);
     records.extend(finished);
 
     // Only this recipe's trials: an output folder reused by an edited recipe keeps old lines.
@@ -384,6 +408,7 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         executed,
         skipped,
         failed,
+        errors,
         remaining: missing.len() - todo.len(),
         demos_cached: source == cache::DemosOrigin::Cached,
         trials: trials.len(),
