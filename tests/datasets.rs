@@ -295,8 +295,8 @@ fn dataset_recipes_with_problems_are_rejected_naming_the_key() {
     );
     assert!(
         e.contains(
-            "`demonstrations.dataset`: unknown dataset `npz`; registered: `carla`, `driving`, \
-             `minari`, `npy`"
+            "`demonstrations.dataset`: unknown dataset `npz` (did you mean `npy`?); registered: \
+             `carla`, `driving`, `minari`, `npy`"
         ),
         "{e}"
     );

@@ -30,7 +30,7 @@ fn a_typo_in_a_key_names_the_file_line_and_key() {
     let e = error_of("seeds = [0, 1]", "sedes = [0, 1]");
     assert!(e.contains("recipe.toml:4:"), "{e}");
     assert!(
-        e.contains("`experiment.sedes`: unknown key `sedes` in `[experiment]`; expected one of `name`, `seeds`"),
+        e.contains("`experiment.sedes`: unknown key `sedes` in `[experiment]` (did you mean `seeds`?); expected one of `name`, `seeds`"),
         "{e}"
     );
     let e = error_of(
@@ -64,15 +64,24 @@ fn unknown_plugins_list_the_registered_ones() {
     let e = error_of("learner = \"bc\"", "learner = \"bcc\"");
     assert!(
         e.contains(
-            "`methods[0].learner`: unknown learner `bcc`; registered: `bc`, `bcq`, `cil`, `gail`, \
-             `ril-co`, `sail-soft`, `uwac`"
+            "`methods[0].learner`: unknown learner `bcc` (did you mean `bc`?); registered: `bc`, \
+             `bcq`, `cil`, `gail`, `ril-co`, `sail-soft`, `uwac`"
         ),
         "{e}"
     );
     let e = error_of("kind = \"symmetric\"", "kind = \"symetric\"");
-    assert!(e.contains("`noise[0].kind`: unknown noise model `symetric`; registered: `inverse-dynamics`, `pair-flip`, `state-dependent`, `symmetric`"), "{e}");
+    assert!(e.contains("`noise[0].kind`: unknown noise model `symetric` (did you mean `symmetric`?); registered: `inverse-dynamics`, `pair-flip`, `state-dependent`, `symmetric`"), "{e}");
     let e = error_of("estimator = \"entropy\"", "estimator = \"ecee\"");
     assert!(e.contains("unknown estimator `ecee`"), "{e}");
+    // The dropout hint names the learner's own key (GAIL's target is its discriminator).
+    let e = error_of(
+        "learner = \"bc\"\nloss = \"usn\"\nestimator = \"entropy\"\nparams = { epochs = 2, hidden = [16, 16] }",
+        "learner = \"gail\"\nloss = \"usn\"\nestimator = \"mc-dropout\"",
+    );
+    assert!(
+        e.contains("set `disc_dropout` (> 0) in this method's `params`"),
+        "{e}"
+    );
     let e = error_of("id = \"CartPole-v1\"", "id = \"CartPole-v2\"");
     assert!(
         e.contains("`env.id`: unknown environment `CartPole-v2`"),
@@ -963,4 +972,58 @@ episodes = 2
     let (a, b) = (keys(&plain), keys(&other));
     assert_eq!(a.0.len(), 16);
     assert_eq!(a, b);
+}
+
+/// Every problem at once (issue: a missing `rates` hid an unknown noise kind; a learner's
+/// `params` reported only their first error), with "did you mean …?" for near misses and
+/// hints that name the learner's own keys.
+#[test]
+fn every_problem_is_reported_at_once_with_suggestions() {
+    // A missing `rates` next to an unknown kind: both.
+    let e = error_of(
+        "kind = \"symmetric\"\nrates = [0.0, 0.3]",
+        "kind = \"symetric\"",
+    );
+    assert!(
+        e.contains("`noise[0].kind`: unknown noise model `symetric` (did you mean `symmetric`?)"),
+        "{e}"
+    );
+    assert!(e.contains("`noise[0].rates`"), "{e}");
+    // Every error inside a learner's params.
+    let e = error_of(
+        "params = { epochs = 2, hidden = [16, 16] }",
+        "params = { epochs = \"two\", hidden = \"wide\", lr = -1.0 }",
+    );
+    for key in [
+        "methods[0].params.epochs",
+        "methods[0].params.hidden",
+        "methods[0].params.lr",
+    ] {
+        assert!(e.contains(&format!("`{key}`")), "{key} missing: {e}");
+    }
+    // Near misses of keys and names.
+    let e = error_of("rates = [0.0, 0.3]", "rtaes = [0.0, 0.3]");
+    assert!(
+        e.contains("unknown key `rtaes` in `noise[0]` (did you mean `rates`?)"),
+        "{e}"
+    );
+    let e = error_of("learner = \"bc\"", "learner = \"bcc\"");
+    assert!(
+        e.contains("unknown learner `bcc` (did you mean `bc`?)"),
+        "{e}"
+    );
+    // The dropout hint names the learner's own key (GAIL's target is its discriminator).
+    let e = error_of(
+        "learner = \"bc\"\nloss = \"usn\"\nestimator = \"entropy\"\nparams = { epochs = 2, hidden = [16, 16] }",
+        "learner = \"gail\"\nloss = \"usn\"\nestimator = \"mc-dropout\"",
+    );
+    assert!(
+        e.contains("set `disc_dropout` (> 0) in this method's `params`"),
+        "{e}"
+    );
+    let e = error_of("id = \"CartPole-v1\"", "id = \"CartPole-v2\"");
+    assert!(
+        e.contains("(did you mean `CartPole-v1`?)") || e.contains("(did you mean `CartPole-v0`?)"),
+        "{e}"
+    );
 }

@@ -130,6 +130,10 @@ impl Learner for GailLearner {
         self.params.disc_dropout > 0.0
     }
 
+    fn dropout_key(&self) -> &'static str {
+        "disc_dropout"
+    }
+
     fn uses_loss_session(&self) -> bool {
         self.variant.trains_with_loss()
     }

@@ -169,6 +169,11 @@ pub trait Learner: Send + Sync {
     }
     /// Whether its target model has dropout (MC dropout needs it).
     fn target_has_dropout(&self) -> bool;
+    /// The key of its `params` that sets the target model's dropout, for hints (default
+    /// `dropout`; GAIL's target is its discriminator: `disc_dropout`).
+    fn dropout_key(&self) -> &'static str {
+        "dropout"
+    }
     /// The metrics it can be scored by: [`RETURN`] (the default) when it returns a policy,
     /// and the names of the scores it reports itself.
     fn metrics(&self) -> Vec<String> {

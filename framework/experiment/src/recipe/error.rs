@@ -198,3 +198,39 @@ fn floor_char_boundary(s: &str, i: usize) -> usize {
     }
     i
 }
+
+/// ` (did you mean `x`?)` when one of `candidates` is within a small edit distance of `name`
+/// (at most a third of its length, at least 1: a typo, a swapped pair, a missing letter),
+/// the closest first; empty otherwise.
+pub(crate) fn did_you_mean<'a>(
+    name: &str,
+    candidates: impl IntoIterator<Item = &'a str>,
+) -> String {
+    let limit = (name.chars().count() / 3).max(1);
+    candidates
+        .into_iter()
+        .filter(|c| *c != name)
+        .map(|c| (strsim::damerau_levenshtein(name, c), c))
+        .filter(|(d, _)| *d <= limit)
+        .min()
+        .map_or(String::new(), |(_, c)| format!(" (did you mean `{c}`?)"))
+}
+
+#[cfg(test)]
+mod suggestion_tests {
+    use super::did_you_mean;
+
+    #[test]
+    fn close_names_are_suggested_and_far_ones_are_not() {
+        let keys = ["rates", "kind", "params", "name"];
+        assert_eq!(did_you_mean("rtaes", keys), " (did you mean `rates`?)");
+        assert_eq!(did_you_mean("rate", keys), " (did you mean `rates`?)");
+        assert_eq!(did_you_mean("paramz", keys), " (did you mean `params`?)");
+        assert_eq!(did_you_mean("colour", keys), "");
+        assert_eq!(did_you_mean("x", ["bc", "bcq"]), "");
+        assert_eq!(
+            did_you_mean("bcc", ["bc", "bcq", "cil"]),
+            " (did you mean `bc`?)"
+        );
+    }
+}

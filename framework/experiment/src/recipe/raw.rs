@@ -292,9 +292,10 @@ impl Reader<'_, '_> {
                 .map(|k| format!("`{k}`"))
                 .collect::<Vec<_>>()
                 .join(", ");
+            let hint = super::error::did_you_mean(name, known.iter().copied());
             let message = if t.path.is_empty() {
                 format!(
-                    "unknown key `{}`; a recipe has the tables {expected}",
+                    "unknown key `{}`{hint}; a recipe has the tables {expected}",
                     clip(name)
                 )
             } else {
@@ -305,7 +306,7 @@ impl Reader<'_, '_> {
                     format!("`[{}]`", t.path)
                 };
                 format!(
-                    "unknown key `{}` in {table}; expected one of {expected}",
+                    "unknown key `{}` in {table}{hint}; expected one of {expected}",
                     clip(name)
                 )
             };

@@ -16,7 +16,7 @@ use usn_core::expert::ExpertArgs;
 use usn_core::learner::{LabelKind, Offer, RETURN};
 use usn_core::loss::selection::{DEFAULT_FORGET_EPOCHS, MAX_FORGET_EPOCHS};
 use usn_core::loss::{ActionLoss, LossKind, NegativeLabel, PositiveKind, Selection, UsnConfig};
-use usn_core::params::{clip, ParamKey};
+use usn_core::params::{clip, ParamError, ParamKey};
 use usn_core::registry::{Category, NoiseArgs, Registry};
 
 fn table(t: &Option<Spanned<toml::Table>>) -> toml::Table {
@@ -29,6 +29,49 @@ fn one_of(names: &[String]) -> String {
         .map(|n| format!("`{n}`"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// The most parameter errors reported for one `params` table.
+const MAX_PARAM_ERRORS: usize = 20;
+
+/// `build(params)`, or every error it finds: a plugin's parameters deserialise (and are
+/// checked) one error at a time, so after an error about `params.<key>` the key is left out
+/// (its default then applies) and the table built again, until it builds or an error is about
+/// no key that can be left out (or [`MAX_PARAM_ERRORS`] are found).
+fn every_error<T>(
+    params: &toml::Table,
+    build: impl Fn(&toml::Table) -> Result<T, ParamError>,
+) -> Result<T, Vec<ParamError>> {
+    let mut table = params.clone();
+    let mut errors: Vec<ParamError> = Vec::new();
+    loop {
+        match build(&table) {
+            Ok(built) if errors.is_empty() => return Ok(built),
+            Ok(_) => return Err(errors),
+            Err(e) => {
+                let more = match &e.key {
+                    ParamKey::Param(name) => table.remove(name).is_some(),
+                    _ => false,
+                };
+                if !errors.contains(&e) {
+                    errors.push(e);
+                }
+                if !more || errors.len() >= MAX_PARAM_ERRORS {
+                    return Err(errors);
+                }
+            }
+        }
+    }
+}
+
+/// `unknown {what} `{name}`[; did you mean `x`?]; registered: …`.
+fn unknown(what: &str, name: &str, registered: &[String]) -> String {
+    format!(
+        "unknown {what} `{}`{}; registered: {}",
+        clip(name),
+        super::error::did_you_mean(name, registered.iter().map(String::as_str)),
+        one_of(registered)
+    )
 }
 
 /// The upper bounds of a recipe's counts, checked at validation so that no count a recipe
@@ -470,6 +513,15 @@ pub(super) fn validate(
                 ),
             );
         }
+        // An unknown kind is reported whatever else is missing (every problem at once).
+        if registry.noise(kind).is_none() {
+            v.at(
+                &kind_at.span(),
+                key("kind"),
+                unknown("noise model", kind, &registry.names(Category::Noise)),
+            );
+            continue;
+        }
         let Some(rates_at) = &n.rates else { continue };
         let rates = rates_at.get_ref();
         if rates.is_empty() {
@@ -520,11 +572,7 @@ pub(super) fn validate(
             None => v.at(
                 &kind_at.span(),
                 key("kind"),
-                format!(
-                    "unknown noise model `{}`; registered: {}",
-                    clip(kind),
-                    one_of(&registry.names(Category::Noise))
-                ),
+                unknown("noise model", kind, &registry.names(Category::Noise)),
             ),
             Some(entry) => match (entry.make)(&NoiseArgs {
                 params: &params,
@@ -775,11 +823,7 @@ fn env_of(v: &mut Issues<'_>, e: &RawEnv, registry: &Registry) -> Option<EnvSpec
             v.at(
                 &id.span(),
                 "env.id",
-                format!(
-                    "unknown environment `{}`; registered: {}",
-                    clip(&env_id),
-                    one_of(&registry.names(Category::Env))
-                ),
+                unknown("environment", &env_id, &registry.names(Category::Env)),
             );
             None
         }
@@ -940,11 +984,7 @@ fn dataset_of(
         v.at(
             at.span,
             at.key,
-            format!(
-                "unknown dataset `{}`; registered: {}",
-                clip(at.name),
-                one_of(&registry.names(Category::Dataset))
-            ),
+            unknown("dataset", at.name, &registry.names(Category::Dataset)),
         );
         return None;
     };
@@ -1066,18 +1106,15 @@ fn study(
             None => v.at(
                 span,
                 format!("study.estimators[{i}]"),
-                format!(
-                    "unknown estimator `{}`; registered: {}",
-                    clip(name),
-                    one_of(&registry.names(Category::Estimator))
-                ),
+                unknown("estimator", name, &registry.names(Category::Estimator)),
             ),
             Some(entry) => match (entry.make)(&toml::Table::new()) {
                 Err(e) => v.at(span, format!("study.estimators[{i}]"), e.message),
                 Ok(est) => {
                     if est.needs_dropout() && spec.is_some_and(|m| !m.learner.target_has_dropout())
                     {
-                        v.at(span, format!("study.estimators[{i}]"), format!("`{name}` needs a target model with dropout; set `dropout` (> 0) in the studied method's `params`"));
+                        let dropout = spec.map_or("dropout", |m| m.learner.dropout_key());
+                        v.at(span, format!("study.estimators[{i}]"), format!("`{name}` needs a target model with dropout; set `{dropout}` (> 0) in the studied method's `params`"));
                     }
                     estimators.push((name.clone(), est));
                 }
@@ -1240,24 +1277,22 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             v.at(
                 &learner_at.span(),
                 key("learner"),
-                format!(
-                    "unknown learner `{}`; registered: {}",
-                    clip(learner_name),
-                    one_of(&registry.names(Category::Learner))
-                ),
+                unknown("learner", learner_name, &registry.names(Category::Learner)),
             );
             None
         }
-        Some(plugin) => match plugin.build(&params) {
-            Err(e) => {
-                v.at(
-                    &m.params
-                        .as_ref()
-                        .map(|p| p.span())
-                        .unwrap_or(learner_at.span()),
-                    key(&e.key.to_string()),
-                    format!("learner `{learner_name}`: {}", e.message),
-                );
+        Some(plugin) => match every_error(&params, |p| plugin.build(p)) {
+            Err(errors) => {
+                for e in errors {
+                    v.at(
+                        &m.params
+                            .as_ref()
+                            .map(|p| p.span())
+                            .unwrap_or(learner_at.span()),
+                        key(&e.key.to_string()),
+                        format!("learner `{learner_name}`: {}", e.message),
+                    );
+                }
                 None
             }
             Ok(l) => {
@@ -1294,10 +1329,10 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
                 v.at(
                     &span,
                     key("estimator"),
-                    format!(
-                        "unknown estimator `{}`; registered: {}",
-                        clip(estimator_name),
-                        one_of(&registry.names(Category::Estimator))
+                    unknown(
+                        "estimator",
+                        estimator_name,
+                        &registry.names(Category::Estimator),
                     ),
                 );
                 None
@@ -1336,7 +1371,7 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
                             v.at(
                                 &span,
                                 key("estimator"),
-                                format!("`{estimator_name}` needs a target model with dropout; set `dropout` (> 0) in this method's `params`"),
+                                format!("`{estimator_name}` needs a target model with dropout; set `{}` (> 0) in this method's `params`", l.dropout_key()),
                             );
                         }
                     }
