@@ -7,7 +7,7 @@
 //! accuracy).
 
 use super::ResultSet;
-use crate::plot::{colour, draw_err};
+use crate::plot::{draw_err, legend_strip, method_colours, tick_label, LEGEND_WIDTH};
 use crate::record::TrialRecord;
 use plotters::prelude::*;
 use std::collections::BTreeMap;
@@ -135,7 +135,10 @@ fn draw(svg: &mut String, r: &ResultSet, ni: usize, set: CurveSet) -> anyhow::Re
         CurveSet::Learner => (&n.learner_curves, set.metrics()),
     };
     let rows = n.rates.len().max(1);
-    let size = (PANEL.0 * metrics.len() as u32, PANEL.1 * rows as u32 + 40);
+    let size = (
+        PANEL.0 * metrics.len() as u32 + LEGEND_WIDTH,
+        PANEL.1 * rows as u32 + 40,
+    );
     let root = SVGBackend::with_string(svg, size).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err)?;
     let root = root
@@ -149,15 +152,26 @@ fn draw(svg: &mut String, r: &ResultSet, ni: usize, set: CurveSet) -> anyhow::Re
             ("sans-serif", 20),
         )
         .map_err(draw_err)?;
-    let panels = root.split_evenly((rows, metrics.len()));
+    // The legend in a strip of its own right of the panels: it never covers a curve.
+    let (plots, strip) = root.split_horizontally(PANEL.0 * metrics.len() as u32);
+    let names: Vec<String> = r.methods.iter().map(|m| m.name.clone()).collect();
+    let colours = method_colours(&names);
+    let entries: Vec<(String, RGBColor)> = names.iter().cloned().zip(colours.clone()).collect();
+    legend_strip(&strip, &entries, 40)?;
+    let panels = plots.split_evenly((rows, metrics.len()));
     let max_epoch = all
         .iter()
         .flatten()
         .flatten()
         .flat_map(|c| c.points.last().map(|p| p.0))
         .max()
-        .unwrap_or(1)
-        .max(2);
+        .unwrap_or(1);
+    // One epoch (a one-iteration run) is a point in the middle of its panel.
+    let (x_lo, x_hi) = if max_epoch <= 1 {
+        (0.5, 1.5)
+    } else {
+        (1.0, max_epoch as f64)
+    };
     for (ri, rate) in n.rates.iter().enumerate() {
         for (k, (_, label)) in metrics.iter().enumerate() {
             let panel = &panels[ri * metrics.len() + k];
@@ -177,15 +191,23 @@ fn draw(svg: &mut String, r: &ResultSet, ni: usize, set: CurveSet) -> anyhow::Re
                 .margin(8)
                 .x_label_area_size(28)
                 .y_label_area_size(46)
-                .build_cartesian_2d(1f64..max_epoch as f64, lo..hi)
+                .build_cartesian_2d(x_lo..x_hi, lo..hi)
                 .map_err(draw_err)?;
             chart
                 .configure_mesh()
                 .max_light_lines(0)
                 .x_desc("epoch")
                 .x_labels(6)
-                .x_label_formatter(&|x| format!("{x:.0}"))
+                // Whole epochs only: no `1 1 1 2 2 2` on a short axis.
+                .x_label_formatter(&|x| {
+                    if (x - x.round()).abs() < 1e-9 {
+                        format!("{x:.0}")
+                    } else {
+                        String::new()
+                    }
+                })
                 .y_labels(5)
+                .y_label_formatter(&|y| tick_label(*y, hi - lo))
                 .label_style(("sans-serif", 11))
                 .axis_desc_style(("sans-serif", 12))
                 .draw()
@@ -194,14 +216,32 @@ fn draw(svg: &mut String, r: &ResultSet, ni: usize, set: CurveSet) -> anyhow::Re
                 chart
                     .draw_series([Text::new(
                         "not recorded by these methods",
-                        (1.0 + 0.1 * (max_epoch as f64 - 1.0), (lo + hi) / 2.0),
+                        (x_lo + 0.1 * (x_hi - x_lo), (lo + hi) / 2.0),
                         ("sans-serif", 12),
                     )])
                     .map_err(draw_err)?;
                 continue;
             }
             for (mi, c) in curves {
-                let col = colour(mi);
+                let col = colours[mi];
+                if let [(e, m, sd, _)] = c.points[..] {
+                    // A single point: a dot with its ± std bar (a line of one point is
+                    // invisible).
+                    chart
+                        .draw_series([ErrorBar::new_vertical(
+                            e as f64,
+                            m - sd,
+                            m,
+                            m + sd,
+                            col.stroke_width(2),
+                            8,
+                        )])
+                        .map_err(draw_err)?;
+                    chart
+                        .draw_series([Circle::new((e as f64, m), 4, col.filled())])
+                        .map_err(draw_err)?;
+                    continue;
+                }
                 let upper = c.points.iter().map(|&(e, m, s, _)| (e as f64, m + s));
                 let lower = c.points.iter().rev().map(|&(e, m, s, _)| (e as f64, m - s));
                 chart
@@ -215,38 +255,17 @@ fn draw(svg: &mut String, r: &ResultSet, ni: usize, set: CurveSet) -> anyhow::Re
                         c.points.iter().map(|&(e, m, _, _)| (e as f64, m)),
                         col.stroke_width(2),
                     ))
-                    .map_err(draw_err)?
-                    .label(&r.methods[mi].name)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 14, y)], col.stroke_width(2))
-                    });
+                    .map_err(draw_err)?;
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 11))
-                .draw()
-                .map_err(draw_err)?;
         }
     }
     root.present().map_err(draw_err)?;
     Ok(())
 }
 
-/// `[lo, hi]` of the values, padded by 5 % below and 30 % above (room for the legend).
+/// `[lo, hi]` of the values ([`crate::plot::value_range`]: the legend is outside).
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = values
-        .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        });
-    if !lo.is_finite() {
-        return (0.0, 1.0);
-    }
-    let span = (hi - lo).max(1e-3 * hi.abs().max(1.0));
-    (lo - 0.05 * span, hi + 0.3 * span)
+    crate::plot::value_range(values)
 }
 
 #[cfg(test)]

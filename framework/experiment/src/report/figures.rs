@@ -4,7 +4,9 @@
 //! and a title naming the recipe.
 
 use super::ResultSet;
-use crate::plot::{box_shape, colour, draw_err, slug, value_range};
+use crate::plot::{
+    box_shape, draw_err, legend_strip, method_colours, slug, tick_label, value_range, LEGEND_WIDTH,
+};
 use anyhow::Context;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -74,6 +76,7 @@ fn rate_chart<'a, 'b>(
     let mut chart = ChartBuilder::on(root)
         .caption(caption, ("sans-serif", 22))
         .margin(16)
+        .margin_right(LEGEND_WIDTH)
         .x_label_area_size(50)
         .y_label_area_size(70)
         .build_cartesian_2d(-0.5f64..(rates as f64 - 0.5), lo..hi)
@@ -83,6 +86,7 @@ fn rate_chart<'a, 'b>(
         .disable_x_mesh()
         .x_labels(rates * 2 + 1)
         .x_label_formatter(&|x| rate_label(r, ni, *x))
+        .y_label_formatter(&|y| tick_label(*y, hi - lo))
         .x_desc("noise rate ε")
         .y_desc(y_desc)
         .axis_desc_style(("sans-serif", 18))
@@ -92,16 +96,21 @@ fn rate_chart<'a, 'b>(
     Ok(chart)
 }
 
-/// The methods' legend in the upper right corner.
-fn legend<'a, 'b: 'a>(chart: &mut RateChart<'a, 'b>) -> anyhow::Result<()> {
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(draw_err)
+/// The methods' legend, right of the plot area (it never covers data).
+fn legend(root: &DrawingArea<SVGBackend<'_>, Shift>, r: &ResultSet) -> anyhow::Result<()> {
+    let colours = method_colours(&names(r));
+    let entries: Vec<(String, RGBColor)> = r
+        .methods
+        .iter()
+        .zip(colours)
+        .map(|(m, c)| (m.name.clone(), c))
+        .collect();
+    legend_strip(root, &entries, 70)
+}
+
+/// The methods' names, in recipe order.
+fn names(r: &ResultSet) -> Vec<String> {
+    r.methods.iter().map(|m| m.name.clone()).collect()
 }
 
 /// Box plots of the per-seed returns: one group per noise rate, one box per method.
@@ -133,8 +142,9 @@ fn draw_box_plot(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<(
     )?;
     let m = r.methods.len() as f64;
     let slot = 0.8 / m;
-    for (mi, method) in r.methods.iter().enumerate() {
-        let c = colour(mi);
+    let colours = method_colours(&names(r));
+    for (mi, _) in r.methods.iter().enumerate() {
+        let c = colours[mi];
         let centre = |ri: usize| ri as f64 - 0.4 + slot * (mi as f64 + 0.5);
         let boxes: Vec<crate::plot::BoxShape> = n
             .returns
@@ -149,9 +159,7 @@ fn draw_box_plot(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<(
                     .iter()
                     .map(|b| Rectangle::new(b.body, c.mix(0.35).filled())),
             )
-            .map_err(draw_err)?
-            .label(&method.name)
-            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
+            .map_err(draw_err)?;
         for b in &boxes {
             chart
                 .draw_series([Rectangle::new(b.body, c.stroke_width(2))])
@@ -175,7 +183,7 @@ fn draw_box_plot(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<(
             .draw_series(dots.into_iter().map(|p| Circle::new(p, 3, c.filled())))
             .map_err(draw_err)?;
     }
-    legend(&mut chart)?;
+    legend(&root, r)?;
     root.present().map_err(draw_err)?;
     Ok(())
 }
@@ -217,8 +225,9 @@ fn draw_bar_chart(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<
     let mut chart = rate_chart(&root, caption, r, ni, (lo, hi), &r.metric_axis())?;
     let base = if lo < 0.0 && hi > 0.0 { 0.0 } else { lo };
     let slot = 0.8 / r.methods.len() as f64;
-    for (mi, method) in r.methods.iter().enumerate() {
-        let c = colour(mi);
+    let colours = method_colours(&names(r));
+    for (mi, _) in r.methods.iter().enumerate() {
+        let c = colours[mi];
         let bars: Vec<(f64, f64, f64)> = stats
             .iter()
             .enumerate()
@@ -230,16 +239,14 @@ fn draw_bar_chart(svg: &mut String, r: &ResultSet, ni: usize) -> anyhow::Result<
             .draw_series(bars.iter().map(|&(x, m, _)| {
                 Rectangle::new([(x - slot * 0.4, base), (x + slot * 0.4, m)], c.filled())
             }))
-            .map_err(draw_err)?
-            .label(&method.name)
-            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
+            .map_err(draw_err)?;
         chart
             .draw_series(bars.iter().map(|&(x, m, s)| {
                 ErrorBar::new_vertical(x, m - s, m, m + s, BLACK.stroke_width(2), 10)
             }))
             .map_err(draw_err)?;
     }
-    legend(&mut chart)?;
+    legend(&root, r)?;
     root.present().map_err(draw_err)?;
     Ok(())
 }

@@ -4,6 +4,7 @@
 
 pub mod curves;
 pub mod figures;
+pub mod html;
 pub mod selection;
 pub mod significance;
 pub mod table;
@@ -251,8 +252,9 @@ impl ResultSet {
     }
 }
 
-/// Write `summary.md`, `summary.csv`, `significance.csv` and `figures/*.svg` into `dir`;
-/// returns the Markdown.
+/// Write `summary.md`, `summary.html` (the same report as one self-contained page, figures
+/// inline), `summary.csv`, `significance.csv` and `figures/*.svg` into `dir`; returns the
+/// Markdown.
 pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<String> {
     let figures_dir = dir.join("figures");
     std::fs::create_dir_all(&figures_dir)
@@ -276,6 +278,10 @@ pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<St
         }
     }
     write_atomic(&dir.join("summary.md"), &md)?;
+    write_atomic(
+        &dir.join("summary.html"),
+        html::page(dir, &results.title, &md),
+    )?;
     write_atomic(&dir.join("summary.csv"), table::csv(results))?;
     write_atomic(
         &dir.join("significance.csv"),
