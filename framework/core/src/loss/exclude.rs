@@ -30,7 +30,7 @@ pub(crate) fn positive_correction(
         let a = labels[i] as usize;
         let weight = match kind {
             PositiveKind::Ce => 1.0,
-            PositiveKind::Gce { q } => f64::from(p[a]).powf(f64::from(q)),
+            PositiveKind::Gce { q } => crate::nn::arith::powf(f64::from(p[a]), f64::from(q)),
         };
         for j in 0..k {
             let d = f64::from(p[j]) - if j == a { 1.0 } else { 0.0 };

@@ -1,7 +1,9 @@
-//! Reference (plain `f64`) positive losses per sample, SPEC §5. The training path computes
+//! Reference (plain `f64`) positive losses per sample, SPEC §5 (`exp`, `ln`, `powf` as
+//! [`crate::nn::arith`]'s, so portable in portable arithmetic). The training path computes
 //! the same quantities on tensors in [`crate::nn::LossGraph`]; tests hold the two together.
 
 use crate::model::TargetModel;
+use crate::nn::arith::{exp, ln, powf};
 use crate::nn::PositiveKind;
 
 /// The positive loss `kind` (SPEC §5) of every sample of a batch of `model` against `labels`,
@@ -27,20 +29,16 @@ pub fn per_sample(
 /// Softmax cross-entropy `−ln softmax(z)_a` of one row of logits.
 pub fn cross_entropy(logits: &[f32], label: u32) -> f64 {
     let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
-    let lse = max
-        + logits
-            .iter()
-            .map(|&z| (f64::from(z) - max).exp())
-            .sum::<f64>()
-            .ln();
+    let sum: f64 = logits.iter().map(|&z| exp(f64::from(z) - max)).sum();
+    let lse = max + ln(sum);
     lse - f64::from(logits[label as usize])
 }
 
 /// Generalised cross-entropy `(1 − p_a^q)/q` (Zhang & Sabuncu 2018; the paper's eq. 9
 /// prints `(1 − p_a)^q/q`, a typo) of one row of logits.
 pub fn generalized_cross_entropy(logits: &[f32], label: u32, q: f64) -> f64 {
-    let p = (-cross_entropy(logits, label)).exp();
-    (1.0 - p.powf(q)) / q
+    let p = exp(-cross_entropy(logits, label));
+    (1.0 - powf(p, q)) / q
 }
 
 #[cfg(test)]

@@ -94,7 +94,7 @@ pub fn negative_loss(probs: &[f32], complementary: u32, alpha: f32) -> f64 {
         .enumerate()
         .map(|(j, &p)| {
             let y = alpha / k + if j == bar { 1.0 - alpha } else { 0.0 };
-            y * (1.0 - f64::from(p)).max(1e-7).ln()
+            y * crate::nn::arith::ln((1.0 - f64::from(p)).max(1e-7))
         })
         .sum::<f64>()
 }

@@ -134,8 +134,8 @@ impl Adam {
         self.t += 1;
         let c = Coefficients {
             cfg: self.cfg,
-            m_scale: 1.0 / (1.0 - self.cfg.betas.0.powi(self.t)),
-            v_scale: 1.0 / (1.0 - self.cfg.betas.1.powi(self.t)),
+            m_scale: 1.0 / (1.0 - super::arith::powif(self.cfg.betas.0, self.t)),
+            v_scale: 1.0 / (1.0 - super::arith::powif(self.cfg.betas.1, self.t)),
         };
         let moments = &mut self.moments;
         super::flush::region(|| {

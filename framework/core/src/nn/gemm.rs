@@ -1,5 +1,6 @@
 //! The one wrapper of `gemm`'s matrix product that `nn` uses: the dense layers' products
-//! ([`super::dense`]) and the convolutional torso's ([`super::conv`]).
+//! ([`super::dense`]) and the convolutional torso's ([`super::conv`]). In portable arithmetic
+//! ([`super::Arithmetic::Portable`]) it hands every product to [`super::portable`]'s kernel.
 
 /// Which threads a product may use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -16,7 +17,8 @@ pub(crate) enum Threads {
 
 /// `c = a·b`, or `c += a·b` when `accumulate`: `(m, k, n)` with `a: m × k`, `b: k × n`,
 /// `c: m × n`, each given by its `[row, column]` strides, with the arguments dfdx's CPU matmul
-/// kernel passes to `gemm`.
+/// kernel passes to `gemm`; in portable arithmetic by [`super::portable`]'s kernel (on the
+/// calling thread, whatever `threads` says: its results do not depend on threads anyway).
 ///
 /// # Panics
 /// If a slice is too short for its shape and strides.
@@ -41,6 +43,19 @@ pub(crate) fn matmul(
     };
     assert!(a.len() >= span(m, k, a_strides) && b.len() >= span(k, n, b_strides));
     assert!(c.len() >= span(m, n, c_strides));
+    if super::arith::portable() {
+        super::portable::matmul(
+            (m, k, n),
+            accumulate,
+            a,
+            a_strides,
+            b,
+            b_strides,
+            c,
+            c_strides,
+        );
+        return;
+    }
     let parallelism = match threads {
         Threads::AsDfdx if !super::flush::active() => {
             gemm::Parallelism::Rayon(rayon::current_num_threads())

@@ -641,7 +641,7 @@ fn negative_term(probs: &[f32], targets: &[f32], cols: usize, weight: f32) -> (f
         for k in 0..cols {
             let (pk, yk) = (f64::from(p[k]), f64::from(y[k]));
             let q = 1.0 - pk;
-            value -= yk * q.max(FLOOR).ln();
+            value -= yk * super::arith::ln(q.max(FLOOR));
             let r = if q > FLOOR { yk * pk / q } else { 0.0 };
             g[k] = r as f32;
             r_sum += r;

@@ -19,6 +19,7 @@
 //! optimiser applies to the original as well.
 
 mod adam;
+pub mod arith;
 mod checkpoint;
 mod conv;
 mod dense;
@@ -31,11 +32,13 @@ mod network;
 mod ops;
 #[cfg(test)]
 mod pinned;
+pub mod portable;
 mod positive;
 #[cfg(test)]
 pub(crate) mod testutil;
 
 pub use adam::{Adam, AdamConfig, Parameters};
+pub use arith::{with_arithmetic, Arithmetic};
 pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
 pub use flush::with_subnormals_flushed;
 pub use inference::InferenceMlp;
@@ -63,14 +66,15 @@ pub(crate) fn new_parameter_key() -> u64 {
     NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
-/// Row-wise softmax of a row-major `rows × cols` matrix of logits (numerically stable).
+/// Row-wise softmax of a row-major `rows × cols` matrix of logits (numerically stable;
+/// `exp` as [`arith::expf`]).
 pub fn softmax_rows(logits: &[f32], cols: usize) -> Vec<f32> {
     let mut out = logits.to_vec();
     for row in out.chunks_mut(cols) {
         let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let mut z = 0.0;
         for v in row.iter_mut() {
-            *v = (*v - max).exp();
+            *v = arith::expf(*v - max);
             z += *v;
         }
         for v in row.iter_mut() {

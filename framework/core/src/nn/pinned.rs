@@ -194,3 +194,38 @@ fn nature_cnn_training_steps_are_bit_identical_to_the_captured_ones() {
         "Nature-CNN parameters after two steps"
     );
 }
+
+/// Portable arithmetic (`nn::Arithmetic::Portable`) gives the same bits on every kernel this
+/// CPU offers, the scalar reference included: the MLP steps (dropout, CE, GCE, USN's negative
+/// term, the TD loss, Adam, greedy logits), the small CNN's and the Nature-CNN torso's, with
+/// subnormals flushed as `usn run` trains. So on a CPU with other vector widths (AVX-512,
+/// NEON, none) training gives these bits too.
+#[test]
+fn portable_training_steps_are_the_same_on_every_kernel() {
+    use super::portable::{force_kernel, Kernel};
+    use super::{with_arithmetic, with_subnormals_flushed, Arithmetic};
+    let run = |kernel: Kernel| {
+        force_kernel(Some(kernel));
+        let out = with_arithmetic(Arithmetic::Portable, || {
+            with_subnormals_flushed(|| (mlp_run(), cnn_run(), nature_cnn_run()))
+        });
+        force_kernel(None);
+        out
+    };
+    let kernels = Kernel::available();
+    assert!(
+        kernels.len() >= 2 || !cfg!(target_arch = "x86_64"),
+        "{kernels:?}"
+    );
+    let reference = run(Kernel::Scalar);
+    for &kernel in &kernels[1..] {
+        assert_eq!(
+            run(kernel),
+            reference,
+            "{kernel:?} against the scalar kernel"
+        );
+    }
+    // Not native arithmetic under another name: the portable MLP run rounds otherwise.
+    let native = with_subnormals_flushed(mlp_run);
+    assert_ne!(native, reference.0, "portable = native");
+}

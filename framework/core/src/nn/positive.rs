@@ -50,11 +50,11 @@ pub(crate) fn positive_sum(logits: TapedMatrix, labels: &[u32], kind: PositiveKi
         let ei = &mut e[i * cols..(i + 1) * cols];
         let mut si = 0.0f32;
         for (ej, &x) in ei.iter_mut().zip(row) {
-            *ej = (x - m).exp();
+            *ej = super::arith::expf(x - m);
             si += *ej;
         }
         s[i] = si;
-        let l = si.ln();
+        let l = super::arith::lnf(si);
         // The row sum of log_softmax ⊙ one-hot, every column multiplied as dfdx does.
         let mut r = 0.0f32;
         for (j, &x) in row.iter().enumerate() {
@@ -63,7 +63,7 @@ pub(crate) fn positive_sum(logits: TapedMatrix, labels: &[u32], kind: PositiveKi
         per_sample.push(match kind {
             PositiveKind::Ce => -r,
             PositiveKind::Gce { q } => {
-                let d = (r * q).exp();
+                let d = super::arith::expf(r * q);
                 gce_exp.push(d);
                 (-d + 1.0) * (1.0 / q)
             }

@@ -2,6 +2,7 @@
 
 use super::{EstimatorBatch, UncertaintyEstimator};
 use crate::model::TargetModel;
+use crate::nn::arith::ln;
 
 /// Mean normalised entropy of the predicted distribution.
 #[derive(Debug, Clone, Copy, Default)]
@@ -13,7 +14,7 @@ impl UncertaintyEstimator for Entropy {
     }
 
     fn raw_estimate(&self, batch: &EstimatorBatch<'_>, _model: &dyn TargetModel) -> f64 {
-        let norm = (batch.samples.num_classes as f64).ln();
+        let norm = ln(batch.samples.num_classes as f64);
         let total: f64 = (0..batch.samples.len())
             .map(|i| {
                 let h: f64 = batch
@@ -21,7 +22,7 @@ impl UncertaintyEstimator for Entropy {
                     .iter()
                     .map(|&p| f64::from(p))
                     .filter(|&p| p > 0.0)
-                    .map(|p| -p * p.ln())
+                    .map(|p| -p * ln(p))
                     .sum();
                 h / norm
             })

@@ -43,6 +43,9 @@ pub struct Recipe {
     /// The cache folder (`experiment.cache_dir`): demonstrations under `demos/`, trained
     /// experts under `experts/`.
     pub cache_dir: PathBuf,
+    /// How the network arithmetic rounds (`experiment.arithmetic`): native (the default) or
+    /// portable (the same bits on every CPU; part of the trial key).
+    pub arithmetic: usn_core::nn::Arithmetic,
     /// The environment (`None`: a recipe reading a dataset whose learners step no environment
     /// and whose metric is not `return`).
     pub env: Option<EnvSpec>,

@@ -45,6 +45,9 @@ pub struct RawExperiment {
     pub seed: u64,
     pub threads: Option<Spanned<u64>>,
     pub cache_dir: Option<Spanned<String>>,
+    /// `arithmetic`: native (the default) or portable (a misspelt one is reported and read as
+    /// the default).
+    pub arithmetic: usn_core::nn::Arithmetic,
 }
 
 /// `[env]`.
@@ -583,7 +586,15 @@ impl Reader<'_, '_> {
     fn experiment(&mut self, t: &Table<'_>) -> RawExperiment {
         self.unknown(
             t,
-            &["name", "seeds", "output", "seed", "threads", "cache_dir"],
+            &[
+                "name",
+                "seeds",
+                "output",
+                "seed",
+                "threads",
+                "cache_dir",
+                "arithmetic",
+            ],
         );
         let mut broken = false;
         let name = self.string(t, "name", &mut broken);
@@ -617,6 +628,20 @@ impl Reader<'_, '_> {
                 .map_or(0, |s| s.into_inner()),
             threads: self.uint(t, "threads", &mut broken),
             cache_dir: self.string(t, "cache_dir", &mut broken),
+            arithmetic: self
+                .string(t, "arithmetic", &mut broken)
+                .and_then(|a| {
+                    let parsed = usn_core::nn::Arithmetic::from_name(a.get_ref());
+                    if parsed.is_none() {
+                        self.v.at(
+                            &a.span(),
+                            "experiment.arithmetic",
+                            format!("expected `native` or `portable`, got `{}`", a.get_ref()),
+                        );
+                    }
+                    parsed
+                })
+                .unwrap_or_default(),
         }
     }
 

@@ -733,6 +733,7 @@ pub(super) fn validate(
         output: PathBuf::from(ex.output.expect("no issue ⇒ an output").into_inner()),
         threads,
         cache_dir,
+        arithmetic: ex.arithmetic,
         env,
         demos: demo_source.expect("no issue ⇒ the demonstrations' source resolved"),
         noise,

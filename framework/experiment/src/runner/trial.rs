@@ -10,7 +10,7 @@ use usn_core::batch::Labelled;
 use usn_core::demos::Demonstrations;
 use usn_core::eval::{evaluate_with, mean_std, EvalPolicy};
 use usn_core::learner::{Progress, TrainContext, RETURN};
-use usn_core::nn::with_subnormals_flushed;
+use usn_core::nn::{with_arithmetic, with_subnormals_flushed, Arithmetic};
 use usn_core::noise::{corrupt_with, NoiseInput, NoiseReport, Transitions};
 use usn_core::rng::derive_seed;
 
@@ -82,6 +82,10 @@ fn key(recipe: &Recipe, t: &Trial) -> String {
     }
     if recipe.metric != RETURN {
         description["metric"] = recipe.metric.clone().into();
+    }
+    // Likewise: native-arithmetic trials keep their keys; portable ones are other trials.
+    if recipe.arithmetic != Arithmetic::Native {
+        description["arithmetic"] = recipe.arithmetic.name().into();
     }
     let digest = Sha256::digest(description.to_string().as_bytes());
     digest.iter().take(12).map(|b| format!("{b:02x}")).collect()
@@ -210,22 +214,28 @@ fn train_and_evaluate(
         progress,
     };
     // Network arithmetic flushes subnormals (see `usn_core::nn::with_subnormals_flushed`);
-    // the environment, noise and evaluation keep IEEE arithmetic.
-    let trained = with_subnormals_flushed(|| method.learner.train(&ctx))?;
+    // the environment, noise and evaluation keep IEEE arithmetic. Training and the policy's
+    // evaluation compute in the recipe's arithmetic (`usn_core::nn::Arithmetic`).
+    let arithmetic = recipe.arithmetic;
+    let trained = with_arithmetic(arithmetic, || {
+        with_subnormals_flushed(|| method.learner.train(&ctx))
+    })?;
     record.epochs = trained.epochs;
     record.scores = trained.scores;
     // A recipe without an environment (a dataset, scored by a metric of the learners' own)
     // evaluates no policy; validation made sure its metric is not `return`.
     if let (Some(mut policy), Some(env)) = (trained.policy, &recipe.env) {
         let mut env = env.build()?;
-        record.returns = evaluate_with(
-            env.as_mut(),
-            policy.as_mut(),
-            &recipe.eval_seeds,
-            recipe.eval_policy,
-            // Shared by every method at the same (noise, ε, seed), like the noisy labels.
-            derive_seed(noise_seed(recipe, t), &["evaluation"]),
-        )?;
+        record.returns = with_arithmetic(arithmetic, || {
+            evaluate_with(
+                env.as_mut(),
+                policy.as_mut(),
+                &recipe.eval_seeds,
+                recipe.eval_policy,
+                // Shared by every method at the same (noise, ε, seed), like the noisy labels.
+                derive_seed(noise_seed(recipe, t), &["evaluation"]),
+            )
+        })?;
         (record.return_mean, record.return_std) = mean_std(&record.returns);
         record.scores.insert(RETURN.to_string(), record.return_mean);
     }

@@ -8,7 +8,7 @@
 
 pub mod figures;
 
-use crate::recipe::Recipe;
+use crate::recipe::{Recipe, StudySpec};
 use crate::stats::spearman;
 use anyhow::Context;
 use rand::seq::SliceRandom;
@@ -64,7 +64,9 @@ pub struct StudyResult {
     pub batch_size: usize,
 }
 
-/// Run the study of `recipe` (it must have a `[study]` section).
+/// Run the study of `recipe` (it must have a `[study]` section), its network arithmetic in
+/// the recipe's mode (`experiment.arithmetic`).
+/// (The demonstrations, and an expert trained for them, in native arithmetic, as cached.)
 pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
     let spec = recipe.study.as_ref().with_context(|| {
         format!(
@@ -73,6 +75,15 @@ pub fn run(recipe: &Recipe) -> anyhow::Result<StudyResult> {
         )
     })?;
     let (demos, _) = crate::runner::demonstrations(recipe)?;
+    usn_core::nn::with_arithmetic(recipe.arithmetic, || study_on(recipe, spec, &demos))
+}
+
+/// The study of `spec` on `demos`.
+fn study_on(
+    recipe: &Recipe,
+    spec: &StudySpec,
+    demos: &usn_core::demos::Demonstrations,
+) -> anyhow::Result<StudyResult> {
     let (d, k) = (demos.meta.state_dim, demos.meta.num_actions);
     let clean = demos.training_set(&demos.actions, None);
     let method = &recipe.methods[spec.method];
