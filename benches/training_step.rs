@@ -5,7 +5,8 @@
 //! floating-point operations per second (the products' multiply-adds; criterion's
 //! "elem/s") and times the single-core GEMM peak's 512³ product next to them
 //! (`gemm_512_peak`, as `gemm_peak`), so the step's fraction of the peak is the ratio of two
-//! figures of one run.
+//! figures of one run. Each step is timed in native arithmetic and in portable arithmetic
+//! (`…_portable`, `usn_core::nn::Arithmetic::Portable`).
 //!
 //!     cargo bench --bench training_step
 //!
@@ -19,7 +20,9 @@ use rand::Rng;
 use std::sync::Arc;
 use usn_core::batch::Labelled;
 use usn_core::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
-use usn_core::nn::{Adam, AdamConfig, Architecture, Network, NATURE_CNN};
+use usn_core::nn::{
+    with_arithmetic, Adam, AdamConfig, Architecture, Arithmetic, Network, NATURE_CNN,
+};
 use usn_core::obs::ObsSlice;
 use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
@@ -100,21 +103,30 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize, flop: O
     if let Some(flop) = flop {
         group.throughput(Throughput::Elements(flop));
     }
+    // Each loss in native arithmetic, then in portable arithmetic (`…_portable`).
     for (name, loss) in &losses {
-        let mut loss_rng = rng_from(2);
-        group.bench_function(*name, |bench| {
-            bench.iter_batched(
-                || (owned(&model), adam.clone()),
-                |(mut model, mut adam)| {
-                    let logits = model.forward_taped(&states, b, true);
-                    let (value, _) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);
-                    let grads = value.backward();
-                    adam.step(&mut model, &grads);
-                    model
-                },
-                BatchSize::SmallInput,
-            )
-        });
+        for arithmetic in Arithmetic::ALL {
+            let mut loss_rng = rng_from(2);
+            let id = match arithmetic {
+                Arithmetic::Native => name.to_string(),
+                Arithmetic::Portable => format!("{name}_portable"),
+            };
+            group.bench_function(id, |bench| {
+                with_arithmetic(arithmetic, || {
+                    bench.iter_batched(
+                        || (owned(&model), adam.clone()),
+                        |(mut model, mut adam)| {
+                            let logits = model.forward_taped(&states, b, true);
+                            let (value, _) = loss.batch_loss(logits, &batch, &model, &mut loss_rng);
+                            let grads = value.backward();
+                            adam.step(&mut model, &grads);
+                            model
+                        },
+                        BatchSize::SmallInput,
+                    )
+                })
+            });
+        }
     }
     if flop.is_some() {
         group.throughput(Throughput::Elements(gemm_512::FLOP));

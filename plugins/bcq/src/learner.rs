@@ -241,7 +241,7 @@ impl Trainer {
             icm,
             adam,
             loss_rng: derived_rng(seed, &["bcq", "loss"]),
-            log_tau: (p.tau as f32).ln(),
+            log_tau: usn_core::nn::arith::lnf(p.tau as f32),
             gamma: p.gamma as f32,
             penalty: p.imitation_penalty as f32,
             num_actions,

@@ -63,7 +63,7 @@ impl BcqPolicy {
         Self {
             q: Scorer::new(q),
             g: Scorer::new(g),
-            log_tau: (tau as f32).ln(),
+            log_tau: usn_core::nn::arith::lnf(tau as f32),
             num_actions: q.output_dim(),
         }
     }

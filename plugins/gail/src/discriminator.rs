@@ -15,6 +15,7 @@
 //! could copy the label from its input and USN's loss would say nothing about the state.
 
 use usn_core::model::TargetModel;
+use usn_core::nn::arith::{exp, ln_1p};
 use usn_core::nn::{surrogate_loss, Architecture, Logits, Loss, Network, TorsoKind};
 use usn_core::rng::derive_seed;
 
@@ -66,18 +67,19 @@ impl RewardForm {
     }
 }
 
-/// `ln(1 + eˣ)`, without overflow.
+/// `ln(1 + eˣ)`, without overflow (`exp`, `ln_1p` as `usn_core::nn::arith`'s: portable in
+/// portable arithmetic).
 pub fn softplus(x: f64) -> f64 {
     if x > 0.0 {
-        x + (-x).exp().ln_1p()
+        x + ln_1p(exp(-x))
     } else {
-        x.exp().ln_1p()
+        ln_1p(exp(x))
     }
 }
 
-/// `σ(x)`.
+/// `σ(x)` (`exp` as `usn_core::nn::arith`'s).
 pub fn sigmoid(x: f64) -> f64 {
-    1.0 / (1.0 + (-x).exp())
+    1.0 / (1.0 + exp(-x))
 }
 
 /// The binary cross-entropy of logits `d` against one label for the whole batch (`agent`:

@@ -478,13 +478,13 @@ pub fn sample(logits: &[f32], rng: &mut Rng) -> u32 {
     let u: f64 = rng.gen();
     let mut acc = 0.0;
     for (a, l) in lp.iter().enumerate() {
-        acc += l.exp();
+        acc += crate::nn::arith::exp(*l);
         if u < acc {
             return a as u32;
         }
     }
     lp.iter()
-        .rposition(|l| l.exp() > 0.0)
+        .rposition(|&l| crate::nn::arith::exp(l) > 0.0)
         .unwrap_or(lp.len() - 1) as u32
 }
 

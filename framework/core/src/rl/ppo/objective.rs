@@ -15,6 +15,8 @@
 //! term is the smaller (or the ratio is inside the clip range), else 0; `∂H/∂z_k =
 //! −p_k·(ln p_k + H)`.
 
+use crate::nn::arith::{exp, ln};
+
 /// PPO's loss coefficients.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coefficients {
@@ -47,10 +49,10 @@ pub struct Objective {
     pub values_grad: Vec<f32>,
 }
 
-/// Log-softmax of one row of logits, in `f64`.
+/// Log-softmax of one row of logits, in `f64` (`exp`, `ln` as [`crate::nn::arith`]'s).
 pub fn log_softmax(z: &[f32]) -> Vec<f64> {
     let max = z.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
-    let lse = z.iter().map(|&v| (v as f64 - max).exp()).sum::<f64>().ln() + max;
+    let lse = ln(z.iter().map(|&v| exp(v as f64 - max)).sum::<f64>()) + max;
     z.iter().map(|&v| v as f64 - lse).collect()
 }
 
@@ -88,11 +90,11 @@ pub fn objective(
     for i in 0..m {
         let z = &logits[i * k..(i + 1) * k];
         let logp = log_softmax(z);
-        let p: Vec<f64> = logp.iter().map(|l| l.exp()).collect();
+        let p: Vec<f64> = logp.iter().map(|&l| exp(l)).collect();
         let a = actions[i] as usize;
         let adv = f64::from(advantages[i]);
         let log_ratio = logp[a] - f64::from(old_log_probs[i]);
-        let r = log_ratio.exp();
+        let r = exp(log_ratio);
         let rc = r.clamp(1.0 - c.clip, 1.0 + c.clip);
         let (unclipped, clipped_term) = (r * adv, rc * adv);
         policy_loss -= unclipped.min(clipped_term) * scale;
