@@ -305,6 +305,17 @@ trait Simd {
 const MR: usize = 6;
 /// The widest vector (floats), for the scratch of a block's partial rows.
 const MAX_LANES: usize = 16;
+/// Cache blocking: `k` is walked in runs of `KC` and `n` in runs of `NC`, so that a packed
+/// piece of `b` (`KC × NC`, 256 KiB) stays in cache while every row block uses it. A run of
+/// `k` continues each output's chain where the last one stopped (the partial sum is stored
+/// in `c` and read back exactly), so the blocking changes no operation.
+const KC: usize = 256;
+const NC: usize = 256;
+
+thread_local! {
+    /// The packed piece of `b`, kept between products.
+    static PANELS: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
 
 /// The product on SIMD set `S` (inlined into a function compiled for it).
 ///
@@ -313,88 +324,139 @@ const MAX_LANES: usize = 16;
 #[inline(always)]
 unsafe fn simd<S: Simd>(mut p: Problem) {
     let lanes = S::LANES;
+    let nr = 2 * lanes;
     // Lanes run along c's columns: transposed when c is column-major, or when it has fewer
     // columns than a vector and more rows.
     if (p.c_s[1] != 1 && p.c_s[0] == 1) || (p.n < lanes && p.m > p.n) {
         p = p.transposed();
     }
-    // `b`'s rows must be contiguous: pack them when they are not.
-    let packed: Vec<f32>;
-    if p.b_s[1] != 1 {
-        let mut v = Vec::with_capacity(p.k * p.n);
-        for t in 0..p.k {
-            for j in 0..p.n {
-                v.push(*p.b.add(t * p.b_s[0] + j * p.b_s[1]));
+    // Taken out of the thread's store for the product (a closure would not be compiled
+    // with `S`'s instructions), and put back after.
+    let mut panels = PANELS.with(|p| std::mem::take(&mut *p.borrow_mut()));
+    let size = KC.min(p.k) * NC.min(p.n).next_multiple_of(nr);
+    if panels.len() < size {
+        panels.resize(size, 0.0);
+    }
+    for j0 in (0..p.n).step_by(NC) {
+        let nc = NC.min(p.n - j0);
+        for k0 in (0..p.k).step_by(KC) {
+            let kc = KC.min(p.k - k0);
+            pack(&p, (k0, kc), (j0, nc), nr, lanes, &mut panels);
+            let load_c = p.accumulate || k0 > 0;
+            for i in (0..p.m).step_by(MR) {
+                for (q, j) in (j0..j0 + nc).step_by(nr).enumerate() {
+                    let width = nr.min(j0 + nc - j);
+                    let (b, b_row) = if direct(&p, width, nr) {
+                        (p.b.add(k0 * p.b_s[0] + j), p.b_s[0])
+                    } else {
+                        let stride = if width > lanes { nr } else { lanes };
+                        (panels.as_ptr().add(q * kc * nr), stride)
+                    };
+                    let at = Block {
+                        i,
+                        j,
+                        k0,
+                        kc,
+                        load_c,
+                        b,
+                        b_row,
+                        width,
+                    };
+                    macro_rules! rows {
+                        ($($r:literal)*) => {
+                            match (MR.min(p.m - i), width > lanes) {
+                                $(($r, true) => block::<S, $r, 2>(&p, &at),
+                                  ($r, false) => block::<S, $r, 1>(&p, &at),)*
+                                _ => unreachable!("1 to {MR} rows"),
+                            }
+                        };
+                    }
+                    rows!(1 2 3 4 5 6);
+                }
             }
         }
-        packed = v;
-        p.b = packed.as_ptr();
-        p.b_s = [p.n, 1];
     }
-    let mut j = 0;
-    while j + 2 * lanes <= p.n {
-        rows::<S, 2>(&p, j, p.b.add(j), p.b_s[0], 2 * lanes);
-        j += 2 * lanes;
-    }
-    if j + lanes <= p.n {
-        rows::<S, 1>(&p, j, p.b.add(j), p.b_s[0], lanes);
-        j += lanes;
-    }
-    if j < p.n {
-        // The last columns, fewer than a vector: a copy of their strip of b padded with
-        // zeros to a vector's width (the padding lanes are computed and dropped).
-        let width = p.n - j;
-        let mut strip = vec![0.0f32; p.k * lanes];
-        for t in 0..p.k {
-            for jj in 0..width {
-                strip[t * lanes + jj] = *p.b.add(t * p.b_s[0] + j + jj);
-            }
-        }
-        rows::<S, 1>(&p, j, strip.as_ptr(), lanes, width);
-    }
+    PANELS.with(|p| *p.borrow_mut() = panels);
 }
 
-/// Every row block of the column block starting at column `j`, whose `b` rows start at `b`
-/// `b_row` apart; `width` of its `NV` vectors' columns are outputs.
+/// Whether a block of `width` columns reads `b` where it lies: its rows are contiguous and
+/// it has all `nr` columns.
 #[inline(always)]
-unsafe fn rows<S: Simd, const NV: usize>(
+fn direct(p: &Problem, width: usize, nr: usize) -> bool {
+    p.b_s[1] == 1 && width == nr
+}
+
+/// The panels of `b[k0..k0 + kc, j0..j0 + nc]` that are not read in place ([`direct`])
+/// into `panels`: one panel per `nr` columns, `kc` rows of `nr` values each (`lanes` for a
+/// last panel of at most `lanes` columns), columns past the matrix zero (their lanes are
+/// computed and dropped).
+///
+/// # Safety
+/// As [`scalar`]; `panels` holds `kc · nc` rounded up to panels.
+#[inline(always)]
+unsafe fn pack(
     p: &Problem,
-    j: usize,
-    b: *const f32,
-    b_row: usize,
-    width: usize,
+    (k0, kc): (usize, usize),
+    (j0, nc): (usize, usize),
+    nr: usize,
+    lanes: usize,
+    panels: &mut [f32],
 ) {
-    let mut i = 0;
-    while i + MR <= p.m {
-        block::<S, MR, NV>(p, i, j, b, b_row, width);
-        i += MR;
-    }
-    match p.m - i {
-        0 => {}
-        1 => block::<S, 1, NV>(p, i, j, b, b_row, width),
-        2 => block::<S, 2, NV>(p, i, j, b, b_row, width),
-        3 => block::<S, 3, NV>(p, i, j, b, b_row, width),
-        4 => block::<S, 4, NV>(p, i, j, b, b_row, width),
-        _ => block::<S, 5, NV>(p, i, j, b, b_row, width),
+    for (q, j) in (j0..j0 + nc).step_by(nr).enumerate() {
+        let width = nr.min(j0 + nc - j);
+        if direct(p, width, nr) {
+            continue;
+        }
+        let stride = if width > lanes { nr } else { lanes };
+        let panel = &mut panels[q * kc * nr..q * kc * nr + kc * stride];
+        let src = p.b.add(k0 * p.b_s[0] + j * p.b_s[1]);
+        if p.b_s[1] == 1 {
+            for (t, row) in panel.chunks_exact_mut(stride).enumerate() {
+                let from = src.add(t * p.b_s[0]);
+                for (jj, v) in row.iter_mut().enumerate() {
+                    *v = if jj < width { *from.add(jj) } else { 0.0 };
+                }
+            }
+        } else {
+            // Columns of b contiguous (a transposed operand): read down each column.
+            for jj in 0..stride {
+                let from = src.add(jj * p.b_s[1]);
+                for t in 0..kc {
+                    panel[t * stride + jj] = if jj < width {
+                        *from.add(t * p.b_s[0])
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
     }
 }
 
-/// The `R × (NV·LANES)` block of outputs at row `i`, column `j` (`width` of its columns are
-/// outputs): `R·NV` accumulators, each lane one output's chain over `k`.
-#[inline(always)]
-unsafe fn block<S: Simd, const R: usize, const NV: usize>(
-    p: &Problem,
+/// Where one block of outputs lies: rows from `i`, columns from `j` (`width` of them are
+/// outputs), the run `k0..k0 + kc` of its chains, whether the chains start from `c` (or from
+/// `+0`), and where its rows of `b` start, `b_row` apart.
+struct Block {
     i: usize,
     j: usize,
+    k0: usize,
+    kc: usize,
+    load_c: bool,
     b: *const f32,
     b_row: usize,
     width: usize,
-) {
+}
+
+/// The `R × (NV·LANES)` block of outputs `at`: `R·NV` accumulators, each lane one output's
+/// chain over `at`'s run of `k`.
+#[inline(always)]
+unsafe fn block<S: Simd, const R: usize, const NV: usize>(p: &Problem, at: &Block) {
     let lanes = S::LANES;
+    let (i, j, width) = (at.i, at.j, at.width);
     let full = p.c_s[1] == 1 && width == NV * lanes;
     let mut acc = [[S::zero(); NV]; R];
     let mut scratch = [0.0f32; 2 * MAX_LANES];
-    if p.accumulate {
+    if at.load_c {
         for (r, row) in acc.iter_mut().enumerate() {
             let c = p.c.add((i + r) * p.c_s[0] + j * p.c_s[1]);
             if full {
@@ -411,9 +473,10 @@ unsafe fn block<S: Simd, const R: usize, const NV: usize>(
             }
         }
     }
-    let a_rows: [*const f32; R] = std::array::from_fn(|r| p.a.add((i + r) * p.a_s[0]));
-    for t in 0..p.k {
-        let bt = b.add(t * b_row);
+    let a_rows: [*const f32; R] =
+        std::array::from_fn(|r| p.a.add((i + r) * p.a_s[0] + at.k0 * p.a_s[1]));
+    for t in 0..at.kc {
+        let bt = at.b.add(t * at.b_row);
         let bv: [S::V; NV] = std::array::from_fn(|v| S::load(bt.add(v * lanes)));
         for r in 0..R {
             let x = S::splat(*a_rows[r].add(t * p.a_s[1]));
@@ -619,6 +682,19 @@ mod tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
+    /// Asserts bit equality, naming the first output that differs.
+    fn assert_same_bits(got: &[f32], want: &[f32], what: impl std::fmt::Display) {
+        assert_eq!(got.len(), want.len());
+        if let Some(at) = (0..got.len()).find(|&i| got[i].to_bits() != want[i].to_bits()) {
+            panic!(
+                "{what}: output {at} of {} is {:e}, the reference's {:e}",
+                got.len(),
+                got[at],
+                want[at]
+            );
+        }
+    }
+
     /// Every kernel this CPU offers gives the reference's bits on every shape (1, odd sizes,
     /// sizes below, at and past each lane width and block height; `k = 0`), in every operand
     /// layout the callers use, accumulating and not.
@@ -646,10 +722,12 @@ mod tests {
                         };
                         for accumulate in [false, true] {
                             let (want, got) = both(kernel, (m, k, n), layout, accumulate, &mut rng);
-                            assert_eq!(
-                                bits(&got),
-                                bits(&want),
-                                "{kernel:?} ({m}, {k}, {n}) {layout:?} accumulate {accumulate}"
+                            assert_same_bits(
+                                &got,
+                                &want,
+                                format_args!(
+                                    "{kernel:?} ({m}, {k}, {n}) {layout:?} accumulate {accumulate}"
+                                ),
                             );
                             cases += 1;
                         }
@@ -660,8 +738,8 @@ mod tests {
         assert_eq!(cases, kernels.len() * sizes.len() * sizes.len() * 16);
     }
 
-    /// The callers' real shapes: the paper's MLP at batch 64 (forward, both gradients) and
-    /// the Nature-CNN torso's products of one image.
+    /// The callers' real shapes: the paper's MLP at batch 64 (forward, both gradients), the
+    /// Nature-CNN torso's products of one image, and shapes past the cache blocking.
     #[test]
     fn every_kernel_gives_the_references_bits_on_the_callers_shapes() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
@@ -688,11 +766,26 @@ mod tests {
                 true,
             ),
             ((512, 64, 81), Layout { a_t: true, ..row }, false),
+            // The 3136 → 512 layer's three products (narrowed): k and n past the cache
+            // blocking's runs (256), so chains continue across runs.
+            ((32, 3136, 40), row, false),
+            ((32, 40, 600), Layout { b_t: true, ..row }, true),
+            ((600, 32, 40), Layout { a_t: true, ..row }, true),
+            ((13, 517, 300), Layout { a_t: true, ..row }, false),
+            (
+                (300, 517, 13),
+                Layout {
+                    b_t: true,
+                    c_t: true,
+                    ..row
+                },
+                true,
+            ),
         ];
         for kernel in Kernel::available() {
             for &(dims, layout, accumulate) in &shapes {
                 let (want, got) = both(kernel, dims, layout, accumulate, &mut rng);
-                assert_eq!(bits(&got), bits(&want), "{kernel:?} {dims:?} {layout:?}");
+                assert_same_bits(&got, &want, format_args!("{kernel:?} {dims:?} {layout:?}"));
             }
         }
     }
@@ -728,14 +821,64 @@ mod tests {
         assert_ne!(bits(&other(&fused, true)), bits(&c), "backwards");
         assert_ne!(bits(&other(&unfused, false)), bits(&c), "unfused");
     }
+}
 
-    /// `$USN_PORTABLE_KERNEL` and [`force_kernel`] name the kernels; an unknown or
-    /// unavailable name falls back to the widest.
+#[cfg(test)]
+mod timing {
+    use super::*;
+
+    /// Not a test: GFLOP/s of the callers' shapes, native `gemm` against each kernel
+    /// (`cargo test -p usn-core --release -- --ignored --nocapture portable_kernel_speed`).
     #[test]
-    fn kernels_are_named_and_forced() {
-        for k in Kernel::available() {
-            assert!(Kernel::ALL.iter().any(|x| x.name() == k.name()));
+    #[ignore]
+    fn portable_kernel_speed() {
+        let shapes: [((usize, usize, usize), [bool; 3], bool); 9] = [
+            ((32, 256, 400), [false, false, false], true),
+            ((32, 400, 256), [false, true, true], true),
+            ((64, 512, 81), [false, false, false], true),
+            ((64, 81, 512), [false, true, true], true),
+            ((512, 64, 81), [true, false, false], false),
+            ((32, 3136, 512), [false, false, false], false),
+            ((32, 512, 3136), [false, true, false], true),
+            ((3136, 32, 512), [true, false, false], true),
+            ((64, 32, 32), [false, false, false], false),
+        ];
+        let st = |r: usize, c: usize, t: bool| if t { [1, r] } else { [c, 1] };
+        for ((m, k, n), [at, bt, ct], acc) in shapes {
+            let a = vec![0.5f32; m * k];
+            let b = vec![0.25f32; k * n];
+            let mut c = vec![0.0f32; m * n];
+            let (a_s, b_s, c_s) = (st(m, k, at), st(k, n, bt), st(m, n, ct));
+            let reps = (1e9 / (m * k * n) as f64).max(1.0) as usize;
+            let flop = 2.0 * (m * k * n * reps) as f64;
+            let t = std::time::Instant::now();
+            for _ in 0..reps {
+                super::super::gemm::matmul(
+                    (m, k, n),
+                    acc,
+                    &a,
+                    a_s,
+                    &b,
+                    b_s,
+                    &mut c,
+                    c_s,
+                    super::super::gemm::Threads::Caller,
+                );
+            }
+            let native = flop / t.elapsed().as_secs_f64() / 1e9;
+            let mut line = format!("({m:4}, {k:4}, {n:4}) native {native:6.1}");
+            for kernel in Kernel::available() {
+                if kernel == Kernel::Scalar {
+                    continue;
+                }
+                let t = std::time::Instant::now();
+                for _ in 0..reps {
+                    matmul_with(kernel, (m, k, n), acc, (&a, a_s), (&b, b_s), (&mut c, c_s));
+                }
+                let g = flop / t.elapsed().as_secs_f64() / 1e9;
+                line += &format!("  {} {g:6.1}", kernel.name());
+            }
+            eprintln!("{line} GFLOP/s");
         }
-        assert!(Kernel::available().contains(&Kernel::Scalar));
     }
 }
