@@ -832,7 +832,8 @@ mod timing {
     #[test]
     #[ignore]
     fn portable_kernel_speed() {
-        let shapes: [((usize, usize, usize), [bool; 3], bool); 9] = [
+        type Shape = ((usize, usize, usize), [bool; 3], bool);
+        let shapes: [Shape; 9] = [
             ((32, 256, 400), [false, false, false], true),
             ((32, 400, 256), [false, true, true], true),
             ((64, 512, 81), [false, false, false], true),
