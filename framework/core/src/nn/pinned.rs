@@ -5,8 +5,9 @@
 //! Any change of the arithmetic of `Network::forward_taped`, `Network::logits`, `LossGraph`,
 //! `td_huber_loss` or `Adam::step` on one network shows here as a changed bit.
 //!
-//! The values depend on the CPU's SIMD path through `gemm` (captured on x86-64 with AVX-512);
-//! another instruction set may round differently.
+//! The values depend on the CPU's SIMD path through `gemm` (captured on x86-64 with AVX-512;
+//! they also hold on AVX2); another instruction set may round differently. In portable
+//! arithmetic they are the same on every kernel (`portable_training_steps_are_the_same_on_every_kernel`).
 
 use super::PositiveKind;
 use super::{td_huber_loss, Adam, AdamConfig, LossGraph, Network};
