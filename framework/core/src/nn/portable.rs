@@ -22,9 +22,19 @@
 //! **The paths**, chosen at run time ([`Kernel::selected`]): AVX-512F (16 lanes) or AVX2+FMA
 //! (8 lanes) on x86-64, NEON (4 lanes) on AArch64, else the scalar reference. Each computes
 //! 6 rows × 2 vectors of outputs per block from one load of `b`'s row per `k` and one
-//! broadcast of each of `a`'s 6 values. `$USN_PORTABLE_KERNEL` (`scalar`, `avx2`, `avx512`,
+//! broadcast of each of `a`'s 6 values, walking `k` and `n` in runs of 256 so that the piece
+//! of `b` in use stays in cache (a run continues each chain from the partial sum it stored in
+//! `c`, which reads back exactly); `b` is read where it lies when its rows are contiguous,
+//! else packed. On the callers' shapes it runs at `gemm`'s speed (ignored test
+//! `portable_kernel_speed`). `$USN_PORTABLE_KERNEL` (`scalar`, `avx2`, `avx512`,
 //! `neon`) or [`force_kernel`] picks one, e.g. to check that a whole training run gives the
 //! same bits on the scalar path.
+
+// Without a SIMD path (neither x86-64 nor AArch64) the blocked kernel is unused.
+#![cfg_attr(
+    not(any(target_arch = "x86_64", target_arch = "aarch64")),
+    allow(dead_code)
+)]
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
