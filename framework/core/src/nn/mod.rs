@@ -12,13 +12,17 @@
 //! The dense layers run forward and backward as one recorded operation per stack of layers
 //! (`dense.rs`), with dfdx's own arithmetic, and keep their parameters and gradients in plain
 //! buffers; dfdx records the losses. Inside [`with_subnormals_flushed`] (how `usn run` trains)
-//! the network arithmetic flushes subnormal floats to zero (`flush.rs`).
+//! the network arithmetic flushes subnormal floats to zero (`flush.rs`). Inside
+//! [`with_arithmetic`]`(Arithmetic::Portable, …)` every matrix product runs on [`portable`]'s
+//! kernel of one fixed summation order and the transcendental functions are `libm`'s
+//! ([`arith`]), so training gives the same bits on every CPU.
 //!
 //! Gradients are keyed by parameter identity: a clone of a network shares its parameters'
 //! identities (as dfdx's tensor ids), so a loss computed through a clone gives gradients an
 //! optimiser applies to the original as well.
 
 mod adam;
+pub mod arith;
 mod checkpoint;
 mod conv;
 mod dense;
@@ -31,11 +35,13 @@ mod network;
 mod ops;
 #[cfg(test)]
 mod pinned;
+pub mod portable;
 mod positive;
 #[cfg(test)]
 pub(crate) mod testutil;
 
 pub use adam::{Adam, AdamConfig, Parameters};
+pub use arith::{with_arithmetic, Arithmetic};
 pub use conv::{output_shapes, ConvSpec, NATURE_CNN};
 pub use flush::with_subnormals_flushed;
 pub use inference::InferenceMlp;
@@ -63,14 +69,15 @@ pub(crate) fn new_parameter_key() -> u64 {
     NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
-/// Row-wise softmax of a row-major `rows × cols` matrix of logits (numerically stable).
+/// Row-wise softmax of a row-major `rows × cols` matrix of logits (numerically stable;
+/// `exp` as [`arith::expf`]).
 pub fn softmax_rows(logits: &[f32], cols: usize) -> Vec<f32> {
     let mut out = logits.to_vec();
     for row in out.chunks_mut(cols) {
         let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let mut z = 0.0;
         for v in row.iter_mut() {
-            *v = (*v - max).exp();
+            *v = arith::expf(*v - max);
             z += *v;
         }
         for v in row.iter_mut() {
