@@ -575,9 +575,16 @@ fn shards_keep_to_their_folders() {
     assert!(ok, "{err}");
     let (ok, _, err) = run(&["--shard", "1/2", "--output", &whole]);
     assert!(
-        !ok && err.contains("holds the trials of a run of the whole recipe"),
+        !ok && err.contains("record(s) of trials that are not shard 1/2's"),
         "{err}"
     );
+    // A shard's own journal shipped back without its shard.json (as cluster launchers do)
+    // resumes.
+    let own = d.join("own");
+    std::fs::create_dir_all(&own).unwrap();
+    std::fs::copy(d.join("one/trials.jsonl"), own.join("trials.jsonl")).unwrap();
+    let (ok, _, err) = run(&["--shard", "1/2", "--output", &own.display().to_string()]);
+    assert!(ok, "{err}");
 
     let (ok, _, err) = run(&["--output", "a b/../x"]);
     assert!(ok, "{err}");

@@ -107,7 +107,7 @@ pub fn slug(label: &str) -> String {
 }
 
 /// `[lo, hi]` of every finite value, padded by 5 % on each side (the legend is outside the
-/// plot); a constant series gets a span of a tenth of its size (at least 1), so that its
+/// plot); a constant series gets a span of a tenth of its size (at least 0.001), so that its
 /// ticks read `0.95 1.00 1.05`, not `1.0 1.0001 1.0003`.
 pub fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
@@ -118,7 +118,7 @@ pub fn value_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let floor = (0.1 * hi.abs().max(lo.abs())).max(1e-9);
+    let floor = (0.1 * hi.abs().max(lo.abs())).max(1e-3);
     let span = (hi - lo).max(floor);
     let mid = (hi + lo) / 2.0;
     let (lo, hi) = if hi - lo < floor {

@@ -254,8 +254,22 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     crate::files::create_output_dir(out)?;
     // One run per output folder: a second one fails here, before it writes anything.
     let _lock = DirLock::acquire(out)?;
+    let (journal, mut records) = Journal::open(&out.join("trials.jsonl"))?;
+    // A shard's folder holds its own trials only.
+    let foreign = match opts.shard {
+        None => 0,
+        Some(_) => {
+            let mine: BTreeSet<&str> = trials.iter().map(|t| t.key.as_str()).collect();
+            let recipe_keys: BTreeSet<String> =
+                trial::expand(recipe).into_iter().map(|t| t.key).collect();
+            records
+                .iter()
+                .filter(|r| recipe_keys.contains(&r.key) && !mine.contains(r.key.as_str()))
+                .count()
+        }
+    };
+    shard::check_output(out, opts.shard, foreign)?;
     recipe.save_copy(out)?;
-    shard::check_output(out, opts.shard)?;
     if let Some(s) = opts.shard {
         write_atomic(
             &out.join(merge::SHARD_FILE),
@@ -268,7 +282,6 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         serde_json::to_string_pretty(&demos.meta)? + "\n",
     )?;
 
-    let (journal, mut records) = Journal::open(&out.join("trials.jsonl"))?;
     let done: BTreeSet<String> = records
         .iter()
         .filter(|r| r.status == Status::Ok)

@@ -53,13 +53,19 @@ pub fn read_file(path: &std::path::Path) -> anyhow::Result<Option<Shard>> {
 }
 
 /// Refuse a run of `shard` (`None`: the whole recipe) into the output folder `out` when `out`
-/// holds another shard's run (its `shard.json`), or, for a shard, a whole run's trials: each
+/// holds another shard's run (its `shard.json` names another shard, or none for a whole run),
+/// or when a shard's folder without `shard.json` holds records of the recipe's trials that are
+/// not the shard's (`foreign`: a whole run's journal, or another shard's). A journal of the
+/// shard's own trials (a resumed shard, as cluster launchers ship it back) is fine. Each
 /// shard has a folder of its own, and `usn merge` combines them.
-pub fn check_output(out: &std::path::Path, shard: Option<Shard>) -> anyhow::Result<()> {
+pub fn check_output(
+    out: &std::path::Path,
+    shard: Option<Shard>,
+    foreign: usize,
+) -> anyhow::Result<()> {
     let file = out.join(super::merge::SHARD_FILE);
     let found = read_file(&file)?;
     let journal = out.join("trials.jsonl");
-    let has_trials = std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0);
     let name = |s: Option<Shard>| match s {
         Some(s) => format!("shard {s}"),
         None => "the whole recipe (no --shard)".to_string(),
@@ -74,10 +80,11 @@ pub fn check_output(out: &std::path::Path, shard: Option<Shard>) -> anyhow::Resu
             name(shard),
             shard.map_or_else(|| "shard-K-of-N".to_string(), |s| s.dir_name())
         ),
-        (None, Some(s)) if has_trials => anyhow::bail!(
-            "{} holds the trials of a run of the whole recipe ({}), so shard {s} cannot write \
-             there: give the shard an output folder of its own (the default, \
-             <output>/shards/{}) and combine them with `usn merge`",
+        (None, Some(s)) if foreign > 0 => anyhow::bail!(
+            "{} holds {foreign} record(s) of trials that are not shard {s}'s ({}: a run of the \
+             whole recipe, or of another shard), so shard {s} cannot write there: give the \
+             shard an output folder of its own (the default, <output>/shards/{}) and combine \
+             them with `usn merge`",
             out.display(),
             journal.display(),
             s.dir_name()
