@@ -1,6 +1,6 @@
 //! The recipe as written: the TOML document (parsed by `toml_edit`, which keeps the span of
 //! every key and value) read key by key into the `Raw*` structs. Every unknown key, wrong type
-//! and missing key is reported with its line (see [`read`]), and whatever could be read is
+//! and missing key is reported with its line (see `read`), and whatever could be read is
 //! kept, so that validation still checks the rest of the recipe: every problem is reported at
 //! once. Only [`super::Recipe`] (validated) reaches the runner.
 
@@ -13,7 +13,7 @@ use toml_edit::{Item, TableLike, Value};
 use usn_core::params::clip;
 
 /// A whole recipe file. A section that is missing or of the wrong type was reported by
-/// [`read`]; its fields are then all `None` (or its `Option` is).
+/// `read`; its fields are then all `None` (or its `Option` is).
 #[derive(Debug, Default)]
 pub struct RawRecipe {
     pub experiment: RawExperiment,

@@ -37,7 +37,7 @@ impl LogProgress {
     pub fn finished(&mut self, failed: bool, elapsed: Duration) -> Option<String> {
         self.done += 1;
         self.failed += usize::from(failed);
-        let due = self.done % self.step == 0
+        let due = self.done.is_multiple_of(self.step)
             || self.done == self.total
             || elapsed.saturating_sub(self.last) >= EVERY;
         if !due {
