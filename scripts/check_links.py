@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Check that every relative link and image in README.md and docs/ resolves.
 
-Scans README.md and every docs/**/*.md (the built book, docs/book/, is skipped) for
+Scans README.md, examples/recipes/README.md and every docs/**/*.md (the built book,
+docs/book/, is skipped) for
 Markdown links and images (`[text](target)`, `![alt](target)`, reference definitions
 `[id]: target`), HTML `href`/`src` attributes and mdBook `{{#include path}}` directives,
 outside fenced code blocks and inline code. A target is broken when:
@@ -147,7 +148,7 @@ def targets(path: Path):
 def check_file(path: Path, root: Path) -> list[str]:
     problems = []
     rel = path.relative_to(root)
-    github = rel.parts[0] != "docs"
+    github = rel.parts[0] != "docs"  # README files render on GitHub, docs/ in mdBook
     for number, target, kind in targets(path):
         if not target or SCHEME.match(target):
             continue
@@ -178,7 +179,7 @@ def main() -> int:
     parser.add_argument("--root", default=Path(__file__).resolve().parent.parent, type=Path)
     args = parser.parse_args()
     root = args.root.resolve()
-    files = [root / "README.md"]
+    files = [root / "README.md", root / "examples" / "recipes" / "README.md"]
     docs = root / "docs"
     book = docs / "book"
     files += sorted(p for p in docs.rglob("*.md") if book not in p.parents)
