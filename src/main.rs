@@ -87,7 +87,7 @@ enum Command {
         /// The recipe file.
         recipe: PathBuf,
     },
-    /// Run the correlation study of a recipe's `[study]` section (SPEC §8).
+    /// Run the correlation study of a recipe's `[study]` section (method §8).
     Study {
         /// The recipe file.
         recipe: PathBuf,

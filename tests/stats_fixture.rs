@@ -1,9 +1,9 @@
-//! The statistics of SPEC §7 against an independent implementation: scipy.stats `f_oneway`,
+//! The statistics of method §7 against an independent implementation: scipy.stats `f_oneway`,
 //! `tukey_hsd`, `spearmanr` and `studentized_range` (`tests/fixtures/make_stats_fixture.py`
 //! writes `tests/fixtures/stats_scipy.json`).
 //!
 //! Statistics (F, q, mean differences, rho) must agree to 1e-6 relative; p-values to 1e-6
-//! absolute or relative, whichever is looser (SPEC §7). scipy's studentized range p-values are
+//! absolute or relative, whichever is looser (method §7). scipy's studentized range p-values are
 //! `1 − cdf` with an absolute quadrature tolerance near 1e-11, so tiny Tukey p-values are
 //! checked in relative terms against the fixture's separate high-accuracy tail values
 //! (`studentized_range_tail`, exact for k = 2), and ANOVA p-values (scipy's `fdtrc`, accurate

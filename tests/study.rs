@@ -1,4 +1,4 @@
-//! The correlation study (SPEC §8) end to end on a small CartPole recipe.
+//! The correlation study (method §8) end to end on a small CartPole recipe.
 
 mod common;
 

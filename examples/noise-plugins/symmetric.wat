@@ -1,4 +1,4 @@
-;; Symmetric noise (SPEC §2) written against the raw usn ABI v1 (wasm-noise/ABI.md), no SDK.
+;; Symmetric noise (method §2) written against the raw usn ABI v1 (wasm-noise/ABI.md), no SDK.
 ;; Same algorithm and counter-based generator as the Rust example plugin, so it returns
 ;; exactly the same noisy actions:
 ;;   for sample g: rng = SampleRng(seed, g); if rng.next_f64() < ε { other_than(a) } else { a }

@@ -1,5 +1,5 @@
 //! The framework's own registrations: the native environments and their heuristic experts,
-//! the DQN expert, the noise models of SPEC §2, the estimators of SPEC §3 and the `npy` dataset.
+//! the DQN expert, the noise models of method §2, the estimators of method §3 and the `npy` dataset.
 
 use crate::env::{Acrobot, CartPole, CartPoleV0, MountainCar};
 use crate::expert::{dqn, AcrobotHeuristic, CartPoleHeuristic, MountainCarHeuristic};
@@ -75,7 +75,7 @@ impl Registry {
         r.register_dataset(crate::dataset::NpyDataset);
         r.register_noise(
             "symmetric",
-            "keep a w.p. 1−ε, else uniform over the other actions (SPEC §2)",
+            "keep a w.p. 1−ε, else uniform over the other actions (method §2)",
             |a| {
                 no_params("symmetric noise", a.builtin("symmetric noise")?)?;
                 Ok(Arc::new(Symmetric))
@@ -83,18 +83,18 @@ impl Registry {
         );
         r.register_noise(
             "pair-flip",
-            "keep a w.p. 1−ε, else a+1 mod |A| (SPEC §2)",
+            "keep a w.p. 1−ε, else a+1 mod |A| (method §2)",
             |a| {
                 no_params("pair-flip noise", a.builtin("pair-flip noise")?)?;
                 Ok(Arc::new(PairFlip))
             },
         );
-        r.register_noise("state-dependent", "per-sample rate ~ TruncN(ε, 0.1²), destination from s·W_a (SPEC §2); params: shared_weights", |a| {
+        r.register_noise("state-dependent", "per-sample rate ~ TruncN(ε, 0.1²), destination from s·W_a (method §2); params: shared_weights", |a| {
             Ok(Arc::new(params_from_table::<StateDependent>(a.builtin("state-dependent noise")?)?))
         });
         r.register_noise(
             "inverse-dynamics",
-            "CIL's noisy commands: an inverse-dynamics model I(c | s, s') trained on a labelled fraction ρ = 1 − ε labels the rest (SPEC §6); params: conv, hidden, updates, batch_size, lr",
+            "CIL's noisy commands: an inverse-dynamics model I(c | s, s') trained on a labelled fraction ρ = 1 − ε labels the rest (method §6); params: conv, hidden, updates, batch_size, lr",
             |a| {
                 Ok(Arc::new(
                     params_from_table::<InverseDynamicsParams>(a.builtin("inverse-dynamics noise")?)?
@@ -104,7 +104,7 @@ impl Registry {
         );
         r.register_estimator(
             "ece",
-            "expected calibration error, 15 equal-width bins (SPEC §3; default); params: bins, scope = batch|window|epoch, window",
+            "expected calibration error, 15 equal-width bins (method §3; default); params: bins, scope = batch|window|epoch, window",
             |p| {
                 let (scope, bins) = params_from_table::<EceParams>(p)?.check(Some(15))?;
                 Ok(Arc::new(Ece { bins, scope }))
@@ -136,19 +136,19 @@ impl Registry {
         );
         r.register_estimator(
             "entropy",
-            "mean normalised predictive entropy H(p)/ln|A| (SPEC §3)",
+            "mean normalised predictive entropy H(p)/ln|A| (method §3)",
             |p| {
                 no_params("entropy", p)?;
                 Ok(Arc::new(Entropy))
             },
         );
-        r.register_estimator("max-prob", "mean of 1 − max_k p_k (SPEC §3)", |p| {
+        r.register_estimator("max-prob", "mean of 1 − max_k p_k (method §3)", |p| {
             no_params("max-prob", p)?;
             Ok(Arc::new(MaxProb))
         });
         r.register_estimator(
             "mc-dropout",
-            "4 × mean variance over T dropout passes (SPEC §3); params: passes (10); needs dropout",
+            "4 × mean variance over T dropout passes (method §3); params: passes (10); needs dropout",
             |p| {
                 let est = params_from_table::<McDropout>(p)?;
                 if !(2..=MAX_DROPOUT_PASSES).contains(&est.passes) {

@@ -1,5 +1,5 @@
 //! Policy evaluation: the return of each episode started from a fixed list of seeds, acting
-//! greedily (SPEC §6, the default) or by sampling from the policy's action probabilities.
+//! greedily (method §6, the default) or by sampling from the policy's action probabilities.
 
 use crate::env::Env;
 use crate::policy::Policy;
@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EvalPolicy {
-    /// `argmax_a π(a|s)`, as SPEC §6 prescribes.
+    /// `argmax_a π(a|s)`, as method §6 prescribes.
     #[default]
     Greedy,
     /// `a ~ π(·|s)`, one generator per episode derived from the episode's seed (for studying

@@ -1,7 +1,9 @@
 //! # usn-core — the core of usn
 //!
 //! Imitation learning from demonstrations whose discrete labels (actions, or commands) are
-//! noisy, and the USN method that makes a learner robust to that noise (`../shared/SPEC.md`).
+//! noisy, and the USN method that makes a learner robust to that noise. Every formula is in the
+//! method chapter of the guide, `docs/src/method.md`; doc comments cite its sections as
+//! `method §N` (e.g. `method §4.6`).
 //! Learner plugins depend on this crate alone; the experiment machinery (recipes, runner,
 //! reports, statistics) is `usn-experiment`.
 //!
@@ -10,13 +12,13 @@
 //!   Acrobot-v1, MountainCar-v0).
 //! - [`policy`]: the [`policy::Policy`] trait (what acts in an environment).
 //! - [`expert`]: heuristic experts, the DQN expert and what an expert's factory receives.
-//! - [`demos`]: [`demos::Demonstrations`] (SPEC §1), collection, `.npy` storage, the cache.
+//! - [`demos`]: [`demos::Demonstrations`] (method §1), collection, `.npy` storage, the cache.
 //! - [`dataset`]: the [`dataset::DatasetPlugin`] trait (demonstrations read from files, e.g.
 //!   Minari datasets), the content fingerprint, the built-in `npy` dataset.
-//! - [`noise`]: the [`noise::NoiseModel`] trait and the built-in noise models (SPEC §2).
+//! - [`noise`]: the [`noise::NoiseModel`] trait and the built-in noise models (method §2).
 //! - [`uncertainty`]: the [`uncertainty::UncertaintyEstimator`] trait and ECE, entropy,
-//!   MaxProb, MC dropout (SPEC §3).
-//! - [`loss`]: CE, GCE and the USN loss (SPEC §4–§5).
+//!   MaxProb, MC dropout (method §3).
+//! - [`loss`]: CE, GCE and the USN loss (method §4–§5).
 //! - [`nn`]: the only module that names the tensor backend (dfdx): networks (MLP, optional
 //!   convolutional torso), Adam, save/load.
 //! - [`rl`]: value-based RL pieces shared by the DQN expert and offline learners: the replay

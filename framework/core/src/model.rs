@@ -1,5 +1,5 @@
 //! The target model: the network whose uncertainty USN estimates and whose loss it reshapes
-//! (SPEC §6: BC's policy, GAIL's auxiliary head, BCQ's generative model, CIL's command module).
+//! (method §6: BC's policy, GAIL's auxiliary head, BCQ's generative model, CIL's command module).
 
 /// What USN and the uncertainty estimators need from a target model.
 pub trait TargetModel {

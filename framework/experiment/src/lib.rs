@@ -9,8 +9,8 @@
 //! - [`runner`]: trials, parallel execution, `trials.jsonl`, resume.
 //! - [`record`]: what one trial records (one line of `trials.jsonl`).
 //! - [`report`]: tables, significance tests and SVG figures from trial records.
-//! - [`study`]: the correlation study of the estimators (SPEC §8).
-//! - [`stats`]: one-way ANOVA, Tukey's HSD, Spearman correlation and their distributions (SPEC §7).
+//! - [`study`]: the correlation study of the estimators (method §8).
+//! - [`stats`]: one-way ANOVA, Tukey's HSD, Spearman correlation and their distributions (method §7).
 //! - [`files`]: atomic writes and the output folder's lock.
 //! - [`plot`]: drawing helpers shared by the report's and the study's figures.
 

@@ -1,6 +1,6 @@
 //! # usn-bc — behavioural cloning as a usn learner plugin
 //!
-//! BC's target model is the policy itself (SPEC §6): an MLP over the state trained with the
+//! BC's target model is the policy itself (method §6): an MLP over the state trained with the
 //! recipe's action loss (CE, GCE or USN) by Adam, on shuffled mini-batches, and evaluated
 //! greedily. The paper's setting is the default: 3 hidden layers of 32 units, Adam, 20
 //! epochs. Image observations (`[c, h, w]`, e.g. Atari's 4 stacked 84 × 84 frames) get the

@@ -1,4 +1,4 @@
-//! The training loop shared by `bcq` and `uwac` (SPEC §6; the paper's Algorithm 5, §5.3).
+//! The training loop shared by `bcq` and `uwac` (method §6; the paper's Algorithm 5, §5.3).
 //!
 //! Per update, on a batch of `B` transitions `(s, ã, s', terminated)` drawn uniformly with
 //! replacement from the demonstrations (`ã` the noisy label, the only action there is):

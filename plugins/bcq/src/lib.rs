@@ -1,6 +1,6 @@
 //! # usn-bcq — offline imitation by discrete BCQ with an ICM reward, and UWAC
 //!
-//! The paper's offline imitation learners (SPEC §6, the paper's §5.3 and Algorithm 5):
+//! The paper's offline imitation learners (method §6, the paper's §5.3 and Algorithm 5):
 //!
 //! - `learner = "bcq"`: discrete BCQ (Fujimoto, Conti, Ghavamzadeh & Pineau 2019) whose
 //!   reward is the Intrinsic Curiosity Module's (Pathak et al. 2017), never the environment's.

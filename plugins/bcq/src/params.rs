@@ -1,7 +1,7 @@
 //! The hyper-parameters of `learner = "bcq"` and `learner = "uwac"` (a method's `params`
 //! table), their defaults and their checked ranges.
 //!
-//! Defaults are tianshou's discrete-BCQ CartPole settings (SPEC §6: `τ = 0.3`, imitation-logits
+//! Defaults are tianshou's discrete-BCQ CartPole settings (method §6: `τ = 0.3`, imitation-logits
 //! penalty `1e-2`, `γ = 0.99`, lr 3e-4, batch 64, hidden `[64, 64]`, the target copied every
 //! 320 updates — tianshou's policy default of 8000 is for Atari-length runs, set
 //! `target_update = 8000` there) and its ICM's (reward scale 0.01, forward weight 0.2).

@@ -1,4 +1,4 @@
-//! BCQ's action constraint and its greedy policy (SPEC §6; Fujimoto, Conti, Ghavamzadeh &
+//! BCQ's action constraint and its greedy policy (method §6; Fujimoto, Conti, Ghavamzadeh &
 //! Pineau 2019, discrete BCQ).
 //!
 //! Action `a` is allowed in `s` when `G(a|s)/max_â G(â|s) ≥ τ`, i.e. — as tianshou applies

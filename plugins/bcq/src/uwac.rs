@@ -1,6 +1,6 @@
 //! UWAC's uncertainty weights (Wu, Zhai, Srivastava, Susskind, Zhang, Salakhutdinov & Goh,
 //! *Uncertainty Weighted Actor-Critic for Offline Reinforcement Learning*, ICML 2021, eq. 8;
-//! SPEC §6), on top of discrete BCQ.
+//! method §6), on top of discrete BCQ.
 //!
 //! For a batch, the target network runs `T` stochastic forward passes (MC dropout) on the next
 //! states; at each row's bootstrap action `a*` (BCQ's constrained argmax of the online

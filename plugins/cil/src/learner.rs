@@ -1,4 +1,4 @@
-//! Training CIL (SPEC §6, the paper's eq. 16–19): every mini-batch, the branch `ĉ` selects
+//! Training CIL (method §6, the paper's eq. 16–19): every mini-batch, the branch `ĉ` selects
 //! (the corrected command by default) is trained on `‖s − s_gt‖² + λ_a‖a − a_gt‖²`, `C_ω` on
 //! the recipe's loss (CE → CIL-CE, GCE → CIL-GCE, USN → CIL-USN) against the noisy commands,
 //! and the image and measurement modules on the sum. The scores come from the held-out end of

@@ -1,7 +1,7 @@
 //! # usn-cil — conditional imitation learning as a usn learner plugin
 //!
 //! CIL (Codevilla et al. 2018) with the paper's command-correction module (§6, Fig. 22 b;
-//! SPEC §6): an image module and a measurement module give the joint features `J`; one action
+//! method §6): an image module and a measurement module give the joint features `J`; one action
 //! branch per command predicts steer and acceleration; the branch is switched by the corrected
 //! command `ĉ = argmax C_ω(J)`, where `C_ω` — the **target model** — is trained on the
 //! (noisy) commands with the recipe's loss: CE gives CIL-CE, GCE CIL-GCE, USN CIL-USN, with

@@ -2,7 +2,7 @@
 //! measurement module `M(m)` whose outputs, side by side, are the joint features
 //! `J = ⟨I(i), M(m)⟩`; on `J`, one action branch `A^k` per command (steer and acceleration)
 //! and the command-correction module `C_ω(J)` (the command's logits), the **target model**
-//! USN trains (SPEC §6). Each module is a [`Network`]; the branches and `C_ω` continue the
+//! USN trains (method §6). Each module is a [`Network`]; the branches and `C_ω` continue the
 //! graph of `J` ([`Network::forward_from`]), so the action loss and `C_ω`'s loss both reach
 //! the image and measurement modules.
 //!

@@ -8,7 +8,7 @@ use usn_core::params::{check_hidden_bounds, clip, ParamError};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Switch {
-    /// The corrected command `ĉ = argmax C_ω(J)` (CIL-USN and its baselines, SPEC §6), in
+    /// The corrected command `ĉ = argmax C_ω(J)` (CIL-USN and its baselines, method §6), in
     /// training and evaluation.
     #[default]
     Corrected,

@@ -1,7 +1,7 @@
 //! # usn-driving — a procedural urban driving data source for conditional imitation
 //!
 //! A stand-in for the CARLA imitation-learning dataset (Codevilla et al. 2018) that runs
-//! anywhere and is deterministic from its seed (SPEC §6, CIL): a square grid of two-lane roads
+//! anywhere and is deterministic from its seed (method §6, CIL): a square grid of two-lane roads
 //! ([`world`]), a car following a planned route of turns, driven by a pure-pursuit driver
 //! ([`car`]), and per frame
 //! - a small top-down camera image that turns with the car ([`render`]; `3 × 22 × 50` by

@@ -1,4 +1,4 @@
-//! GAIL's discriminator `D = f_d∘h` and its auxiliary action head `f_l∘h` (SPEC §6, the
+//! GAIL's discriminator `D = f_d∘h` and its auxiliary action head `f_l∘h` (method §6, the
 //! paper's §5.2 and eq. 14).
 //!
 //! - `h` is a feature trunk on the **state** (an MLP, or the Nature-DQN convolutions for

@@ -1,6 +1,6 @@
 //! The online imitation loop (the paper's §5.2): PPO's agent collects a rollout, the
 //! discriminator (or critic, or classifiers) takes its steps on the rollout's pairs against
-//! demonstration pairs, the agent is rewarded by it — never by the environment (SPEC §1) —
+//! demonstration pairs, the agent is rewarded by it — never by the environment (method §1) —
 //! and PPO updates. The variants differ only in the discriminator's objective and reward
 //! ([`Variant`], [`crate::ril_co`], [`crate::sail`]).
 

@@ -1,6 +1,6 @@
 //! # usn-gail — online imitation: GAIL with PPO, GAIL-USN, RIL_CO and SAIL-soft
 //!
-//! The paper's online imitation learners (SPEC §6, the paper's §5.2 and eq. 14). Each trains
+//! The paper's online imitation learners (method §6, the paper's §5.2 and eq. 14). Each trains
 //! a PPO agent ([`usn_core::rl::ppo`]; its actor first cloned from the noisy demonstrations,
 //! [`bc_init`]) on a reward from a discriminator between the agent's pairs and the
 //! demonstrations' ([`discriminator`]), in the recipe's environment (they declare

@@ -2,7 +2,7 @@
 //! linear decision score `z = w·s` (params `weights`, default CartPole's `θ + 0.5·θ̇`), a label
 //! flips with probability `ε · 2 / (1 + exp(|z| / width))` (param `width`, default 0.05):
 //! `ε` on the boundary itself, falling to 0 far from it. A flipped label goes to a uniformly
-//! drawn other action. Unlike SPEC §2's state-dependent model, here the flip *rate* depends on
+//! drawn other action. Unlike method §2's state-dependent model, here the flip *rate* depends on
 //! the state.
 
 use usn_noise_sdk::{export_noise_model, Config, NoiseModel, SampleRng};

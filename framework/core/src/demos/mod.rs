@@ -1,5 +1,5 @@
-//! Demonstrations (SPEC §1): transitions `(s, a, s', terminated, truncated)` recorded from an
-//! expert, with the metadata SPEC §1 requires and optional named side columns; collection,
+//! Demonstrations (method §1): transitions `(s, a, s', terminated, truncated)` recorded from an
+//! expert, with the metadata method §1 requires and optional named side columns; collection,
 //! storage as `.npy` files plus `meta.json` (readable with numpy), and a cache keyed by a hash
 //! of what produced them.
 
@@ -26,7 +26,7 @@ pub enum Budget {
     Episodes(usize),
 }
 
-/// What SPEC §1 requires a demonstration set to record about itself.
+/// What method §1 requires a demonstration set to record about itself.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DemoMeta {
     /// Environment id.

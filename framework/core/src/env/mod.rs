@@ -48,7 +48,7 @@ impl std::fmt::Debug for EnvBuilder {
 /// What one step of an environment returned (the observation is read with [`Env::observation`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepOutcome {
-    /// Reward of this step (recorded for reporting; no learner reads it, SPEC §1).
+    /// Reward of this step (recorded for reporting; no learner reads it, method §1).
     pub reward: f64,
     /// The episode ended in a terminal state.
     pub terminated: bool,

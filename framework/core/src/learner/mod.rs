@@ -1,4 +1,4 @@
-//! The learner contract (SPEC §6). A learner is a plugin crate under `plugins/` that registers
+//! The learner contract (method §6). A learner is a plugin crate under `plugins/` that registers
 //! a [`LearnerPlugin`]; the plugin checks a method's `params` and builds a [`Learner`].
 //!
 //! A learner
@@ -26,7 +26,7 @@ use crate::policy::Policy;
 use std::collections::BTreeMap;
 
 /// The metric every learner with a policy can be scored by: the mean return of its policy over
-/// the recipe's evaluation episodes (computed by the runner, SPEC §6).
+/// the recipe's evaluation episodes (computed by the runner, method §6).
 pub const RETURN: &str = "return";
 
 /// What a learner needs from a recipe, checked at validation.
@@ -121,7 +121,7 @@ pub struct TrainContext<'a> {
     pub seed: u64,
     /// Builds fresh instances of the recipe's environment; `Some` when the learner's
     /// [`Needs::environment`] is set. A learner must never read its rewards into anything it
-    /// trains on unless its method says so (SPEC §1: imitation learners use no reward).
+    /// trains on unless its method says so (method §1: imitation learners use no reward).
     pub env: Option<&'a EnvBuilder>,
     /// Where to report progress.
     pub progress: &'a dyn Progress,
@@ -150,7 +150,7 @@ impl<'a> TrainContext<'a> {
 /// What training produced.
 #[derive(Default)]
 pub struct Trained {
-    /// The policy to evaluate by return (greedy, SPEC §6), where the learner has one.
+    /// The policy to evaluate by return (greedy, method §6), where the learner has one.
     pub policy: Option<Box<dyn Policy>>,
     /// The target model USN trained (what `usn study` inspects).
     pub target: Option<Box<dyn TargetModel>>,

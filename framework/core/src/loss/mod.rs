@@ -1,4 +1,4 @@
-//! Action losses (SPEC §4–§5): CE, GCE and USN, as one [`ActionLoss`] a learner applies to
+//! Action losses (method §4–§5): CE, GCE and USN, as one [`ActionLoss`] a learner applies to
 //! its target model's logits without knowing how the loss is made.
 
 mod exclude;
@@ -23,11 +23,11 @@ use std::sync::Arc;
 /// owns their names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum LossKind {
-    /// Softmax cross-entropy (SPEC §5).
+    /// Softmax cross-entropy (method §5).
     Ce,
-    /// Generalised cross-entropy (SPEC §5).
+    /// Generalised cross-entropy (method §5).
     Gce,
-    /// USN (SPEC §4): a positive loss plus soft negative learning.
+    /// USN (method §4): a positive loss plus soft negative learning.
     Usn,
 }
 
@@ -54,10 +54,10 @@ impl LossKind {
     /// One line for `usn list`.
     pub fn summary(self) -> &'static str {
         match self {
-            Self::Ce => "softmax cross-entropy (SPEC §5)",
-            Self::Gce => "generalised cross-entropy (1 − p_a^q)/q, q = 0.7 (SPEC §5)",
+            Self::Ce => "softmax cross-entropy (method §5)",
+            Self::Gce => "generalised cross-entropy (1 − p_a^q)/q, q = 0.7 (method §5)",
             Self::Usn => {
-                "USN: positive loss + soft negative learning on the B·(1−U) largest losses (SPEC §4)"
+                "USN: positive loss + soft negative learning on the B·(1−U) largest losses (method §4)"
             }
         }
     }
@@ -84,7 +84,7 @@ impl std::fmt::Display for LossKind {
 pub enum ActionLoss {
     /// A plain positive loss (CE or GCE) on the noisy labels.
     Positive(PositiveKind),
-    /// USN (SPEC §4): positive loss + soft negative learning on the `B·(1 − U)`
+    /// USN (method §4): positive loss + soft negative learning on the `B·(1 − U)`
     /// largest-loss samples, `U` from the estimator (or as `config.selection` says,
     /// [`selection`]).
     Usn {
@@ -143,7 +143,7 @@ impl ActionLoss {
     }
 
     /// The loss of one mini-batch from the target model's logits, and its diagnostics.
-    /// `rng` draws USN's complementary actions (fresh at every step, SPEC §4.6).
+    /// `rng` draws USN's complementary actions (fresh at every step, method §4.6).
     ///
     /// Stateless: a loss that [needs a session](ActionLoss::needs_session) gets the fallbacks
     /// of a throw-away [`LossSession`] (see its module documentation); learners that keep a
@@ -187,7 +187,7 @@ impl ActionLoss {
         )
     }
 
-    /// USN's step once `U` and `B_N` are known (SPEC §4.5–§4.8, with the selection rule and
+    /// USN's step once `U` and `B_N` are known (method §4.5–§4.8, with the selection rule and
     /// the choice of complementary label of `config`).
     #[allow(clippy::too_many_arguments)]
     fn usn_step(

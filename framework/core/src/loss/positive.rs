@@ -1,4 +1,4 @@
-//! Reference (plain `f64`) positive losses per sample, SPEC §5 (`exp`, `ln`, `powf` as
+//! Reference (plain `f64`) positive losses per sample, method §5 (`exp`, `ln`, `powf` as
 //! [`crate::nn::arith`]'s, so portable in portable arithmetic). The training path computes
 //! the same quantities on tensors in [`crate::nn::LossGraph`]; tests hold the two together.
 
@@ -6,8 +6,8 @@ use crate::model::TargetModel;
 use crate::nn::arith::{exp, ln, powf};
 use crate::nn::PositiveKind;
 
-/// The positive loss `kind` (SPEC §5) of every sample of a batch of `model` against `labels`,
-/// dropout off, no gradient (what the correlation study measures, SPEC §8).
+/// The positive loss `kind` (method §5) of every sample of a batch of `model` against `labels`,
+/// dropout off, no gradient (what the correlation study measures, method §8).
 pub fn per_sample(
     model: &dyn TargetModel,
     states: &[f32],

@@ -1,14 +1,14 @@
 //! USN's selection rules (which samples get the negative term, `I_N`, and whether they leave
-//! the positive term) and its choice of complementary label. The paper's rule (SPEC §4) is the
+//! the positive term) and its choice of complementary label. The paper's rule (method §4) is the
 //! default; the others come from the noisy-label literature and the README's analysis of why
 //! the paper's rule cannot separate from CE ("Why BC-USN does not beat BC here").
 //!
 //! Every rule selects the **largest** positive losses (the tail of the stable ascending
-//! argsort, SPEC §4.5); they differ in how many and in what happens to them:
+//! argsort, method §4.5); they differ in how many and in what happens to them:
 //!
 //! | rule | `B_N` | positive term on |
 //! |---|---|---|
-//! | `paper` | `⌊B·(1 − U)⌋` | every sample (SPEC §4) |
+//! | `paper` | `⌊B·(1 − U)⌋` | every sample (method §4) |
 //! | `suspected` | `⌊B·U⌋` (the suspected-noisy samples) | the others, `M \ I_N` |
 //! | `small-loss` | `B − ⌊B·(1 − R(e))⌋`, `R(e) = U·min(e/T_k, 1)` | the `⌊B(1 − R(e))⌋` smallest |
 //! | `oracle` | `⌊B·ε̂⌋`, `ε̂` the realised flip rate of the training set | the others |
@@ -28,7 +28,7 @@
 //! by the noise model. Without clean labels it selects nothing.
 //!
 //! The complementary label `ā_i` of a selected sample is either `uniform` in `A \ {ã_i}`
-//! (SPEC §4.6; the default) or `observed`: `ā_i = ã_i`, pushing the observed label down —
+//! (method §4.6; the default) or `observed`: `ā_i = ã_i`, pushing the observed label down —
 //! never the true action by chance. `observed` is only for the rules that take the selected
 //! samples out of the positive term: on a sample that the positive term also fits, `−ln p_ã −
 //! λ ln(1 − p_ã)` is minimised at `p_ã = 1/(1 + λ)`, pulling a small `p_ã` *up*.
@@ -63,7 +63,7 @@
 /// Which samples get the negative term, and whether they leave the positive term.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Selection {
-    /// `⌊B·(1 − U)⌋` largest losses; positive term on every sample (SPEC §4).
+    /// `⌊B·(1 − U)⌋` largest losses; positive term on every sample (method §4).
     #[default]
     Paper,
     /// `⌊B·U⌋` largest losses, out of the positive term.
@@ -129,7 +129,7 @@ impl Selection {
 /// The complementary label of a selected sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum NegativeLabel {
-    /// Uniform in `A \ {ã}`, fresh at every step (SPEC §4.6).
+    /// Uniform in `A \ {ã}`, fresh at every step (method §4.6).
     #[default]
     Uniform,
     /// The observed label itself, `ā = ã`.

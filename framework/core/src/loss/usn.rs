@@ -1,4 +1,4 @@
-//! USN (SPEC §4, the paper's Algorithm 4) for one mini-batch of size `B`:
+//! USN (method §4, the paper's Algorithm 4) for one mini-batch of size `B`:
 //! `U = estimator(p, ã)`; `B_N = ⌊B·(1 − U)⌋`; the selected set `I_N` is the `B_N` samples
 //! with the largest positive loss; each gets a fresh complementary action `ā_i` uniform in
 //! `A \ {ã_i}` and the soft target `y_i = (1 − α)·onehot(ā_i) + (α/|A|)·1`;
@@ -23,9 +23,9 @@ pub struct UsnConfig {
     pub lambda_neg: f32,
     /// Smooth rate α of the soft negative targets (0.01 by default).
     pub alpha: f32,
-    /// Which samples are selected (`paper`, SPEC §4, by default).
+    /// Which samples are selected (`paper`, method §4, by default).
     pub selection: Selection,
-    /// The complementary label of a selected sample (`uniform`, SPEC §4.6, by default).
+    /// The complementary label of a selected sample (`uniform`, method §4.6, by default).
     pub negative: NegativeLabel,
 }
 

@@ -1,4 +1,4 @@
-//! The tensor side of the losses. The action losses (SPEC §4–§5): the positive term (CE or
+//! The tensor side of the losses. The action losses (method §4–§5): the positive term (CE or
 //! GCE) per sample and the soft negative term, combined as `(Σ L_pos + λ_neg·Σ L_neg) / B`.
 //! *Which* samples get a negative term and with which targets is decided outside, in
 //! [`crate::loss`]; this module only does the differentiable arithmetic. Besides: the DQN's
@@ -457,7 +457,7 @@ pub fn td_huber_loss(q: Logits, actions: &[u32], targets: &[f32]) -> Loss {
 
 /// [`td_huber_loss`] with one weight per sample (no gradient): `(1/B)·Σ_i w_i·huber(Q(s_i,
 /// a_i) − y_i)`, gradient `G_ij = [j = a_i]·w_i·clamp(Q(s_i, a_i) − y_i, −1, 1)/B`. UWAC's
-/// uncertainty-weighted Bellman error (Wu et al. 2021, SPEC §6) weights each transition by
+/// uncertainty-weighted Bellman error (Wu et al. 2021, method §6) weights each transition by
 /// `β / Var[Q_target]`.
 ///
 /// # Panics

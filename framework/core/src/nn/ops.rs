@@ -2,7 +2,7 @@
 //! concatenating two outputs (or an output and constant columns) side by side, and their
 //! difference. With [`super::Network::forward_from`], which continues a graph through a
 //! dense network, they compose networks whose input is another network's output — e.g. the
-//! ICM's forward and inverse models on top of its feature net (SPEC §6), where the gradient
+//! ICM's forward and inverse models on top of its feature net (method §6), where the gradient
 //! of every loss flows back into the feature net.
 
 use super::Logits;
@@ -109,7 +109,7 @@ mod tests {
         assert_eq!(d.values(), want);
     }
 
-    /// Networks on top of another, in the ICM's shape (SPEC §6): `fwd(concat(φ(x), onehot))`
+    /// Networks on top of another, in the ICM's shape (method §6): `fwd(concat(φ(x), onehot))`
     /// regressed onto `φ(x')` and `inv(concat(φ(x), φ(x')))` classified, `φ` appearing in
     /// four places. Finite differences of every parameter of all three networks.
     #[test]

@@ -1,4 +1,4 @@
-//! The positive term of the action losses (SPEC §4: CE `−ln p_a`, or GCE `(1 − p_a^q)/q`),
+//! The positive term of the action losses (method §4: CE `−ln p_a`, or GCE `(1 − p_a^q)/q`),
 //! summed over the batch, as **one** recorded operation of the graph.
 //!
 //! [`super::LossGraph`] used to build it from dfdx operations: `log_softmax` (an off-tape

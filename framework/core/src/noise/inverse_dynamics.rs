@@ -1,4 +1,4 @@
-//! Noisy commands the paper's way (SPEC §6, CIL; the paper's §6.2 and Appendix A): an
+//! Noisy commands the paper's way (method §6, CIL; the paper's §6.2 and Appendix A): an
 //! inverse-dynamics model `I(c | o_t, o_{t+1})` is trained with cross-entropy on a labelled
 //! fraction `ρ = 1 − ε` of the samples (drawn uniformly without replacement), and its
 //! predictions replace the labels of the rest. The labelled part keeps its true labels, so the

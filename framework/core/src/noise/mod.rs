@@ -1,10 +1,10 @@
-//! Noise models: corrupt the action labels of a demonstration set, never its states (SPEC §2).
+//! Noise models: corrupt the action labels of a demonstration set, never its states (method §2).
 //!
 //! A [`NoiseModel`] maps (states, expert actions, |A|, |S|, ε, seed) to one noisy action per
 //! sample, deterministically given its seed. [`corrupt`] runs one, checks every returned
 //! action is in range and reports the realised flip rate and the empirical transition matrix.
 //! A model that also reads the transitions (next states and the states' shape: CIL's
-//! inverse-dynamics commands, SPEC §6) says so ([`NoiseModel::needs_transitions`]) and is run
+//! inverse-dynamics commands, method §6) says so ([`NoiseModel::needs_transitions`]) and is run
 //! by [`corrupt_with`].
 
 pub mod inverse_dynamics;

@@ -1,4 +1,4 @@
-//! Pair-flip noise (SPEC §2): `M[p][p] = 1 − ε`, `M[p][(p + 1) mod |A|] = ε`, zero elsewhere.
+//! Pair-flip noise (method §2): `M[p][p] = 1 − ε`, `M[p][(p + 1) mod |A|] = ε`, zero elsewhere.
 
 use super::{NoiseInput, NoiseModel};
 use rand::Rng;

@@ -1,4 +1,4 @@
-//! State-dependent noise (SPEC §2; Algorithm 2 of the paper, after Xia et al. 2020).
+//! State-dependent noise (method §2; Algorithm 2 of the paper, after Xia et al. 2020).
 //!
 //! Per noise instance, in this order: per-sample flip rates `q_i ~ N(ε, 0.1²)` truncated to
 //! `[0, 1]`; then one weight matrix per true class `W_c ∈ R^{|S|×|A|}` with `N(0, 1)` entries
@@ -24,7 +24,7 @@ pub struct StateDependent {
     pub shared_weights: bool,
 }
 
-/// Standard deviation of the per-sample flip rates (SPEC §2).
+/// Standard deviation of the per-sample flip rates (method §2).
 pub const FLIP_RATE_STD: f64 = 0.1;
 
 impl NoiseModel for StateDependent {
@@ -177,7 +177,7 @@ mod tests {
             a.transition[0],
             b.transition[0]
         );
-        // ...while the overall rate is q_i's mean in both (SPEC §2: P(ã ≠ a) = q_i).
+        // ...while the overall rate is q_i's mean in both (method §2: P(ã ≠ a) = q_i).
         assert_flip_rate(&a, n, 0.4);
         assert_flip_rate(&b, n, 0.4);
     }

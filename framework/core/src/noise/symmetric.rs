@@ -1,4 +1,4 @@
-//! Symmetric noise (SPEC §2): keep `a` with probability `1 − ε`, otherwise draw uniformly
+//! Symmetric noise (method §2): keep `a` with probability `1 − ε`, otherwise draw uniformly
 //! among the other `|A| − 1` actions. `M[p][p] = 1 − ε`, `M[p][q] = ε / (|A| − 1)`.
 
 use super::{NoiseInput, NoiseModel};

@@ -1,5 +1,5 @@
 //! A true truncated normal `N(μ, σ²)` restricted to `[lo, hi]`, by rejection sampling
-//! (exact; never a clamp, which would pile mass on the bounds). SPEC §2 draws the
+//! (exact; never a clamp, which would pile mass on the bounds). method §2 draws the
 //! state-dependent model's per-sample flip rates from `N(ε, 0.1²)` truncated to `[0, 1]`.
 
 use rand::Rng;

@@ -1,4 +1,4 @@
-//! Observation storage: rows of `dim` values (a state each, SPEC §1: an `f32` feature vector
+//! Observation storage: rows of `dim` values (a state each, method §1: an `f32` feature vector
 //! or an image tensor), held as `f32` or — when every value is exactly `k / 255` for an integer
 //! `k` in `0..=255`, as Atari's scaled frames and CARLA's images are — as one byte `k` per value,
 //! a quarter of the memory. The byte encoding is exact: decoding gives back the very `f32`

@@ -1,5 +1,5 @@
 //! Next states without repetition. Inside an episode the next state `s'_i` of a transition is
-//! the state `s_{i+1}` of the next one (SPEC §1's transitions are consecutive); storing it again
+//! the state `s_{i+1}` of the next one (method §1's transitions are consecutive); storing it again
 //! doubles a set's memory. [`NextStates`] stores a next state only where it is *not* bit for
 //! bit the following state (at episode ends, mostly) and reads the others from the states, so
 //! every next state a learner reads is exactly the one recorded.

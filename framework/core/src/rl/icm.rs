@@ -1,8 +1,8 @@
 //! The Intrinsic Curiosity Module (Pathak, Agrawal, Efros & Darrell 2017) as tianshou's
 //! `IntrinsicCuriosityModule` / `ICMPolicy` implement it — the reward of the paper's offline
-//! imitation learners (discrete BCQ, SPEC §6), which never read the environment's reward.
+//! imitation learners (discrete BCQ, method §6), which never read the environment's reward.
 //!
-//! SPEC §6, for a batch of transitions `(s_i, a_i, s'_i)`:
+//! method §6, for a batch of transitions `(s_i, a_i, s'_i)`:
 //! - a feature net `φ` (an MLP, or a convolutional torso for images);
 //! - a forward model predicting `φ̂(s') = f([φ(s), onehot(a)])`;
 //! - an inverse model classifying `a` from `[φ(s), φ(s')]`;
@@ -32,9 +32,9 @@ pub struct IcmConfig {
     pub feature_dim: usize,
     /// Hidden layer widths of the forward and the inverse model (tianshou: `[64]`).
     pub model_hidden: Vec<usize>,
-    /// `reward_scale`: the intrinsic reward is `reward_scale · e` (SPEC §6: 0.01).
+    /// `reward_scale`: the intrinsic reward is `reward_scale · e` (method §6: 0.01).
     pub reward_scale: f32,
-    /// `β`, the forward error's weight in the loss (SPEC §6: 0.2).
+    /// `β`, the forward error's weight in the loss (method §6: 0.2).
     pub forward_weight: f32,
     /// Adam's learning rate for the module.
     pub lr: f32,
@@ -170,7 +170,7 @@ impl Icm {
     }
 }
 
-/// SPEC §6's ICM loss on networks `(φ, forward, inverse)`.
+/// method §6's ICM loss on networks `(φ, forward, inverse)`.
 fn icm_loss(
     (phi, forward, inverse): (&Network, &Network, &Network),
     cfg: &IcmConfig,

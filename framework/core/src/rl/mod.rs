@@ -11,11 +11,11 @@
 //!   argmax over allowed actions (discrete BCQ, Fujimoto et al. 2019), or given;
 //! - [`TargetNetwork`]: the target network and its copy schedule (a hard copy of the online
 //!   network every `every` steps);
-//! - [`Icm`]: the Intrinsic Curiosity Module (Pathak et al. 2017, SPEC §6), the reward of
+//! - [`Icm`]: the Intrinsic Curiosity Module (Pathak et al. 2017, method §6), the reward of
 //!   offline imitation learners that must not read the environment's.
 //!
 //! - [`ppo`]: proximal policy optimisation over [`VecEnv`], several copies of an environment
-//!   stepped together (GAIL's agent, SPEC §6).
+//!   stepped together (GAIL's agent, method §6).
 //!
 //! Only `terminated` stops bootstrapping. A transition cut by a time limit (`truncated`) is
 //! stored as not terminated, so its target still bootstraps from `s'`: the episode did not

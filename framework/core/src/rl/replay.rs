@@ -71,7 +71,7 @@ impl ReplayBuffer {
     /// A full buffer holding exactly the given offline transitions (capacity = their number),
     /// transition `i` in slot `i`: `states` and `next_states` `n` rows of `dim` (copied in
     /// their storage: frames held as bytes stay bytes), the other slices of length `n`. The
-    /// rewards are the caller's (demonstrations carry no reward a learner may read, SPEC §1:
+    /// rewards are the caller's (demonstrations carry no reward a learner may read, method §1:
     /// an offline learner supplies its own, e.g. an intrinsic one).
     ///
     /// Fails if the lengths disagree or there is no transition.

@@ -5,7 +5,7 @@
 //! Copies are stepped in order on the calling thread, so the result is a function of the
 //! seed alone. Copy `i`'s `j`-th episode starts from `derive_seed(seed, ["env", i,
 //! "episode", j])`. The environment's rewards are summed into episode returns for
-//! **reporting** (a learner's progress); imitation learners never train on them (SPEC §1).
+//! **reporting** (a learner's progress); imitation learners never train on them (method §1).
 
 use crate::env::{Env, EnvBuilder};
 use crate::rng::derive_seed;

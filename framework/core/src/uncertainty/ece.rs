@@ -1,4 +1,4 @@
-//! Expected calibration error (Guo et al. 2017), the default estimator (SPEC §3): 15
+//! Expected calibration error (Guo et al. 2017), the default estimator (method §3): 15
 //! equal-width bins on `conf_i = max_k p_ik`, bin `b` holding `conf ∈ ((b−1)/15, b/15]`;
 //! `ECE = Σ_b (n_b/B)·|acc_b − conf_b|` with `acc_b` the fraction of the bin whose argmax is
 //! the label and `conf_b` its mean confidence. Computable on a [`Scope`] other than the batch.
@@ -11,7 +11,7 @@ use crate::model::TargetModel;
 pub struct Ece {
     /// Number of bins.
     pub bins: usize,
-    /// Where it is computed ([`Scope::Batch`], SPEC §3, by default).
+    /// Where it is computed ([`Scope::Batch`], method §3, by default).
     pub scope: Scope,
 }
 

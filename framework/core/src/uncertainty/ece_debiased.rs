@@ -17,7 +17,7 @@
 //! model at any batch size, where the plug-in ECE of a mini-batch of 64 is ≈ 0.1.
 //!
 //! **Units.** `U` is a *squared* gap (a model over-confident by 0.1 everywhere scores ≈ 0.01),
-//! not the L1 ECE of SPEC §3. It can be negative (a calibrated model, by chance); the trait
+//! not the L1 ECE of method §3. It can be negative (a calibrated model, by chance); the trait
 //! clamps it into `[1e-6, 1 − 1e-6]` like every estimate. With `n < 2` it is 0.
 
 use super::ece_mass::{bin_stats, equal_mass_bins, sorted_top_labels, TopLabel};

@@ -1,7 +1,7 @@
 //! ECE with **equal-mass** bins (Nixon et al. 2019; Roelofs et al. 2022): the samples, sorted
 //! by confidence `conf_i = max_k p_ik` (ties in batch order), are split into `M` contiguous
 //! bins of sizes as equal as possible — the first `n mod M` bins hold `⌊n/M⌋ + 1`, the rest
-//! `⌊n/M⌋`, as numpy's `array_split` — and `ECE = Σ_b (n_b/n)·|acc_b − conf_b|` as in SPEC §3
+//! `⌊n/M⌋`, as numpy's `array_split` — and `ECE = Σ_b (n_b/n)·|acc_b − conf_b|` as in method §3
 //! (`acc_b` the fraction of the bin whose argmax is the label, `conf_b` its mean confidence).
 //! With `n < M` each sample is its own bin. Equal-width bins leave most bins empty when the
 //! model is confident; equal-mass bins spend every bin on data.

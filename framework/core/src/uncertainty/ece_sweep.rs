@@ -5,7 +5,7 @@
 //! increasing confidence) are not non-decreasing (`acc_{j+1} ≥ acc_j`, ties allowed); `b*` is
 //! the last monotone `b` (as in the authors' sweep, which stops at the first violation rather
 //! than searching every `b`). Then `ECE_sweep = Σ_{b ≤ b*} (n_b/n)·|acc_b − conf_b|` (the L1
-//! form, comparable with SPEC §3's ECE). A true calibration curve is monotone, so more bins
+//! form, comparable with method §3's ECE). A true calibration curve is monotone, so more bins
 //! than monotonicity allows fit noise; fewer bins under-resolve it.
 //!
 //! Cost: with prefix sums each `b` costs `O(b)`, so `O(b*²)`; `b*` is small unless the

@@ -1,4 +1,4 @@
-//! Normalised predictive entropy (SPEC §3): the batch mean of `H(p_i) / ln|A|`.
+//! Normalised predictive entropy (method §3): the batch mean of `H(p_i) / ln|A|`.
 
 use super::{EstimatorBatch, UncertaintyEstimator};
 use crate::model::TargetModel;

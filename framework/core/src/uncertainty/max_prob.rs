@@ -1,4 +1,4 @@
-//! MaxProb (SPEC §3): the batch mean of `1 − max_k p_ik`.
+//! MaxProb (method §3): the batch mean of `1 − max_k p_ik`.
 
 use super::{EstimatorBatch, UncertaintyEstimator};
 use crate::model::TargetModel;

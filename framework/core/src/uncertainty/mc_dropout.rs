@@ -1,4 +1,4 @@
-//! MC dropout (Gal & Ghahramani 2016; SPEC §3): `T` stochastic forward passes with dropout
+//! MC dropout (Gal & Ghahramani 2016; method §3): `T` stochastic forward passes with dropout
 //! active; `U` = 4 × the mean over batch and actions of the variance across passes of
 //! `p_t(a|s)` (a probability's variance is at most 1/4), then clamped.
 

@@ -1,6 +1,6 @@
-//! Uncertainty estimators (SPEC §3): a batch of the target model's probabilities (and for
+//! Uncertainty estimators (method §3): a batch of the target model's probabilities (and for
 //! MC dropout, stochastic forward passes) → one scalar `U`, clamped into `[1e-6, 1 − 1e-6]`.
-//! Beyond SPEC §3, the ECE family: ECE with equal-mass bins ([`EceMass`]), ECE_sweep
+//! Beyond method §3, the ECE family: ECE with equal-mass bins ([`EceMass`]), ECE_sweep
 //! ([`EceSweep`]) and the debiased squared calibration error ([`EceDebiased`]), each (and
 //! [`Ece`]) computable on a mini-batch, a running window of mini-batches or the whole training
 //! set once per epoch ([`Scope`]).
@@ -26,7 +26,7 @@ pub use scope::{EceParams, Scope};
 use crate::batch::Labelled;
 use crate::model::TargetModel;
 
-/// The lower and upper clamp of every estimate (SPEC §3).
+/// The lower and upper clamp of every estimate (method §3).
 pub const U_MIN: f64 = 1e-6;
 /// See [`U_MIN`].
 pub const U_MAX: f64 = 1.0 - 1e-6;

@@ -1,4 +1,4 @@
-//! Where an estimate is computed: on the current mini-batch (SPEC §3, the default), on a
+//! Where an estimate is computed: on the current mini-batch (method §3, the default), on a
 //! running window of the last `K` mini-batches, or once per epoch on the whole training set.
 //! The ECE family takes it as `estimator_params = { scope = "…", window = K }`; the loss
 //! session ([`crate::loss::LossSession`]) keeps the window and the per-epoch estimate.
@@ -14,7 +14,7 @@ pub const MAX_BINS: usize = 100_000;
 /// Where `U` is computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Scope {
-    /// On the current mini-batch alone (SPEC §3; the default).
+    /// On the current mini-batch alone (method §3; the default).
     #[default]
     Batch,
     /// On the current mini-batch and the `batches − 1` before it, pooled: each sample with

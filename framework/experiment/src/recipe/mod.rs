@@ -57,7 +57,7 @@ pub struct Recipe {
     pub methods: Vec<MethodSpec>,
     /// Seeds of the evaluation episodes (the same for every policy).
     pub eval_seeds: Vec<u64>,
-    /// Greedy (the default, SPEC §6) or sampled actions during evaluation.
+    /// Greedy (the default, method §6) or sampled actions during evaluation.
     pub eval_policy: usn_core::eval::EvalPolicy,
     /// The metric methods are compared by (`[evaluation] metric`, default `return`).
     pub metric: String,

@@ -28,7 +28,7 @@ pub struct RawRecipe {
     pub study: Option<Spanned<RawStudy>>,
 }
 
-/// `[study]`: the correlation study (SPEC §8), run by `usn study`.
+/// `[study]`: the correlation study (method §8), run by `usn study`.
 #[derive(Debug, Default)]
 pub struct RawStudy {
     pub method: Option<Spanned<String>>,

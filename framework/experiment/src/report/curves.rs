@@ -1,5 +1,5 @@
 //! Learning curves: per noise entry, rate and method, the per-epoch training metrics of the
-//! trial records (`epochs` in `trials.jsonl`) — L_pos, USN's U and B_N/B (SPEC §5) and its
+//! trial records (`epochs` in `trials.jsonl`) — L_pos, USN's U and B_N/B (method §5) and its
 //! selection precision — as mean ± std (n − 1) over the seeds, and one SVG per noise entry
 //! (rows: noise rates; columns: the four metrics; one line and ± std band per method). A
 //! second figure per noise entry draws the learners' own per-iteration metrics where they

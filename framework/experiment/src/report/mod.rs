@@ -1,6 +1,6 @@
 //! Reports built from trial records alone (`trials.jsonl`), so `usn report <dir>` can rebuild
 //! them without re-training: the mean ± std table (Markdown and CSV), the significance tests
-//! of SPEC §7 and SVG figures (box plots and bar charts like the paper's).
+//! of method §7 and SVG figures (box plots and bar charts like the paper's).
 
 pub mod curves;
 pub mod figures;
@@ -265,7 +265,7 @@ pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<St
     md.push_str(&significance::markdown_improvements(results, &tests));
     md.push_str(&selection::markdown(results));
     if results.methods.len() > 1 {
-        md.push_str("## Significance per setting (SPEC §7)\n\n");
+        md.push_str("## Significance per setting (method §7)\n\n");
         for ni in 0..results.noise.len() {
             md.push_str(&significance::markdown_for_noise(results, &tests, ni));
         }

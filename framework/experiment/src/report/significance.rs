@@ -1,4 +1,4 @@
-//! Significance of the differences between methods (SPEC §7; the paper's Tables 7, 8 and
+//! Significance of the differences between methods (method §7; the paper's Tables 7, 8 and
 //! 14–16): at each (noise entry, rate), a one-way ANOVA across methods and Tukey's HSD for every
 //! pair of methods over the per-seed returns; and the "ratio of significant improvements" of
 //! each USN method over each baseline — the share of settings where the USN method's mean is

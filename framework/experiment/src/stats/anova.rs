@@ -1,10 +1,10 @@
-//! One-way ANOVA across groups (SPEC §7: across methods at each noise type and ε), matching
+//! One-way ANOVA across groups (method §7: across methods at each noise type and ε), matching
 //! `scipy.stats.f_oneway`.
 
 use super::centred::{empty_note, summarise, Group};
 use super::distributions::{beta_inc_pair, f_sf};
 
-/// The result of a one-way ANOVA (SPEC §7).
+/// The result of a one-way ANOVA (method §7).
 ///
 /// Degenerate input is reported, never a panic or NaN: an undefined statistic is `None` with a
 /// `note` saying why; `note` is also set when the result is defined but special (an infinite
@@ -28,7 +28,7 @@ pub struct Anova {
     pub note: Option<String>,
 }
 
-/// One-way ANOVA across `groups` (SPEC §7): the F statistic, its degrees of freedom and the
+/// One-way ANOVA across `groups` (method §7): the F statistic, its degrees of freedom and the
 /// p-value from the F distribution's survival function; agrees with `scipy.stats.f_oneway`.
 ///
 /// Degenerate input (documented in [`Anova`]):

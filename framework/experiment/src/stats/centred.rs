@@ -1,4 +1,4 @@
-//! Group summaries for ANOVA and Tukey's HSD (SPEC §7), centred and scaled so that the sums of
+//! Group summaries for ANOVA and Tukey's HSD (method §7), centred and scaled so that the sums of
 //! squares neither overflow, underflow nor cancel (issue 10).
 //!
 //! The data are moved and stretched before anything is summed: `w = (x·2^-e₁ − c)·2^s`, with
@@ -59,7 +59,7 @@ fn binade(x: f64) -> i32 {
 /// The largest `|w|` lies in `[2^(TOP−1), 2^TOP)` (see the module docs).
 const TOP: i32 = 256;
 
-/// Summaries of every group (SPEC §7), or the index of the first group holding a non-finite
+/// Summaries of every group (method §7), or the index of the first group holding a non-finite
 /// value. A constant group gets its (centred, scaled) value as mean and exactly zero `ss`.
 pub(crate) fn summarise(groups: &[&[f64]]) -> Result<Summaries, usize> {
     if let Some(gi) = groups.iter().position(|g| g.iter().any(|x| !x.is_finite())) {

@@ -1,8 +1,8 @@
-//! Distribution functions behind the significance tests of SPEC §7: the F distribution (for
+//! Distribution functions behind the significance tests of method §7: the F distribution (for
 //! one-way ANOVA) and the studentized range distribution (for Tukey's HSD).
 //!
 //! Both upper tails are computed *directly*, never as `1 − cdf`, so small p-values keep their
-//! relative accuracy (SPEC §7 asks for a p-value "from the studentized range distribution, not
+//! relative accuracy (method §7 asks for a p-value "from the studentized range distribution, not
 //! an approximation that breaks at small p").
 //!
 //! Special functions: `erfc` and `lgamma` come from the `libm` crate (a port of the freely
@@ -25,12 +25,12 @@ const FRAC_1_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
 // ---------------------------------------------------------------------------------------------
 
 /// Standard normal CDF `Φ(x)`, accurate in relative terms in both tails (via `erfc`).
-/// Used by the studentized range distribution (SPEC §7).
+/// Used by the studentized range distribution (method §7).
 pub fn normal_cdf(x: f64) -> f64 {
     0.5 * libm::erfc(-x / SQRT_2)
 }
 
-/// Standard normal survival function `1 − Φ(x) = Φ(−x)`, computed directly (SPEC §7).
+/// Standard normal survival function `1 − Φ(x) = Φ(−x)`, computed directly (method §7).
 pub fn normal_sf(x: f64) -> f64 {
     0.5 * libm::erfc(x / SQRT_2)
 }
@@ -56,7 +56,7 @@ fn normal_mass(lo: f64, hi: f64) -> f64 {
 // ---------------------------------------------------------------------------------------------
 
 /// Survival function `P(F > f)` of the F distribution with `d1` (numerator) and `d2`
-/// (denominator) degrees of freedom — the one-way ANOVA p-value of SPEC §7.
+/// (denominator) degrees of freedom — the one-way ANOVA p-value of method §7.
 ///
 /// Computed directly as `I_y(d2/2, d1/2)` with `y = d2 / (d2 + d1·f)` (regularized incomplete
 /// beta, continued fraction), so tiny p-values keep full relative accuracy. `f ≤ 0` gives 1,
@@ -65,7 +65,7 @@ pub fn f_sf(f: f64, d1: f64, d2: f64) -> f64 {
     f_tails(f, d1, d2).1
 }
 
-/// CDF `P(F ≤ f)` of the F distribution (SPEC §7), computed directly as
+/// CDF `P(F ≤ f)` of the F distribution (method §7), computed directly as
 /// `I_x(d1/2, d2/2)` with `x = d1·f / (d1·f + d2)`; see [`f_sf`].
 pub fn f_cdf(f: f64, d1: f64, d2: f64) -> f64 {
     f_tails(f, d1, d2).0
@@ -241,7 +241,7 @@ fn gamma_inc_pair(a: f64, x: f64) -> (f64, f64) {
 // ---------------------------------------------------------------------------------------------
 
 /// CDF `P(Q ≤ q)` of the studentized range distribution with `k` groups and `df` degrees of
-/// freedom (SPEC §7): `Q = R / S`, `R` the range of `k` independent standard normals and
+/// freedom (method §7): `Q = R / S`, `R` the range of `k` independent standard normals and
 /// `S = √(χ²_df / df)` independent of it.
 ///
 /// `P(Q ≤ q) = ∫₀^∞ f_S(s) · W(q·s) ds` with `W(w) = k ∫ φ(z) [Φ(z) − Φ(z−w)]^{k−1} dz`.
@@ -279,7 +279,7 @@ pub fn studentized_range_cdf(q: f64, k: usize, df: f64) -> f64 {
 }
 
 /// Survival function `P(Q > q)` of the studentized range distribution with `k` groups and `df`
-/// degrees of freedom — the Tukey HSD p-value of SPEC §7. Computed directly, never as
+/// degrees of freedom — the Tukey HSD p-value of method §7. Computed directly, never as
 /// `1 − cdf`, so p-values far below 1e-12 keep their relative accuracy (until they underflow
 /// below about 1e-300, where 0 is returned).
 ///

@@ -1,4 +1,4 @@
-//! Statistics for comparing methods across seeds (SPEC §7).
+//! Statistics for comparing methods across seeds (method §7).
 //!
 //! - [`anova`]: one-way ANOVA across groups (F statistic, degrees of freedom, p-value).
 //! - [`tukey`]: Tukey's HSD (Tukey–Kramer for unequal group sizes) for every pair of groups.

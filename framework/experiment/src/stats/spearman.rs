@@ -1,9 +1,9 @@
-//! Spearman rank correlation (SPEC §7, for the correlation study of SPEC §8), matching
+//! Spearman rank correlation (method §7, for the correlation study of method §8), matching
 //! `scipy.stats.spearmanr`.
 
 use std::cmp::Ordering;
 
-/// Ranks `1..=n` of `x`, ties given the average of the ranks they span (SPEC §7), like
+/// Ranks `1..=n` of `x`, ties given the average of the ranks they span (method §7), like
 /// `scipy.stats.rankdata(method="average")`. `-0.0` and `0.0` tie; NaNs rank after every
 /// number (and tie with each other).
 pub fn average_ranks(x: &[f64]) -> Vec<f64> {
@@ -30,7 +30,7 @@ pub fn average_ranks(x: &[f64]) -> Vec<f64> {
     ranks
 }
 
-/// Spearman's rank correlation of `x` and `y` (SPEC §7): Pearson's correlation of their
+/// Spearman's rank correlation of `x` and `y` (method §7): Pearson's correlation of their
 /// [`average_ranks`], in `[−1, 1]`; agrees with `scipy.stats.spearmanr`.
 ///
 /// `None` when it is undefined: fewer than two pairs, `x` and `y` of different lengths, a NaN

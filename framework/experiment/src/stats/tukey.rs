@@ -1,10 +1,10 @@
-//! Tukey's honestly significant difference test (SPEC §7: every pair of methods), with the
+//! Tukey's honestly significant difference test (method §7: every pair of methods), with the
 //! Tukey–Kramer standard error for unequal group sizes, matching `scipy.stats.tukey_hsd`.
 
 use super::centred::{empty_note, summarise};
 use super::distributions::studentized_range_sf;
 
-/// One pair `i < j` of Tukey's HSD (SPEC §7).
+/// One pair `i < j` of Tukey's HSD (method §7).
 ///
 /// Degenerate input is reported, never a panic or NaN: an undefined quantity is `None` with a
 /// `note` saying why; `note` is also set when the result is defined but special (an infinite
@@ -36,7 +36,7 @@ pub struct TukeyPair {
     pub note: Option<String>,
 }
 
-/// Tukey's HSD for every pair `i < j` of `groups` (SPEC §7), in the order (0,1), (0,2), …,
+/// Tukey's HSD for every pair `i < j` of `groups` (method §7), in the order (0,1), (0,2), …,
 /// (1,2), …: mean difference, studentized range `q`, p-value and `reject = p < alpha`; agrees
 /// with `scipy.stats.tukey_hsd` (Tukey–Kramer for unequal sizes).
 ///

@@ -1,4 +1,4 @@
-//! The correlation study (SPEC §8; the paper's §3.2): how well does each uncertainty
+//! The correlation study (method §8; the paper's §3.2): how well does each uncertainty
 //! estimator track the noise? Pre-train the target model on the clean demonstrations, then for
 //! each noise entry and rate corrupt the labels and compute, per mini-batch and without any
 //! further training, the mean positive loss `L_pos` (cross-entropy) and `U` of every
@@ -206,7 +206,7 @@ fn coef(c: Option<f64>) -> String {
 
 /// The Markdown report: the coefficients table in the layout of the paper's Table 1.
 pub fn markdown(r: &StudyResult) -> String {
-    let mut s = format!("# {} — correlation study (SPEC §8)\n\n", r.title);
+    let mut s = format!("# {} — correlation study (method §8)\n\n", r.title);
     let per_noise = r.batches.len() / r.noise.len().max(1);
     let _ = writeln!(
         s,

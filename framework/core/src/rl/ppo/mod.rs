@@ -1,6 +1,6 @@
 //! Proximal policy optimisation (Schulman et al. 2017) with a separate actor and critic, over
 //! `n_envs` copies of an environment stepped together ([`super::VecEnv`]): what GAIL trains
-//! its agent with (SPEC §6), and what solves an environment from its true reward in tests.
+//! its agent with (method §6), and what solves an environment from its true reward in tests.
 //!
 //! One iteration: [`Ppo::collect`] steps every copy `n_steps` times with actions sampled from
 //! the actor; the caller supplies the rewards (the environment's for RL, a discriminator's for
