@@ -1,6 +1,6 @@
 """The 20-epoch BC run of `benches/bc_run.rs` in PyTorch, one thread, against usn's.
 
-The same SPEC (§4–§5): 50 000 synthetic states of LunarLander's shape (|S| = 8, |A| = 4;
+The same method (method §4–§5): 50 000 synthetic states of LunarLander's shape (|S| = 8, |A| = 4;
 standard normal, labels = argmax of a random linear teacher, 20 % flipped to another action),
 the paper's 8→32→32→32→4 ReLU MLP, Adam (lr 1e-3), batch 64, shuffled every epoch, 20 epochs
 (15 640 steps), with CE and with USN (ECE with 15 equal-width bins on the batch, B_N =
