@@ -44,22 +44,21 @@ if ! have_hdf5 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
         note "apt-get could not install libhdf5-dev"
     fi
 fi
-features=()
-tests=()
+carla=false
 if $venv && have_hdf5; then
-    features+=(carla)
-    tests+=(--test carla)
+    carla=true
 elif $venv; then
     skipped+=("the CARLA loader's tests (tests/carla.rs): no HDF5 library; enable them with: sudo apt-get install libhdf5-dev pkg-config && tests/run-all.sh")
 fi
-if $venv; then
-    features+=(gym)
-    tests+=(--test gym_bridge)
-fi
 
 cargo test --workspace --release
-if [ ${#features[@]} -gt 0 ]; then
-    cargo test --workspace --release --features "${features[*]}" "${tests[@]}"
+# One feature at a time: a binary with both would load the system's HDF5 (the CARLA loader)
+# and h5py's own copy (through the bridge's Python) into one process, which breaks h5py.
+if $carla; then
+    cargo test --workspace --release --features carla --test carla
+fi
+if $venv; then
+    cargo test --workspace --release --features gym --test gym_bridge
 fi
 if $venv; then
     # The Ray launcher (examples/cluster/ray_sweep.py) on a local Ray instance with 2 workers
