@@ -285,8 +285,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 report.output.display()
             );
             if report.failed > 0 {
-                let plural =
-                    |n: usize, thing: &str| format!("{n} {thing}{}", if n == 1 { "" } else { "s" });
+                use usn_experiment::report::table::count as plural;
                 eprintln!(
                     "{} failed, with {}:",
                     plural(report.failed, "trial"),

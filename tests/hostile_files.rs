@@ -612,7 +612,6 @@ fn untrusted_text_is_shown_escaped() {
     limit_memory();
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    small_set().save(&d.join("set")).unwrap();
     let hostile = "\u{1b}]0;owned\u{7}\n# heading\r";
     // Saved through usn (a valid checksum), so that the run reads it.
     let mut set = small_set();

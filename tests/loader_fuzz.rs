@@ -18,7 +18,7 @@
 mod common;
 
 use proptest::prelude::*;
-use proptest::test_runner::{Config, RngSeed, TestRunner};
+use proptest::test_runner::TestRunner;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use usn_core::demos::{npy, Budget, DemoMeta, Demonstrations};
 
@@ -28,21 +28,7 @@ const META_CASES: u32 = 1500;
 const JOURNAL_CASES: u32 = 600;
 
 fn runner(cases: u32) -> TestRunner {
-    let cases = std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|c| c.parse().ok())
-        .unwrap_or(cases);
-    let rng_seed = std::env::var("PROPTEST_RNG_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .map_or(RngSeed::Fixed(23), RngSeed::Fixed);
-    TestRunner::new(Config {
-        cases,
-        rng_seed,
-        failure_persistence: None,
-        max_shrink_iters: 500,
-        ..Config::default()
-    })
+    TestRunner::new(common::fuzz_config(cases, 23, 500))
 }
 
 /// A mutation of a file's bytes.

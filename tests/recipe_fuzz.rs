@@ -11,8 +11,10 @@
 //! built-ins, BC and the WebAssembly noise plugins, with `gym:` ids refused at once (as in a
 //! build without the bridge), so that no case starts Python.
 
+mod common;
+
 use proptest::prelude::*;
-use proptest::test_runner::{Config, RngSeed};
+use proptest::test_runner::Config;
 use std::path::Path;
 use usn_core::registry::Registry;
 use usn_experiment::recipe::{Recipe, MAX_KEY_CHARS};
@@ -23,21 +25,7 @@ const MUTATED_CASES: u32 = 1500;
 const BYTES_CASES: u32 = 1000;
 
 fn config(cases: u32) -> Config {
-    let cases = std::env::var("PROPTEST_CASES")
-        .ok()
-        .and_then(|c| c.parse().ok())
-        .unwrap_or(cases);
-    let rng_seed = std::env::var("PROPTEST_RNG_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .map_or(RngSeed::Fixed(10), RngSeed::Fixed);
-    Config {
-        cases,
-        rng_seed,
-        failure_persistence: None,
-        max_shrink_iters: 2_000,
-        ..Config::default()
-    }
+    common::fuzz_config(cases, 10, 2_000)
 }
 
 fn registry() -> Registry {

@@ -27,6 +27,28 @@ pub fn limit_memory() {
     });
 }
 
+/// A fuzz test's proptest configuration: `cases` cases (`PROPTEST_CASES` raises them) from the
+/// fixed seed `seed` (`PROPTEST_RNG_SEED` replaces it), no failure files, at most
+/// `max_shrink_iters` shrinking steps: the suite stays deterministic.
+pub fn fuzz_config(cases: u32, seed: u64, max_shrink_iters: u32) -> proptest::test_runner::Config {
+    use proptest::test_runner::{Config, RngSeed};
+    let cases = std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(cases);
+    let rng_seed = std::env::var("PROPTEST_RNG_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .map_or(RngSeed::Fixed(seed), RngSeed::Fixed);
+    Config {
+        cases,
+        rng_seed,
+        failure_persistence: None,
+        max_shrink_iters,
+        ..Config::default()
+    }
+}
+
 /// `steps` demonstration steps of the CartPole heuristic in `env` (CartPole-v1 or -v0),
 /// collected from seed 0.
 pub fn heuristic_demos(

@@ -15,6 +15,15 @@ pub(crate) enum Threads {
     Caller,
 }
 
+/// The length a slice needs to hold a `rows × cols` matrix with `[row, column]` strides `s`.
+pub(crate) fn span(rows: usize, cols: usize, s: [usize; 2]) -> usize {
+    if rows == 0 || cols == 0 {
+        0
+    } else {
+        (rows - 1) * s[0] + (cols - 1) * s[1] + 1
+    }
+}
+
 /// `c = a·b`, or `c += a·b` when `accumulate`: `(m, k, n)` with `a: m × k`, `b: k × n`,
 /// `c: m × n`, each given by its `[row, column]` strides, with the arguments dfdx's CPU matmul
 /// kernel passes to `gemm`; in portable arithmetic by [`super::portable`]'s kernel (on the
@@ -34,13 +43,6 @@ pub(crate) fn matmul(
     c_strides: [usize; 2],
     threads: Threads,
 ) {
-    let span = |rows: usize, cols: usize, s: [usize; 2]| {
-        if rows == 0 || cols == 0 {
-            0
-        } else {
-            (rows - 1) * s[0] + (cols - 1) * s[1] + 1
-        }
-    };
     assert!(a.len() >= span(m, k, a_strides) && b.len() >= span(k, n, b_strides));
     assert!(c.len() >= span(m, n, c_strides));
     if super::arith::portable() {

@@ -36,6 +36,7 @@
     allow(dead_code)
 )]
 
+use super::gemm::span;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 /// One implementation of the portable product.
@@ -160,14 +161,6 @@ impl Problem {
             c_s: [self.c_s[1], self.c_s[0]],
             ..self
         }
-    }
-}
-
-fn span(rows: usize, cols: usize, s: [usize; 2]) -> usize {
-    if rows == 0 || cols == 0 {
-        0
-    } else {
-        (rows - 1) * s[0] + (cols - 1) * s[1] + 1
     }
 }
 

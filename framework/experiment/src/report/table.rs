@@ -19,7 +19,7 @@ fn cell(values: &[f64]) -> String {
 }
 
 /// `n thing` / `n things`.
-pub(crate) fn count(n: usize, thing: &str) -> String {
+pub fn count(n: usize, thing: &str) -> String {
     if n == 1 {
         format!("1 {thing}")
     } else {

@@ -237,7 +237,7 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     let out = &crate::files::without_missing_parents(&recipe.output);
     let all = trial::expand(recipe);
     let trials: Vec<trial::Trial> = match opts.shard {
-        None => all,
+        None => all.clone(),
         Some(s) => {
             anyhow::ensure!(
                 s.count <= all.len(),
@@ -260,11 +260,10 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
         None => 0,
         Some(_) => {
             let mine: BTreeSet<&str> = trials.iter().map(|t| t.key.as_str()).collect();
-            let recipe_keys: BTreeSet<String> =
-                trial::expand(recipe).into_iter().map(|t| t.key).collect();
+            let recipe_keys: BTreeSet<&str> = all.iter().map(|t| t.key.as_str()).collect();
             records
                 .iter()
-                .filter(|r| recipe_keys.contains(&r.key) && !mine.contains(r.key.as_str()))
+                .filter(|r| recipe_keys.contains(r.key.as_str()) && !mine.contains(r.key.as_str()))
                 .count()
         }
     };
