@@ -3,10 +3,10 @@
 //! (|S| = 8, |A| = 4; synthetic states, labels from a fixed random linear teacher with 20 %
 //! symmetric noise), the paper's 8→32→32→32→4 MLP, batch 64 — 15 640 steps — with CE and with
 //! USN (ECE). Issue 14's targets: ≤ 0.6 s (CE) and ≤ 0.7 s (USN) on one thread. Each is timed
-//! as `usn run` trains (network arithmetic with subnormals flushed to zero, see
-//! `usn_core::nn::with_subnormals_flushed`), with IEEE arithmetic (`…_ieee`), and as `usn run`
-//! trains in portable arithmetic (`…_portable`, `experiment.arithmetic = "portable"`). Run on
-//! one thread, as the per-step bench:
+//! as `usn run` trains in native arithmetic (`experiment.arithmetic = "native"`: network
+//! arithmetic with subnormals flushed to zero, see `usn_core::nn::with_subnormals_flushed`),
+//! natively with IEEE arithmetic (`…_ieee`), and as `usn run` trains by default, in portable
+//! arithmetic (`…_portable`). Run on one thread, as the per-step bench:
 //!
 //!     RAYON_NUM_THREADS=1 cargo bench --bench bc_run
 //!
@@ -40,16 +40,20 @@ fn run(c: &mut Criterion) {
     ];
     let mut group = c.benchmark_group("bc_run_20_epochs_50k");
     group.sample_size(10);
-    // As `usn run` trains (subnormals flushed), and with IEEE arithmetic throughout.
+    // As `usn run` trains natively (subnormals flushed), natively with IEEE arithmetic
+    // throughout, and by default (portable).
+    let native = |f: &dyn Fn()| with_arithmetic(Arithmetic::Native, f);
     for (name, loss) in &losses {
         group.bench_function(*name, |b| {
             b.iter(|| {
-                with_subnormals_flushed(|| learner.train(&TrainContext::new(&set, loss, 1)))
-                    .unwrap()
+                native(&|| {
+                    with_subnormals_flushed(|| learner.train(&TrainContext::new(&set, loss, 1)))
+                        .unwrap();
+                })
             })
         });
         group.bench_function(format!("{name}_ieee"), |b| {
-            b.iter(|| learner.train(&TrainContext::new(&set, loss, 1)).unwrap())
+            b.iter(|| native(&|| drop(learner.train(&TrainContext::new(&set, loss, 1)).unwrap())))
         });
         group.bench_function(format!("{name}_portable"), |b| {
             b.iter(|| {

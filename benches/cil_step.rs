@@ -22,8 +22,12 @@ use usn_core::rng::rng_from;
 use usn_core::uncertainty::Ece;
 
 fn step(c: &mut Criterion) {
-    // As `usn run` trains: network arithmetic with subnormals flushed to zero.
-    usn_core::nn::with_subnormals_flushed(|| step_all(c));
+    // As `usn run` trains with `arithmetic = "native"` (the mode of the figures recorded in
+    // docs/src/performance.md; the portable default's cost is `portable_cost`'s): network
+    // arithmetic with subnormals flushed to zero.
+    usn_core::nn::with_arithmetic(usn_core::nn::Arithmetic::Native, || {
+        usn_core::nn::with_subnormals_flushed(|| step_all(c))
+    });
 }
 
 fn step_all(c: &mut Criterion) {

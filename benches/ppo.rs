@@ -43,8 +43,12 @@ fn solve(seed: u64) -> usize {
 }
 
 fn ppo(c: &mut Criterion) {
-    // As `usn run` trains: network arithmetic with subnormals flushed to zero.
-    usn_core::nn::with_subnormals_flushed(|| ppo_all(c));
+    // As `usn run` trains with `arithmetic = "native"` (the mode of the figures recorded in
+    // docs/src/performance.md; the portable default's cost is `portable_cost`'s): network
+    // arithmetic with subnormals flushed to zero.
+    usn_core::nn::with_arithmetic(usn_core::nn::Arithmetic::Native, || {
+        usn_core::nn::with_subnormals_flushed(|| ppo_all(c))
+    });
 }
 
 fn ppo_all(c: &mut Criterion) {

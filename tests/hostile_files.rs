@@ -569,9 +569,10 @@ fn shards_keep_to_their_folders() {
     // The same shard resumes.
     let (ok, _, err) = run(&["--shard", "1/2", "--output", &shared]);
     assert!(ok, "{err}");
-    // A shard into a whole run's folder.
+    // A shard into a whole run's folder (all of it, so that it holds trials of both shards
+    // whatever the keys are).
     let whole = d.join("whole").display().to_string();
-    let (ok, _, err) = run(&["--output", &whole]);
+    let (ok, _, err) = usn(d, &["run", "--no-progress", p, "--output", &whole]);
     assert!(ok, "{err}");
     let (ok, _, err) = run(&["--shard", "1/2", "--output", &whole]);
     assert!(

@@ -1,6 +1,6 @@
 //! Portable arithmetic (`[experiment] arithmetic = "portable"`) end to end: a recipe's trials
 //! give the same records on the scalar kernel, run serially, as on this CPU's widest SIMD
-//! kernel, run in parallel; the mode enters the trial key only when set; a misspelt mode is
+//! kernel, run in parallel; portable is the default and native trials keep their keys; a misspelt mode is
 //! rejected.
 
 mod common;
@@ -58,7 +58,7 @@ fn portable_trials_are_the_same_on_the_scalar_kernel_serially_and_on_simd_in_par
 }
 
 #[test]
-fn the_mode_enters_the_trial_key_only_when_portable() {
+fn portable_is_the_default_and_native_trials_are_other_trials() {
     let dir = tempfile::tempdir().unwrap();
     let keys = |line: &str| -> Vec<String> {
         expand(&recipe(dir.path(), line))
@@ -66,11 +66,12 @@ fn the_mode_enters_the_trial_key_only_when_portable() {
             .map(|t| t.key)
             .collect()
     };
+    // Portable is the default; native trials keep the keys they had when native was.
     let default = keys("");
-    assert_eq!(keys("arithmetic = \"native\""), default);
-    let portable = keys("arithmetic = \"portable\"");
-    assert_eq!(portable.len(), default.len());
-    assert!(portable.iter().all(|k| !default.contains(k)));
+    assert_eq!(keys("arithmetic = \"portable\""), default);
+    let native = keys("arithmetic = \"native\"");
+    assert_eq!(native.len(), default.len());
+    assert!(native.iter().all(|k| !default.contains(k)));
 }
 
 #[test]

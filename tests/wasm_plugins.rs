@@ -267,6 +267,58 @@ fn bad_plugin_settings_are_rejected_before_any_work() {
     );
 }
 
+/// A plugin's `path` is taken from the recipe's folder, as dataset paths are, whatever the
+/// working directory; a missing one is named as resolved; a run's copy of the recipe
+/// (`<output>/recipe.toml`, with `recipe-dir.txt` beside it) resolves it as the original did.
+#[test]
+fn a_plugins_path_is_relative_to_the_recipe() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for sub in ["plugins", "recipes"] {
+        std::fs::create_dir(d.join(sub)).unwrap();
+    }
+    std::fs::copy(example("symmetric.wat"), d.join("plugins/sym.wat")).unwrap();
+    let extra = "\n[[noise]]\nkind = \"wasm\"\nname = \"mine\"\npath = \"../plugins/sym.wat\"\nrates = [0.2]\n";
+    let text = common::small_recipe(d, extra).replace("seeds = [0, 1]", "seeds = [0]");
+    let recipe = d.join("recipes/mine.toml");
+    std::fs::write(&recipe, &text).unwrap();
+    let cli = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_usn"))
+            .args(args)
+            // Not the recipe's folder: from here `../plugins/sym.wat` does not exist.
+            .current_dir(d)
+            .env(
+                "USN_KEY_FILE",
+                Path::new(env!("CARGO_TARGET_TMPDIR")).join("wasm-plugins-cache.key"),
+            )
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (ok, err) = cli(&["run", "--no-progress", recipe.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let output = d.join("out");
+    let copy = output.join("recipe.toml");
+    assert!(output.join("recipe-dir.txt").is_file());
+    let (ok, err) = cli(&["validate", copy.to_str().unwrap()]);
+    assert!(ok, "the run's copy: {err}");
+    // Missing: the error names the path as resolved from the recipe's folder.
+    std::fs::write(
+        &recipe,
+        text.replace("../plugins/sym.wat", "../plugins/gone.wat"),
+    )
+    .unwrap();
+    let (ok, err) = cli(&["validate", recipe.to_str().unwrap()]);
+    let resolved = d.join("recipes/../plugins/gone.wat");
+    assert!(
+        !ok && err.contains("`noise[2].path`") && err.contains(&resolved.display().to_string()),
+        "{err}"
+    );
+}
+
 #[test]
 fn a_scaffolded_plugin_builds_and_runs() {
     let dir = tempfile::tempdir().unwrap();

@@ -41,6 +41,10 @@ pub struct TrialRecord {
     /// The method's loss: `ce`, `gce` or `usn` (reports compare USN methods with the others).
     #[serde(default)]
     pub loss: String,
+    /// The labels the method trained on when they are a reference's (`clean`,
+    /// `oracle-drop`); absent for the noisy labels.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub labels: Option<String>,
     /// The trial seed.
     pub seed: u64,
     /// Outcome.

@@ -213,6 +213,70 @@ impl Demonstrations {
         self.meta.steps = n;
     }
 
+    /// The transitions at `rows` (strictly increasing), with their next states, flags,
+    /// rewards and side rows; `meta.steps` follows, the episode statistics stay as they are.
+    /// A kept transition whose successor is left out and that is not terminal is marked
+    /// truncated, so that nothing reads the next kept transition as its continuation (n-step
+    /// returns, episode boundaries). What the clean-label references, the exact oracle and
+    /// held-out episodes train on.
+    ///
+    /// # Panics
+    /// If `rows` is not strictly increasing or reaches past the set.
+    pub fn select(&self, rows: &[usize]) -> Demonstrations {
+        assert!(
+            rows.windows(2).all(|w| w[0] < w[1]),
+            "rows must be strictly increasing"
+        );
+        assert!(
+            rows.last().is_none_or(|&r| r < self.len()),
+            "a row past the set"
+        );
+        let view = self.states.view();
+        let mut states = Observations::with_capacity(view.dim(), rows.len());
+        // Runs of consecutive rows are copied at once (bytes stay bytes).
+        let mut start = 0;
+        while start < rows.len() {
+            let mut end = start + 1;
+            while end < rows.len() && rows[end] == rows[end - 1] + 1 {
+                end += 1;
+            }
+            states.extend_from(view, rows[start]..rows[end - 1] + 1);
+            start = end;
+        }
+        let next = self.next_view();
+        let mut next_states = NextStates::new(view.dim());
+        let mut row = vec![0.0f32; view.dim()];
+        for &i in rows {
+            next.row_into(i, &mut row);
+            next_states.push_row(states.view(), &row);
+        }
+        let columns = self.meta.side_columns.len();
+        let truncated = rows
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| {
+                let successor_kept = rows.get(k + 1) == Some(&(i + 1));
+                self.truncated[i] || (!successor_kept && !self.terminated[i])
+            })
+            .collect();
+        let mut meta = self.meta.clone();
+        meta.steps = rows.len();
+        Demonstrations {
+            meta,
+            states,
+            actions: rows.iter().map(|&i| self.actions[i]).collect(),
+            next_states,
+            terminated: rows.iter().map(|&i| self.terminated[i]).collect(),
+            truncated,
+            rewards: rows.iter().map(|&i| self.rewards[i]).collect(),
+            side: rows
+                .iter()
+                .flat_map(|&i| &self.side[i * columns..(i + 1) * columns])
+                .copied()
+                .collect(),
+        }
+    }
+
     /// Number of transitions.
     pub fn len(&self) -> usize {
         self.actions.len()
@@ -506,6 +570,46 @@ mod tests {
     use super::*;
     use crate::env::CartPole;
     use crate::expert::CartPoleHeuristic;
+
+    /// `select` keeps the chosen transitions with their own next states (deduplicated again),
+    /// flags, rewards and side rows, and cuts the episodes where a successor is left out.
+    #[test]
+    fn select_keeps_each_transition_whole() {
+        let mut env = CartPole::new();
+        let mut d = Demonstrations::collect(
+            &mut env,
+            &mut CartPoleHeuristic,
+            "heuristic",
+            Budget::Steps(1200),
+            3,
+        )
+        .unwrap();
+        d.meta.side_columns = vec!["a".into(), "b".into()];
+        d.side = (0..2400).map(|v| v as f32).collect();
+        d.rewards[5] = 7.0;
+        let rows = [0, 1, 2, 5, 499, 500, 1199];
+        let s = d.select(&rows);
+        assert_eq!((s.len(), s.meta.steps), (7, 7));
+        let (whole, kept) = (d.next_view(), s.next_view());
+        let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
+        for (k, &i) in rows.iter().enumerate() {
+            assert_eq!(*s.states.row(k), *d.states.row(i));
+            whole.row_into(i, &mut a);
+            kept.row_into(k, &mut b);
+            assert_eq!(a, b, "next state of {i}");
+            assert_eq!(s.actions[k], d.actions[i]);
+            assert_eq!(s.rewards[k], d.rewards[i]);
+            assert_eq!(s.side[2 * k..2 * k + 2], d.side[2 * i..2 * i + 2]);
+            assert_eq!(s.terminated[k], d.terminated[i]);
+        }
+        // 0 → 1 → 2 stay consecutive; 2 and 5 lose their successors; 499 and 1199 end
+        // episodes; 500's successor is left out.
+        assert_eq!(s.truncated, [false, false, true, true, true, true, true]);
+        // Only the transitions whose successor is kept share it.
+        assert_eq!(s.next_states.stored(), 5);
+        assert_eq!(d.select(&[]).len(), 0);
+        assert_eq!(d.select(&(0..d.len()).collect::<Vec<_>>()), d);
+    }
 
     #[test]
     fn collect_by_steps_and_episodes_and_round_trip() {

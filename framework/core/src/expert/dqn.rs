@@ -314,16 +314,22 @@ impl TrainedDqn {
 }
 
 /// The cache key: SHA-256 (first 16 bytes, hex) of the canonical JSON of the format version,
-/// environment id, environment parameters and DQN parameters.
+/// environment id, environment parameters, DQN parameters and (when not native) this thread's
+/// arithmetic ([`crate::nn::arith`]), in which the network trains.
 pub fn cache_key(env_id: &str, env_params: &toml::Table, params: &DqnParams) -> String {
-    let text = serde_json::json!({
+    let mut description = serde_json::json!({
         "format": FORMAT_VERSION,
         "expert": "dqn",
         "env": env_id,
         "env_params": env_params,
         "params": params,
-    })
-    .to_string();
+    });
+    // The network trains in the calling thread's arithmetic: portable entries are other
+    // entries; native ones keep the keys they had before portable became the default.
+    if crate::nn::arith::arithmetic() != crate::nn::Arithmetic::Native {
+        description["arithmetic"] = crate::nn::arith::arithmetic().name().into();
+    }
+    let text = description.to_string();
     Sha256::digest(text.as_bytes())
         .iter()
         .take(16)
@@ -710,6 +716,7 @@ fn train_logged(env: &mut dyn Env, params: &DqnParams, log: bool) -> anyhow::Res
 mod tests {
     use super::*;
     use crate::env::CartPole;
+    use crate::nn::{with_arithmetic, Arithmetic};
 
     /// The defaults with seed 0 reach 500 on CartPole in ≈ 10 s of release-mode training
     /// (seeds 1–3: 283, 201, 207).
@@ -882,15 +889,21 @@ mod tests {
         };
         let none = toml::Table::new();
         let mut got = Vec::new();
-        for params in [&small, &double] {
-            let dir = tempfile::tempdir().unwrap();
-            let make = || -> anyhow::Result<Box<dyn Env>> { Ok(Box::new(CartPole::new())) };
-            let t = load_or_train(dir.path(), "CartPole-v1", &none, params, make).unwrap();
-            got.push((
-                cache_key("CartPole-v1", &none, params),
-                parameter_digest(&t.q),
-                t.mean_return,
-            ));
+        // Native arithmetic (the pins recorded before portable became the default), then
+        // portable (the same bits on every CPU).
+        for mode in [Arithmetic::Native, Arithmetic::Portable] {
+            for params in [&small, &double] {
+                let dir = tempfile::tempdir().unwrap();
+                let make = || -> anyhow::Result<Box<dyn Env>> { Ok(Box::new(CartPole::new())) };
+                got.push(with_arithmetic(mode, || {
+                    let t = load_or_train(dir.path(), "CartPole-v1", &none, params, make).unwrap();
+                    (
+                        cache_key("CartPole-v1", &none, params),
+                        parameter_digest(&t.q),
+                        t.mean_return,
+                    )
+                }));
+            }
         }
         let want = [
             (
@@ -900,6 +913,18 @@ mod tests {
             ),
             (
                 "e35f08a87067a368c355ba76abee2266",
+                "e5d76907094ffb8144a348a2ba91f32381dd401c851a09123959d883d1c866cc",
+                10.0,
+            ),
+            // Portable: other keys; the same networks here (on these small products the
+            // `gemm` kernels of this AVX2 machine happen to add in the portable order).
+            (
+                "336a02a91ea3104dc00479304193a255",
+                "38d091ac33390af1dca85299e657556dfcab5291f56074975f610c90260d69ac",
+                65.4,
+            ),
+            (
+                "23873b6c1ed96517524ee5a64c7446e2",
                 "e5d76907094ffb8144a348a2ba91f32381dd401c851a09123959d883d1c866cc",
                 10.0,
             ),
@@ -919,9 +944,16 @@ mod tests {
     #[test]
     fn the_default_cache_key_is_stable() {
         let none = toml::Table::new();
+        let key = |mode| {
+            with_arithmetic(mode, || {
+                cache_key("CartPole-v1", &none, &DqnParams::default())
+            })
+        };
+        assert_eq!(key(Arithmetic::Native), "8697f65503066ec09566610157bc141a");
+        // Portable networks (the default since) are other entries.
         assert_eq!(
-            cache_key("CartPole-v1", &none, &DqnParams::default()),
-            "8697f65503066ec09566610157bc141a"
+            key(Arithmetic::Portable),
+            "b71a9ba366192c4da06e6269e4df73e6"
         );
     }
 

@@ -1,13 +1,13 @@
 //! Native or portable arithmetic: a scoped mode of the calling thread
 //! ([`with_arithmetic`]) that decides how the network arithmetic rounds.
 //!
-//! - [`Arithmetic::Native`] (the default): the matrix products run on the `gemm` crate, whose
+//! - [`Arithmetic::Native`]: the matrix products run on the `gemm` crate, whose
 //!   kernels pick their tile sizes and the order in which they add the products by the
 //!   instruction set they find at run time (AVX2, AVX-512, NEON, …), and the transcendental
 //!   functions are the platform's (`f32::exp` is the C library's `expf`, itself dispatched by
 //!   CPU in glibc). Deterministic on one machine; a sum can round differently on another CPU
 //!   in its last bit, and a training run amplifies that.
-//! - [`Arithmetic::Portable`]: every matrix product of the networks goes through
+//! - [`Arithmetic::Portable`] (the default of every thread and of recipes): every matrix product of the networks goes through
 //!   [`super::portable`]'s kernel, whose every output is one chain of fused multiply-adds in
 //!   a fixed order whatever the lane width, and the transcendental functions below are the
 //!   `libm` crate's (pure Rust, the same operations on every target). The rest of the
@@ -17,8 +17,10 @@
 //!
 //! The mode is read by the network code itself ([`super::Network`]'s passes, the losses,
 //! [`super::Adam`], the uncertainty estimators), so it reaches every learner without a
-//! parameter; `usn run` trains and evaluates each trial in its recipe's mode
-//! (`experiment.arithmetic`).
+//! parameter. Every thread starts in portable mode, so the same code gives the same bits on
+//! every CPU unless a caller asks for native speed; `usn run` computes a recipe's whole
+//! pipeline (expert training, demonstration collection, noise models that train a network,
+//! every trial's training and evaluation) in its `experiment.arithmetic` mode.
 
 use std::cell::Cell;
 
@@ -27,9 +29,10 @@ use std::cell::Cell;
 pub enum Arithmetic {
     /// The fastest kernels of this CPU and the platform's functions: deterministic on one
     /// machine, last bits may differ across instruction sets.
-    #[default]
     Native,
-    /// One order of operations and `libm`'s functions: the same bits on every CPU.
+    /// One order of operations and `libm`'s functions: the same bits on every CPU (the
+    /// default).
+    #[default]
     Portable,
 }
 
@@ -52,7 +55,7 @@ impl Arithmetic {
 }
 
 thread_local! {
-    static MODE: Cell<Arithmetic> = const { Cell::new(Arithmetic::Native) };
+    static MODE: Cell<Arithmetic> = const { Cell::new(Arithmetic::Portable) };
 }
 
 /// Runs `f` with this thread's network arithmetic in `mode`; the previous mode comes back
@@ -172,20 +175,22 @@ mod tests {
     use super::*;
     use std::hint::black_box;
 
-    /// The mode is scoped: nested, restored after a panic, per thread.
+    /// The mode is scoped: nested, restored after a panic, per thread; every thread starts
+    /// portable.
     #[test]
     fn the_mode_is_scoped_and_restored() {
-        assert_eq!(arithmetic(), Arithmetic::Native);
-        with_arithmetic(Arithmetic::Portable, || {
-            assert!(portable());
-            with_arithmetic(Arithmetic::Native, || assert!(!portable()));
-            assert!(portable());
-            std::thread::spawn(|| assert!(!portable())).join().unwrap();
+        assert_eq!(arithmetic(), Arithmetic::Portable);
+        assert_eq!(Arithmetic::default(), Arithmetic::Portable);
+        with_arithmetic(Arithmetic::Native, || {
+            assert!(!portable());
+            with_arithmetic(Arithmetic::Portable, || assert!(portable()));
+            assert!(!portable());
+            std::thread::spawn(|| assert!(portable())).join().unwrap();
         });
         let caught =
-            std::panic::catch_unwind(|| with_arithmetic(Arithmetic::Portable, || panic!("inside")));
+            std::panic::catch_unwind(|| with_arithmetic(Arithmetic::Native, || panic!("inside")));
         assert!(caught.is_err());
-        assert_eq!(arithmetic(), Arithmetic::Native);
+        assert_eq!(arithmetic(), Arithmetic::Portable);
         for a in Arithmetic::ALL {
             assert_eq!(Arithmetic::from_name(a.name()), Some(a));
         }
@@ -222,8 +227,14 @@ mod tests {
         let p = |f: &dyn Fn() -> f32| with_arithmetic(Arithmetic::Portable, f);
         assert_eq!(p(&|| expf(x)).to_bits(), libm::expf(x).to_bits());
         assert_eq!(p(&|| lnf(x)).to_bits(), libm::logf(x).to_bits());
-        assert_eq!(expf(x).to_bits(), x.exp().to_bits());
-        assert_eq!(lnf(x).to_bits(), x.ln().to_bits());
+        let n = |f: &dyn Fn() -> f32| with_arithmetic(Arithmetic::Native, f);
+        assert_eq!(n(&|| expf(x)).to_bits(), x.exp().to_bits());
+        assert_eq!(n(&|| lnf(x)).to_bits(), x.ln().to_bits());
+        assert_eq!(
+            expf(x).to_bits(),
+            libm::expf(x).to_bits(),
+            "portable by default"
+        );
         let y = f64::from(x);
         let q = |f: &dyn Fn() -> f64| with_arithmetic(Arithmetic::Portable, f);
         assert_eq!(q(&|| exp(y)), libm::exp(y));

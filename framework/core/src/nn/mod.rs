@@ -12,10 +12,12 @@
 //! The dense layers run forward and backward as one recorded operation per stack of layers
 //! (`dense.rs`), with dfdx's own arithmetic, and keep their parameters and gradients in plain
 //! buffers; dfdx records the losses. Inside [`with_subnormals_flushed`] (how `usn run` trains)
-//! the network arithmetic flushes subnormal floats to zero (`flush.rs`). Inside
-//! [`with_arithmetic`]`(Arithmetic::Portable, …)` every matrix product runs on [`portable`]'s
-//! kernel of one fixed summation order and the transcendental functions are `libm`'s
-//! ([`arith`]), so training gives the same bits on every CPU.
+//! the network arithmetic flushes subnormal floats to zero (`flush.rs`). In portable
+//! arithmetic, every thread's default ([`arith`]), every matrix product runs on
+//! [`portable`]'s kernel of one fixed summation order and the transcendental functions are
+//! `libm`'s, so training gives the same bits on every CPU; inside
+//! [`with_arithmetic`]`(Arithmetic::Native, …)` the products run on the `gemm` crate's
+//! fastest kernels for this CPU.
 //!
 //! Gradients are keyed by parameter identity: a clone of a network shares its parameters'
 //! identities (as dfdx's tensor ids), so a loss computed through a clone gives gradients an

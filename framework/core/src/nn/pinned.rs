@@ -5,12 +5,15 @@
 //! Any change of the arithmetic of `Network::forward_taped`, `Network::logits`, `LossGraph`,
 //! `td_huber_loss` or `Adam::step` on one network shows here as a changed bit.
 //!
-//! The values depend on the CPU's SIMD path through `gemm` (captured on x86-64 with AVX-512;
-//! they also hold on AVX2); another instruction set may round differently. In portable
-//! arithmetic they are the same on every kernel (`portable_training_steps_are_the_same_on_every_kernel`).
+//! These pins are of native arithmetic (`Arithmetic::Native`): the values depend on the CPU's
+//! SIMD path through `gemm` (captured on x86-64 with AVX-512; they also hold on AVX2); another
+//! instruction set may round differently. Portable arithmetic, the default, gives the same bits
+//! on every kernel, and those bits are pinned too
+//! (`portable_training_steps_are_the_same_on_every_kernel`).
 
 use super::PositiveKind;
 use super::{td_huber_loss, Adam, AdamConfig, LossGraph, Network};
+use super::{with_arithmetic, with_subnormals_flushed, Arithmetic};
 use rand::Rng;
 
 /// FNV-1a over the bits of every parameter, in `named_parameters` order.
@@ -123,7 +126,8 @@ fn ce_steps<R: Rng>(
 /// Captured from the code at commit `19a58c0` (before multi-head networks).
 #[test]
 fn bc_training_steps_are_bit_identical_to_the_captured_ones() {
-    let (losses, hash, first, logits) = mlp_run();
+    let native = |f: &dyn Fn() -> _| with_arithmetic(Arithmetic::Native, f);
+    let (losses, hash, first, logits) = native(&mlp_run);
     assert_eq!(
         losses,
         [
@@ -150,7 +154,7 @@ fn bc_training_steps_are_bit_identical_to_the_captured_ones() {
         [0x3e32_c0a7, 0x3d6a_9868, 0x3e3b_ec07, 0xbd98_0381],
         "greedy logits"
     );
-    let (losses, hash) = cnn_run();
+    let (losses, hash) = with_arithmetic(Arithmetic::Native, cnn_run);
     assert_eq!(
         losses,
         [
@@ -184,7 +188,7 @@ fn nature_cnn_run() -> (Vec<u64>, u64) {
 /// Captured from the code at commit `34d5963` (per-image products, im2col by rows).
 #[test]
 fn nature_cnn_training_steps_are_bit_identical_to_the_captured_ones() {
-    let (losses, hash) = nature_cnn_run();
+    let (losses, hash) = with_arithmetic(Arithmetic::Native, nature_cnn_run);
     assert_eq!(
         losses,
         [0x3ffb_d8a9_4341_a9f0, 0x3ffc_5da9_a384_2a20],
@@ -204,7 +208,6 @@ fn nature_cnn_training_steps_are_bit_identical_to_the_captured_ones() {
 #[test]
 fn portable_training_steps_are_the_same_on_every_kernel() {
     use super::portable::{force_kernel, Kernel};
-    use super::{with_arithmetic, with_subnormals_flushed, Arithmetic};
     let run = |kernel: Kernel| {
         force_kernel(Some(kernel));
         let out = with_arithmetic(Arithmetic::Portable, || {
@@ -227,6 +230,20 @@ fn portable_training_steps_are_the_same_on_every_kernel() {
         );
     }
     // Not native arithmetic under another name: the portable MLP run rounds otherwise.
-    let native = with_subnormals_flushed(mlp_run);
+    let native = with_arithmetic(Arithmetic::Native, || with_subnormals_flushed(mlp_run));
     assert_ne!(native, reference.0, "portable = native");
+    // The bits themselves, which every CPU must give (captured on x86-64 AVX2 and the scalar
+    // kernel; an AVX-512, NEON or FMA-less machine running this test checks them there).
+    let digest = |x: &dyn std::fmt::Debug| {
+        let text = format!("{x:?}");
+        text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+    };
+    assert_eq!(
+        format!("{:016x}", digest(&reference)),
+        "2e59650971b0f628",
+        "the portable steps' bits on {:?}",
+        Kernel::selected()
+    );
 }

@@ -46,6 +46,9 @@ pub struct Recipe {
     /// How the network arithmetic rounds (`experiment.arithmetic`): native (the default) or
     /// portable (the same bits on every CPU; part of the trial key).
     pub arithmetic: usn_core::nn::Arithmetic,
+    /// The folder relative input paths start at (`noise.path`, a dataset's files): the recipe
+    /// file's, or for a run's copy the one its [`ORIGIN_FILE`] names.
+    pub base_dir: PathBuf,
     /// The environment (`None`: a recipe reading a dataset whose learners step no environment
     /// and whose metric is not `return`).
     pub env: Option<EnvSpec>,
@@ -174,8 +177,49 @@ pub struct MethodSpec {
     pub loss: ActionLoss,
     /// Which loss it is.
     pub loss_kind: LossKind,
+    /// Which labels it trains on (`labels`): the noisy ones, or a reference's.
+    pub labels: TrainLabels,
     /// A canonical description of everything that configures it (for trial keys).
     pub description: serde_json::Value,
+}
+
+/// The labels a method trains on (`[[methods]] labels`, method §9): the noisy labels of its
+/// cell, or one of two references that know the clean labels. A reference's row is reported
+/// as such and never enters a ratio of significant improvements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrainLabels {
+    /// The cell's noisy labels (the default).
+    #[default]
+    Noisy,
+    /// The clean labels: the ceiling of the cell, the headroom's reference.
+    Clean,
+    /// The noisy labels without the flipped samples (known from the clean labels): an exact
+    /// oracle that any learner can use.
+    OracleDrop,
+}
+
+impl TrainLabels {
+    /// Every value, by its recipe name.
+    pub const ALL: [TrainLabels; 3] = [Self::Noisy, Self::Clean, Self::OracleDrop];
+
+    /// The name recipes and trial records use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Noisy => "noisy",
+            Self::Clean => "clean",
+            Self::OracleDrop => "oracle-drop",
+        }
+    }
+
+    /// The value called `name`.
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.name() == name)
+    }
+
+    /// Whether the method is a reference (knows the clean labels), not a contender.
+    pub fn is_reference(self) -> bool {
+        self != Self::Noisy
+    }
 }
 
 /// The file beside a run's copy of its recipe (`<output>/recipe.toml`, written by
@@ -184,7 +228,8 @@ pub struct MethodSpec {
 /// Written only for recipes that read a dataset.
 pub const ORIGIN_FILE: &str = "recipe-dir.txt";
 
-/// The folder of a recipe file (`.` for a bare file name): relative dataset paths start there.
+/// The folder of a recipe file (`.` for a bare file name): relative dataset and plugin paths
+/// start there.
 fn folder_of(path: &Path) -> PathBuf {
     match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
@@ -267,12 +312,15 @@ impl Recipe {
     }
 
     /// Write the recipe's text as `<dir>/recipe.toml` (next to a run's results) and, for a
-    /// recipe reading a dataset, [`ORIGIN_FILE`] naming the folder it was read from, so that
-    /// [`Recipe::load`] of the copy resolves the dataset's relative paths as the original did.
+    /// recipe reading a dataset or a noise plugin's file, [`ORIGIN_FILE`] naming the folder it
+    /// was read from, so that [`Recipe::load`] of the copy resolves the relative paths as the
+    /// original did.
     pub fn save_copy(&self, dir: &Path) -> anyhow::Result<()> {
         crate::files::write_atomic(&dir.join("recipe.toml"), &self.source)?;
-        if let Some(d) = self.dataset() {
-            let base = std::path::absolute(&d.base_dir).unwrap_or_else(|_| d.base_dir.clone());
+        let reads_files = self.dataset().is_some() || self.noise.iter().any(|n| n.kind == "wasm");
+        if reads_files {
+            let base =
+                std::path::absolute(&self.base_dir).unwrap_or_else(|_| self.base_dir.clone());
             crate::files::write_atomic(&dir.join(ORIGIN_FILE), format!("{}\n", base.display()))?;
         }
         Ok(())
@@ -370,8 +418,8 @@ impl Recipe {
     }
 
     /// A canonical description of the demonstrations (their cache key, part of every trial
-    /// key): env, expert, budget and seed for collected ones; the dataset's name, params,
-    /// seed and content fingerprint for a dataset.
+    /// key): env, expert, budget, seed and (when portable) the arithmetic for collected ones;
+    /// the dataset's name, params, seed and content fingerprint for a dataset.
     pub fn demos_description(&self) -> serde_json::Value {
         match &self.demos {
             DemoSource::Expert {
@@ -384,11 +432,17 @@ impl Recipe {
                     .as_ref()
                     .expect("an expert recipe has an env")
                     .builder;
-                serde_json::json!({
+                let mut description = serde_json::json!({
                     "env": env.id, "env_params": env.params,
                     "expert": expert.kind, "expert_params": expert.params,
                     "budget": budget, "seed": seed,
-                })
+                });
+                // A learned expert trains in the recipe's arithmetic; native descriptions
+                // (and so their cache entries and trial keys) stay as they were.
+                if self.arithmetic != usn_core::nn::Arithmetic::Native {
+                    description["arithmetic"] = self.arithmetic.name().into();
+                }
+                description
             }
             DemoSource::Dataset(d) => serde_json::json!({
                 "dataset": d.name, "params": d.params, "seed": d.seed,

@@ -114,6 +114,7 @@ pub struct RawMethod {
     pub selection: Option<Spanned<String>>,
     pub negative: Option<Spanned<String>>,
     pub forget_epochs: Option<Spanned<u64>>,
+    pub labels: Option<Spanned<String>>,
     pub params: Option<Spanned<toml::Table>>,
     /// A key was given but unreadable (reported): the method is not built.
     pub broken: bool,
@@ -754,6 +755,7 @@ impl Reader<'_, '_> {
                 "selection",
                 "negative",
                 "forget_epochs",
+                "labels",
                 "params",
             ],
         );
@@ -783,6 +785,7 @@ impl Reader<'_, '_> {
             selection: self.string(t, "selection", &mut broken),
             negative: self.string(t, "negative", &mut broken),
             forget_epochs: self.uint(t, "forget_epochs", &mut broken),
+            labels: self.string(t, "labels", &mut broken),
             params: self.params(t, "params", &mut broken),
             broken,
         }

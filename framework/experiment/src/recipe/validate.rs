@@ -5,6 +5,7 @@ use super::error::Issues;
 use super::raw::{RawDemonstrations, RawEnv, RawExpert, RawMethod, RawNoise, RawRecipe};
 use super::{
     DatasetSpec, DemoSource, EnvSpec, ExpertSpec, MethodSpec, NoiseSpec, Recipe, RecipeError,
+    TrainLabels,
 };
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -576,10 +577,13 @@ pub(super) fn validate(
             ),
             Some(entry) => match (entry.make)(&NoiseArgs {
                 params: &params,
+                // Relative to the recipe's folder, as dataset paths are (errors name the
+                // resolved path).
                 path: n
                     .path
                     .as_ref()
-                    .map(|p| std::path::Path::new(p.get_ref().as_str())),
+                    .map(|p| base_dir.join(p.get_ref().as_str()))
+                    .as_deref(),
                 sandbox: &table(&n.sandbox),
                 cache_dir: &cache_dir,
             }) {
@@ -800,6 +804,7 @@ pub(super) fn validate(
         threads,
         cache_dir,
         arithmetic: ex.arithmetic,
+        base_dir: base_dir.to_path_buf(),
         env,
         demos: demo_source.expect("no issue ⇒ the demonstrations' source resolved"),
         noise,
@@ -1165,6 +1170,21 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         .as_ref()
         .map_or(String::new(), |n| n.get_ref().clone());
     let start = v.list.len();
+    let labels = match &m.labels {
+        None => TrainLabels::Noisy,
+        Some(l) => TrainLabels::parse(l.get_ref()).unwrap_or_else(|| {
+            v.at(
+                &l.span(),
+                key("labels"),
+                format!(
+                    "expected `noisy` (the default), `clean` (a clean-label reference) or \
+                     `oracle-drop` (the noisy labels without the flipped samples), got `{}`",
+                    clip(l.get_ref())
+                ),
+            );
+            TrainLabels::Noisy
+        }),
+    };
     let loss_name = loss_at.get_ref().as_str();
     let loss_kind = LossKind::parse(loss_name);
     let is_usn = loss_kind == Some(LossKind::Usn);
@@ -1426,12 +1446,17 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     if let Some(t) = &m.forget_epochs {
         description["forget_epochs"] = (*t.get_ref()).into();
     }
+    // Added only for a reference, so that `labels = "noisy"` keeps the method's keys.
+    if labels.is_reference() {
+        description["labels"] = labels.name().into();
+    }
     Some(MethodSpec {
         name,
         learner_name: learner_name.clone(),
         learner: learner.expect("no issue ⇒ learner built").into(),
         loss,
         loss_kind: loss_kind.expect("no issue ⇒ a known loss"),
+        labels,
         description,
     })
 }

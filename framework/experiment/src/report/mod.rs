@@ -24,12 +24,38 @@ pub struct MethodInfo {
     pub name: String,
     /// Its loss (`ce`, `gce`, `usn`).
     pub loss: String,
+    /// The reference labels it trains on (`clean`, `oracle-drop`); `None` for the noisy
+    /// labels.
+    pub labels: Option<String>,
 }
 
 impl MethodInfo {
+    /// A method on the noisy labels.
+    pub fn new(name: impl Into<String>, loss: impl Into<String>) -> Self {
+        Self {
+            name: name.into(),
+            loss: loss.into(),
+            labels: None,
+        }
+    }
+
     /// Whether this is a USN method (the others are its baselines).
     pub fn is_usn(&self) -> bool {
         LossKind::parse(&self.loss) == Some(LossKind::Usn)
+    }
+
+    /// Whether this is a reference that knows the clean labels (method §9): reported in its
+    /// own row, never a contender in a ratio of significant improvements.
+    pub fn is_reference(&self) -> bool {
+        self.labels.is_some()
+    }
+
+    /// The row label of reports: the name, and for a reference what it trains on.
+    pub fn row_label(&self) -> String {
+        match &self.labels {
+            None => self.name.clone(),
+            Some(l) => format!("{} *(reference: {} labels)*", self.name, l),
+        }
     }
 }
 
@@ -135,6 +161,7 @@ impl ResultSet {
                     MethodInfo {
                         name: r.method.clone(),
                         loss: r.loss.clone(),
+                        labels: r.labels.clone(),
                     },
                 )),
             }
@@ -312,6 +339,7 @@ mod tests {
             method: method.1.into(),
             method_index: method.0,
             loss: method.2.into(),
+            labels: None,
             seed,
             status,
             error: None,

@@ -89,14 +89,8 @@ mod tests {
             title: "t".into(),
             metric: "return".into(),
             methods: vec![
-                MethodInfo {
-                    name: "BC".into(),
-                    loss: "ce".into(),
-                },
-                MethodInfo {
-                    name: "USN".into(),
-                    loss: "usn".into(),
-                },
+                MethodInfo::new("BC", "ce"),
+                MethodInfo::new("USN", "usn"),
             ],
             noise: vec![NoiseResults {
                 label: "symmetric".into(),

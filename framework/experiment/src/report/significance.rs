@@ -69,8 +69,15 @@ pub fn improvements(
     noise: Option<usize>,
 ) -> Vec<Improvement> {
     let mut out = Vec::new();
-    for (u, um) in r.methods.iter().enumerate().filter(|(_, m)| m.is_usn()) {
-        for (b, _) in r.methods.iter().enumerate().filter(|(_, m)| !m.is_usn()) {
+    // References (clean labels, the exact oracle) are never contenders.
+    let contenders = || {
+        r.methods
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| !m.is_reference())
+    };
+    for (u, um) in contenders().filter(|(_, m)| m.is_usn()) {
+        for (b, _) in contenders().filter(|(_, m)| !m.is_usn()) {
             let mut imp = Improvement {
                 usn: u,
                 baseline: b,
@@ -267,18 +274,9 @@ mod tests {
             title: "t".into(),
             metric: "return".into(),
             methods: vec![
-                MethodInfo {
-                    name: "BC".into(),
-                    loss: "ce".into(),
-                },
-                MethodInfo {
-                    name: "BC-USN".into(),
-                    loss: "usn".into(),
-                },
-                MethodInfo {
-                    name: "BC-GCE".into(),
-                    loss: "gce".into(),
-                },
+                MethodInfo::new("BC", "ce"),
+                MethodInfo::new("BC-USN", "usn"),
+                MethodInfo::new("BC-GCE", "gce"),
             ],
             noise: vec![NoiseResults {
                 label: "symmetric".into(),
@@ -340,6 +338,30 @@ mod tests {
         );
         let per = markdown_for_noise(&r, &t, 0);
         assert!(per.contains("| 0 | BC − BC-USN | -100.0 |"), "{per}");
+    }
+
+    /// A reference (clean labels, the exact oracle) is never a contender: marking BC as one
+    /// leaves USN only GCE to be compared with, and marking the USN method leaves no ratio.
+    #[test]
+    fn references_are_not_contenders() {
+        let mut r = results(vec![vec![
+            vec![0.0, 1.0, 2.0],
+            vec![100.0, 101.0, 102.0],
+            vec![100.5, 101.5, 99.0],
+        ]]);
+        r.methods[0].labels = Some("clean".into());
+        let t = tests(&r);
+        let pairs: Vec<_> = improvements(&r, &t, None)
+            .iter()
+            .map(|i| (i.usn, i.baseline))
+            .collect();
+        assert_eq!(pairs, [(1, 2)]);
+        r.methods[1].labels = Some("oracle-drop".into());
+        assert!(improvements(&r, &t, None).is_empty());
+        assert_eq!(
+            r.methods[1].row_label(),
+            "BC-USN *(reference: oracle-drop labels)*"
+        );
     }
 
     /// Settings whose scores have no spread are counted, not dropped: identical scores are a

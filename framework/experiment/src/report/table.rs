@@ -56,7 +56,7 @@ pub fn markdown(r: &ResultSet, header: &str) -> String {
         let _ = writeln!(s, "## Noise: {}\n", n.label);
         rate_header(&mut s, &n.rates);
         for (mi, m) in r.methods.iter().enumerate() {
-            let _ = write!(s, "| {} |", m.name);
+            let _ = write!(s, "| {} |", m.row_label());
             for per_rate in &n.returns {
                 let _ = write!(s, " {} |", cell(&per_rate[mi]));
             }

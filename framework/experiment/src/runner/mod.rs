@@ -87,6 +87,15 @@ pub fn demonstrations(recipe: &Recipe) -> anyhow::Result<(Demonstrations, cache:
 pub fn demonstrations_at(
     recipe: &Recipe,
 ) -> anyhow::Result<(Demonstrations, cache::DemosOrigin, PathBuf)> {
+    // A learned expert trains in the recipe's arithmetic (its cache key and the
+    // demonstrations' description say which), so portable recipes are CPU-independent from
+    // the expert on.
+    usn_core::nn::with_arithmetic(recipe.arithmetic, || demonstrations_in_mode(recipe))
+}
+
+fn demonstrations_in_mode(
+    recipe: &Recipe,
+) -> anyhow::Result<(Demonstrations, cache::DemosOrigin, PathBuf)> {
     let description = recipe.demos_description();
     match &recipe.demos {
         DemoSource::Expert {

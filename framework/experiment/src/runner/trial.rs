@@ -2,7 +2,7 @@
 //! evaluate the policy. Every generator is derived from the recipe's master seed and the
 //! trial's coordinates, so a trial's result does not depend on when or where it runs.
 
-use crate::recipe::Recipe;
+use crate::recipe::{Recipe, TrainLabels};
 use crate::record::{Status, TrialRecord};
 use anyhow::Context;
 use sha2::{Digest, Sha256};
@@ -83,7 +83,8 @@ fn key(recipe: &Recipe, t: &Trial) -> String {
     if recipe.metric != RETURN {
         description["metric"] = recipe.metric.clone().into();
     }
-    // Likewise: native-arithmetic trials keep their keys; portable ones are other trials.
+    // Likewise: native-arithmetic trials keep the keys they had when native was the default;
+    // portable ones (the default now) are other trials.
     if recipe.arithmetic != Arithmetic::Native {
         description["arithmetic"] = recipe.arithmetic.name().into();
     }
@@ -112,8 +113,18 @@ pub fn restamp(recipe: &Recipe, trials: &[Trial], records: &mut [TrialRecord]) {
         r.method.clone_from(&method.name);
         r.method_index = t.method;
         r.loss = method.loss_kind.name().to_string();
+        r.labels = reference_labels(method);
         r.seed = t.seed;
     }
+}
+
+/// What a record says of the labels `method` trains on: the reference's name, or nothing for
+/// the noisy labels.
+fn reference_labels(method: &crate::recipe::MethodSpec) -> Option<String> {
+    method
+        .labels
+        .is_reference()
+        .then(|| method.labels.name().to_string())
 }
 
 /// The seed of the noise instance of a trial: shared by every method at the same
@@ -163,6 +174,7 @@ pub fn run(
         method: recipe.methods[t.method].name.clone(),
         method_index: t.method,
         loss: recipe.methods[t.method].loss_kind.name().to_string(),
+        labels: reference_labels(&recipe.methods[t.method]),
         seed: t.seed,
         status: Status::Ok,
         error: None,
@@ -189,6 +201,15 @@ pub fn run(
 /// method at the same (noise, ε, seed) (`usn demos export` writes them). Only `t.noise`,
 /// `t.epsilon` and `t.seed` matter.
 pub fn noisy_labels(
+    recipe: &Recipe,
+    demos: &Demonstrations,
+    t: &Trial,
+) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
+    // Noise models that train a network (inverse dynamics) compute in the recipe's arithmetic.
+    with_arithmetic(recipe.arithmetic, || noisy_labels_in_mode(recipe, demos, t))
+}
+
+fn noisy_labels_in_mode(
     recipe: &Recipe,
     demos: &Demonstrations,
     t: &Trial,
@@ -223,9 +244,21 @@ fn train_and_evaluate(
     record: &mut TrialRecord,
 ) -> anyhow::Result<()> {
     let (noisy, report) = noisy_labels(recipe, demos, t)?;
+    // The cell's realised flip rate, whichever labels the method trains on.
     record.flip_rate = report.flip_rate;
-    let set = demos.training_set(&noisy, Some(&demos.actions));
     let method = &recipe.methods[t.method];
+    let kept: Demonstrations;
+    let set = match method.labels {
+        TrainLabels::Noisy => demos.training_set(&noisy, Some(&demos.actions)),
+        TrainLabels::Clean => demos.training_set(&demos.actions, Some(&demos.actions)),
+        TrainLabels::OracleDrop => {
+            let rows: Vec<usize> = (0..demos.len())
+                .filter(|&i| noisy[i] == demos.actions[i])
+                .collect();
+            kept = demos.select(&rows);
+            kept.training_set(&kept.actions, Some(&kept.actions))
+        }
+    };
     let ctx = TrainContext {
         data: &set,
         loss: &method.loss,
