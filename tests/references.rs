@@ -133,6 +133,12 @@ fn references_train_on_the_clean_labels_or_without_the_flips() {
     assert_eq!((report.executed, report.failed), (12, 0));
     let recs = records(&recipe.output);
     for r in &recs {
+        // The cell's noise diagnostics (method §9), whatever the method trains on: symmetric
+        // noise over 2 actions below ε = 1/2 never corrupts the argmax, exactly.
+        assert_eq!((r.argmax_corrupted, r.argmax_corrupted_se), (Some(0.0), None));
+        let counts: u64 = r.noise_counts.iter().flatten().sum();
+        let flipped = r.noise_counts[0][1] + r.noise_counts[1][0];
+        assert_eq!((counts, flipped as f64 / 2000.0), (2000, r.flip_rate));
         let (n, agree) = (r.scores["n"], r.scores["agree"]);
         match r.method.as_str() {
             "noisy" => {

@@ -55,6 +55,17 @@ pub struct TrialRecord {
     /// Realised flip rate of the noisy labels.
     #[serde(default)]
     pub flip_rate: f64,
+    /// The noise instance's realised counts, `noise_counts[p][q]`: samples with clean label
+    /// `p` and noisy label `q` (absent in records from before it was recorded).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub noise_counts: Vec<Vec<u64>>,
+    /// The argmax-corrupted share of the noise instance (method §9): the fraction of samples
+    /// whose noisy-label distribution's mode is a wrong action; absent where not computed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub argmax_corrupted: Option<f64>,
+    /// Its standard error when estimated from draws (a plugin); absent when exact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub argmax_corrupted_se: Option<f64>,
     /// Mean evaluation return.
     #[serde(default)]
     pub return_mean: f64,

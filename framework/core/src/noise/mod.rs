@@ -7,6 +7,7 @@
 //! inverse-dynamics commands, method §6) says so ([`NoiseModel::needs_transitions`]) and is run
 //! by [`corrupt_with`].
 
+pub mod diagnostics;
 pub mod inverse_dynamics;
 pub mod pair_flip;
 pub mod state_dependent;
@@ -74,6 +75,22 @@ pub trait NoiseModel: Send + Sync {
     /// state-independent; `None` otherwise.
     fn expected_transition(&self, _num_actions: usize, _epsilon: f64) -> Option<Vec<Vec<f64>>> {
         None
+    }
+    /// Per sample, whether its noisy-label distribution `P(ã | s, a)` puts strictly more mass
+    /// on some wrong action than on `a` (method §9, [`diagnostics`]), when the model knows it.
+    /// The default reads [`NoiseModel::expected_transition`] (a state-independent model);
+    /// `None` otherwise, and the host estimates it from draws.
+    fn mode_is_wrong(&self, input: &NoiseInput<'_>) -> Option<Vec<bool>> {
+        let m = self.expected_transition(input.samples.num_classes, input.epsilon)?;
+        let by_class = diagnostics::mode_is_wrong_by_class(&m);
+        Some(
+            input
+                .samples
+                .labels
+                .iter()
+                .map(|&a| by_class[a as usize])
+                .collect(),
+        )
     }
 }
 

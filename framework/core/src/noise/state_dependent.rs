@@ -27,12 +27,18 @@ pub struct StateDependent {
 /// Standard deviation of the per-sample flip rates (method §2).
 pub const FLIP_RATE_STD: f64 = 0.1;
 
-impl NoiseModel for StateDependent {
-    fn name(&self) -> &str {
-        "state-dependent"
-    }
+/// One noise instance's draws: the per-sample rates, the weight matrices, and the generator
+/// the per-sample categorical draws continue from.
+struct Instance {
+    q: Vec<f64>,
+    /// `w[c][j * k + m]`: row `j`, column `m` of `W_c`.
+    w: Vec<Vec<f64>>,
+    rng: crate::rng::Rng,
+}
 
-    fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
+impl StateDependent {
+    /// The instance of `input`'s seed: rates first, then the matrices (method §2's order).
+    fn instance(&self, input: &NoiseInput<'_>) -> anyhow::Result<Instance> {
         let (n, d, k) = (
             input.samples.len(),
             input.samples.state_dim(),
@@ -42,7 +48,6 @@ impl NoiseModel for StateDependent {
         let rates = TruncatedNormal::new(input.epsilon, FLIP_RATE_STD, 0.0, 1.0)?;
         let q: Vec<f64> = (0..n).map(|_| rates.sample(&mut rng)).collect();
         let matrices = if self.shared_weights { 1 } else { k };
-        // w[c][j * k + m]: row j, column m of W_c.
         let w: Vec<Vec<f64>> = (0..matrices)
             .map(|_| {
                 (0..d * k)
@@ -50,37 +55,111 @@ impl NoiseModel for StateDependent {
                     .collect()
             })
             .collect();
-        let mut p = vec![0.0f64; k];
-        let mut noisy = Vec::with_capacity(n);
-        let mut s = vec![0.0f32; d];
-        for (i, &qi) in q.iter().enumerate() {
-            let a = input.samples.labels[i] as usize;
-            let wc = &w[if self.shared_weights { 0 } else { a }];
-            input.samples.states.row_into(i, &mut s);
-            for (m, pm) in p.iter_mut().enumerate() {
-                *pm = s
-                    .iter()
-                    .enumerate()
-                    .map(|(j, &sj)| f64::from(sj) * wc[j * k + m])
-                    .sum();
-            }
-            let max = p
+        Ok(Instance { q, w, rng })
+    }
+
+    /// `P(ã | s_i, a_i)` of sample `i` into `p` (`s` is scratch of the state's length).
+    fn distribution(
+        &self,
+        inst: &Instance,
+        input: &NoiseInput<'_>,
+        i: usize,
+        s: &mut [f32],
+        p: &mut [f64],
+    ) {
+        let k = p.len();
+        let a = input.samples.labels[i] as usize;
+        let qi = inst.q[i];
+        let wc = &inst.w[if self.shared_weights { 0 } else { a }];
+        input.samples.states.row_into(i, s);
+        for (m, pm) in p.iter_mut().enumerate() {
+            *pm = s
                 .iter()
                 .enumerate()
-                .filter(|&(m, _)| m != a)
-                .map(|(_, &v)| v)
-                .fold(f64::NEG_INFINITY, f64::max);
-            let mut z = 0.0;
-            for (m, pm) in p.iter_mut().enumerate() {
-                *pm = if m == a { 0.0 } else { (*pm - max).exp() };
-                z += *pm;
-            }
-            for (m, pm) in p.iter_mut().enumerate() {
-                *pm = if m == a { 1.0 - qi } else { qi * *pm / z };
-            }
-            noisy.push(categorical(&p, rng.gen::<f64>()) as u32);
+                .map(|(j, &sj)| f64::from(sj) * wc[j * k + m])
+                .sum();
+        }
+        let max = p
+            .iter()
+            .enumerate()
+            .filter(|&(m, _)| m != a)
+            .map(|(_, &v)| v)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let mut z = 0.0;
+        for (m, pm) in p.iter_mut().enumerate() {
+            *pm = if m == a { 0.0 } else { (*pm - max).exp() };
+            z += *pm;
+        }
+        for (m, pm) in p.iter_mut().enumerate() {
+            *pm = if m == a { 1.0 - qi } else { qi * *pm / z };
+        }
+    }
+
+    /// Test support: per sample, whether the empirical mode of `draws` categorical draws from
+    /// its distribution (with a generator of their own) is a wrong action, and the exact
+    /// margin `max_{j ≠ a} p_j − p_a` (how decidable that is).
+    #[cfg(test)]
+    pub(crate) fn brute_force_modes(
+        &self,
+        input: &NoiseInput<'_>,
+        draws: usize,
+    ) -> Vec<(bool, f64)> {
+        let inst = self.instance(input).unwrap();
+        let k = input.samples.num_classes;
+        let (mut p, mut s) = (vec![0.0; k], vec![0.0f32; input.samples.state_dim()]);
+        let mut rng = crate::rng::rng_from(77);
+        (0..input.samples.len())
+            .map(|i| {
+                self.distribution(&inst, input, i, &mut s, &mut p);
+                let mut counts = vec![0usize; k];
+                for _ in 0..draws {
+                    counts[categorical(&p, rng.gen::<f64>())] += 1;
+                }
+                let a = input.samples.labels[i] as usize;
+                let wrong = (0..k).filter(|&q| q != a);
+                let margin = wrong
+                    .clone()
+                    .map(|q| p[q])
+                    .fold(f64::NEG_INFINITY, f64::max)
+                    - p[a];
+                (wrong.into_iter().any(|q| counts[q] > counts[a]), margin)
+            })
+            .collect()
+    }
+}
+
+impl NoiseModel for StateDependent {
+    fn name(&self) -> &str {
+        "state-dependent"
+    }
+
+    fn corrupt(&self, input: &NoiseInput<'_>) -> anyhow::Result<Vec<u32>> {
+        let mut inst = self.instance(input)?;
+        let k = input.samples.num_classes;
+        let (mut p, mut s) = (vec![0.0f64; k], vec![0.0f32; input.samples.state_dim()]);
+        let mut noisy = Vec::with_capacity(input.samples.len());
+        for i in 0..input.samples.len() {
+            self.distribution(&inst, input, i, &mut s, &mut p);
+            noisy.push(categorical(&p, inst.rng.gen::<f64>()) as u32);
         }
         Ok(noisy)
+    }
+
+    /// Exact: the mode of sample `i`'s distribution is wrong when its largest wrong share
+    /// `q_i · softmax_j` exceeds `1 − q_i` (with |A| = 2, when `q_i > 1/2`).
+    fn mode_is_wrong(&self, input: &NoiseInput<'_>) -> Option<Vec<bool>> {
+        let inst = self.instance(input).ok()?;
+        let k = input.samples.num_classes;
+        let (mut p, mut s) = (vec![0.0f64; k], vec![0.0f32; input.samples.state_dim()]);
+        Some(
+            (0..input.samples.len())
+                .map(|i| {
+                    self.distribution(&inst, input, i, &mut s, &mut p);
+                    let a = input.samples.labels[i] as usize;
+                    p.iter().enumerate().any(|(q, &v)| q != a && v > p[a])
+                })
+                .collect(),
+        )
     }
 }
 

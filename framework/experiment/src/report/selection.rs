@@ -88,10 +88,7 @@ mod tests {
         let r = ResultSet {
             title: "t".into(),
             metric: "return".into(),
-            methods: vec![
-                MethodInfo::new("BC", "ce"),
-                MethodInfo::new("USN", "usn"),
-            ],
+            methods: vec![MethodInfo::new("BC", "ce"), MethodInfo::new("USN", "usn")],
             noise: vec![NoiseResults {
                 label: "symmetric".into(),
                 rates: vec![0.2],

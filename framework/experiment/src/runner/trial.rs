@@ -11,6 +11,7 @@ use usn_core::demos::Demonstrations;
 use usn_core::eval::{evaluate_with, mean_std, EvalPolicy};
 use usn_core::learner::{Progress, TrainContext, RETURN};
 use usn_core::nn::{with_arithmetic, with_subnormals_flushed, Arithmetic};
+use usn_core::noise::diagnostics::ArgmaxCorrupted;
 use usn_core::noise::{corrupt_with, NoiseInput, NoiseReport, Transitions};
 use usn_core::rng::derive_seed;
 
@@ -179,6 +180,9 @@ pub fn run(
         status: Status::Ok,
         error: None,
         flip_rate: 0.0,
+        noise_counts: Vec::new(),
+        argmax_corrupted: None,
+        argmax_corrupted_se: None,
         return_mean: 0.0,
         return_std: 0.0,
         returns: Vec::new(),
@@ -207,6 +211,35 @@ pub fn noisy_labels(
 ) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
     // Noise models that train a network (inverse dynamics) compute in the recipe's arithmetic.
     with_arithmetic(recipe.arithmetic, || noisy_labels_in_mode(recipe, demos, t))
+}
+
+/// The argmax-corrupted samples of trial `t`'s noise instance (method §9): exact for the
+/// built-in models, estimated from draws for a plugin; `None` for a model that reads
+/// transitions.
+pub fn argmax_corrupted(
+    recipe: &Recipe,
+    demos: &Demonstrations,
+    t: &Trial,
+) -> anyhow::Result<Option<ArgmaxCorrupted>> {
+    let noise = &recipe.noise[t.noise];
+    let input = NoiseInput {
+        samples: Labelled {
+            states: demos.states.view(),
+            labels: &demos.actions,
+            num_classes: demos.meta.num_actions,
+        },
+        epsilon: t.epsilon,
+        seed: noise_seed(recipe, t),
+    };
+    with_arithmetic(recipe.arithmetic, || {
+        usn_core::noise::diagnostics::argmax_corrupted(noise.model.as_ref(), &input)
+    })
+    .map_err(|e| {
+        e.context(format!(
+            "noise `{}` at ε = {}: argmax-corrupted share",
+            noise.label, t.epsilon
+        ))
+    })
 }
 
 fn noisy_labels_in_mode(
@@ -244,8 +277,13 @@ fn train_and_evaluate(
     record: &mut TrialRecord,
 ) -> anyhow::Result<()> {
     let (noisy, report) = noisy_labels(recipe, demos, t)?;
-    // The cell's realised flip rate, whichever labels the method trains on.
+    // The cell's noise, whichever labels the method trains on.
     record.flip_rate = report.flip_rate;
+    record.noise_counts = report.counts;
+    if let Some(a) = argmax_corrupted(recipe, demos, t)? {
+        record.argmax_corrupted = Some(a.share);
+        record.argmax_corrupted_se = a.standard_error;
+    }
     let method = &recipe.methods[t.method];
     let kept: Demonstrations;
     let set = match method.labels {
