@@ -5,9 +5,21 @@
 //! - [`spearman`]: Spearman rank correlation with average ranks for ties.
 //! - [`distributions`]: the F and studentized range distributions behind the p-values.
 //!
+//! Paired statistics, power and headroom (method §9):
+//!
+//! - [`paired_t`]: the paired t-test; [`wilcoxon`]: the Wilcoxon signed-rank test;
+//!   [`holm`]: Holm–Bonferroni over one cell's comparisons; [`bootstrap`]: the seeded
+//!   percentile bootstrap interval of the mean paired difference.
+//! - [`student`]: Student's t and the noncentral t distribution; [`power`]: the power,
+//!   minimum detectable difference and seeds needed of the paired t-test.
+//! - [`compare`]: one comparison of two methods over the seeds both finished;
+//!   [`verdict`]: the cell's headroom and the verdict on each comparison.
+//!
 //! Reference values come from an independent implementation (scipy.stats `f_oneway`,
 //! `tukey_hsd`, `spearmanr`, `studentized_range`; `tests/fixtures/make_stats_fixture.py`) and
-//! are checked in `tests/stats_fixture.rs`.
+//! are checked in `tests/stats_fixture.rs`; those of method §9 (scipy.stats `ttest_rel`,
+//! `wilcoxon`, `bootstrap`, statsmodels `multipletests`, `TTestPower`;
+//! `tests/fixtures/make_paired_fixture.py`) in `tests/paired_fixture.rs`.
 //!
 //! Degenerate input never panics and never yields NaN: a quantity that is undefined is `None`,
 //! and a `note` says why (or, for a result that is defined but special — an infinite statistic
@@ -21,10 +33,18 @@
 //! no digits).
 
 pub mod anova;
+pub mod bootstrap;
 mod centred;
+pub mod compare;
 pub mod distributions;
+pub mod holm;
+pub mod paired_t;
+pub mod power;
 pub mod spearman;
+pub mod student;
 pub mod tukey;
+pub mod verdict;
+pub mod wilcoxon;
 
 #[cfg(test)]
 mod invariance_tests;
