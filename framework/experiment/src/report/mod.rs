@@ -1,10 +1,12 @@
 //! Reports built from trial records alone (`trials.jsonl`), so `usn report <dir>` can rebuild
 //! them without re-training: the mean ± std table (Markdown and CSV), the significance tests
-//! of method §7 and SVG figures (box plots and bar charts like the paper's).
+//! of method §7, the paired statistics, power and verdicts of method §9 ("Can this table
+//! tell?") and SVG figures (box plots and bar charts like the paper's).
 
 pub mod curves;
 pub mod figures;
 pub mod html;
+pub mod paired;
 pub mod selection;
 pub mod significance;
 pub mod table;
@@ -45,6 +47,9 @@ pub struct NoiseResults {
     /// `rates[r]` for method `m` (its mean evaluation return unless the recipe names another
     /// metric).
     pub returns: Vec<Vec<Vec<f64>>>,
+    /// `seeds[r][m][k]`: the seed of the trial whose score is `returns[r][m][k]` (the paired
+    /// statistics of method §9 compare methods seed by seed).
+    pub seeds: Vec<Vec<Vec<u64>>>,
     /// Mean realised flip rate per rate.
     pub flip_rates: Vec<f64>,
     /// The learning curves (`[rate][method][metric]`, see [`curves::METRICS`]): mean ± std
@@ -74,6 +79,10 @@ pub struct ResultSet {
     /// The distinct errors of the failed trials, each with how many trials it ended, in the
     /// order first met.
     pub errors: Vec<(String, usize)>,
+    /// The recipe's master seed (`experiment.seed`), which seeds the bootstrap intervals of
+    /// method §9 with each cell's coordinates; `None` (the bootstrap then derives from 0)
+    /// when the records are reported without their recipe.
+    pub master_seed: Option<u64>,
 }
 
 /// The distinct errors of the failed records among `records`, each with its count, in the
@@ -159,6 +168,7 @@ impl ResultSet {
             .map(|(_, label, mut rates)| {
                 rates.sort_by(f64::total_cmp);
                 let mut returns = vec![vec![Vec::new(); methods.len()]; rates.len()];
+                let mut seeds = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut flips = vec![Vec::new(); rates.len()];
                 let mut trained: Vec<Vec<Vec<&TrialRecord>>> =
                     vec![vec![Vec::new(); methods.len()]; rates.len()];
@@ -178,6 +188,7 @@ impl ResultSet {
                         .position(|m| m.name == r.method)
                         .expect("method collected above");
                     returns[ri][mi].push(r.score.unwrap_or(f64::NAN));
+                    seeds[ri][mi].push(r.seed);
                     if let Some(last) = r.epochs.last() {
                         last_epochs[ri][mi].push(last.clone());
                     }
@@ -217,6 +228,7 @@ impl ResultSet {
                     label,
                     rates,
                     returns,
+                    seeds,
                     flip_rates,
                     curves,
                     learner_curves,
@@ -232,6 +244,7 @@ impl ResultSet {
             noise,
             failed,
             errors: distinct_errors(recs.iter().copied()),
+            master_seed: None,
         }
     }
 }
@@ -253,16 +266,21 @@ impl ResultSet {
 }
 
 /// Write `summary.md`, `summary.html` (the same report as one self-contained page, figures
-/// inline), `summary.csv`, `significance.csv` and `figures/*.svg` into `dir`; returns the
-/// Markdown.
+/// inline), `summary.csv`, `significance.csv` (method §7's tests and §9's paired statistics)
+/// and `figures/*.svg` into `dir`; returns the Markdown.
 pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<String> {
     let figures_dir = dir.join("figures");
     std::fs::create_dir_all(&figures_dir)
         .with_context(|| format!("creating {}", figures_dir.display()))?;
     let figures = figures::write_all(&figures_dir, results)?;
     let tests = significance::tests(results);
+    // The clean-label reference of each cell (method §9's headroom): none until records can
+    // mark one; `paired::tests` takes its method index.
+    let paired = paired::tests(results, None);
     let mut md = table::markdown(results, header);
     md.push_str(&significance::markdown_improvements(results, &tests));
+    md.push_str(&paired::markdown_improvements(results, &paired));
+    md.push_str(&paired::markdown(results, &paired));
     md.push_str(&selection::markdown(results));
     if results.methods.len() > 1 {
         md.push_str("## Significance per setting (method §7)\n\n");
@@ -285,7 +303,7 @@ pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<St
     write_atomic(&dir.join("summary.csv"), table::csv(results))?;
     write_atomic(
         &dir.join("significance.csv"),
-        significance::csv(results, &tests),
+        significance::csv(results, &tests, &paired),
     )?;
     Ok(md)
 }

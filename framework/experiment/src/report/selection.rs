@@ -102,6 +102,7 @@ mod tests {
                 label: "symmetric".into(),
                 rates: vec![0.2],
                 returns: vec![vec![vec![1.0], vec![1.0, 2.0]]],
+                seeds: vec![vec![vec![0], vec![0, 1]]],
                 flip_rates: vec![0.2],
                 curves: vec![vec![Default::default(); 2]],
                 learner_curves: vec![vec![Default::default(); 2]],
@@ -112,6 +113,7 @@ mod tests {
             }],
             failed: 0,
             errors: Vec::new(),
+            master_seed: None,
         };
         let md = super::markdown(&r);
         assert!(md.contains("| USN | 0.50 / 0.90 (0.50) |"), "{md}");

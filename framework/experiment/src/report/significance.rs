@@ -165,6 +165,26 @@ pub fn markdown_for_noise(r: &ResultSet, tests: &[SettingTests], ni: usize) -> S
     s
 }
 
+/// One cell of a ratio table: `significant/settings (ratio; k ties)`, a dash when nothing was
+/// compared.
+pub fn ratio_cell(i: &Improvement) -> String {
+    if i.settings == 0 {
+        "—".to_string()
+    } else {
+        format!(
+            "{}/{} ({:.2}{})",
+            i.significant,
+            i.settings,
+            i.significant as f64 / i.settings as f64,
+            match i.ties {
+                0 => String::new(),
+                1 => "; 1 tie".to_string(),
+                t => format!("; {t} ties"),
+            }
+        )
+    }
+}
+
 /// The Markdown table of the ratios of significant improvements (one column per noise entry
 /// and one over all).
 pub fn markdown_improvements(r: &ResultSet, tests: &[SettingTests]) -> String {
@@ -181,23 +201,6 @@ pub fn markdown_improvements(r: &ResultSet, tests: &[SettingTests]) -> String {
         s.push_str("---|");
     }
     s.push('\n');
-    let cell = |i: &Improvement| {
-        if i.settings == 0 {
-            "—".to_string()
-        } else {
-            format!(
-                "{}/{} ({:.2}{})",
-                i.significant,
-                i.settings,
-                i.significant as f64 / i.settings as f64,
-                match i.ties {
-                    0 => String::new(),
-                    1 => "; 1 tie".to_string(),
-                    t => format!("; {t} ties"),
-                }
-            )
-        }
-    };
     for imp in &all {
         let _ = write!(
             s,
@@ -210,18 +213,21 @@ pub fn markdown_improvements(r: &ResultSet, tests: &[SettingTests]) -> String {
                 .iter()
                 .find(|x| x.usn == imp.usn && x.baseline == imp.baseline)
                 .expect("same pairs");
-            let _ = write!(s, " {} |", cell(mine));
+            let _ = write!(s, " {} |", ratio_cell(mine));
         }
-        let _ = writeln!(s, " {} |", cell(imp));
+        let _ = writeln!(s, " {} |", ratio_cell(imp));
     }
     s.push('\n');
     s
 }
 
-/// The CSV of every test: one row per (noise, ε, pair), with the ANOVA of the setting.
-pub fn csv(r: &ResultSet, tests: &[SettingTests]) -> String {
-    let mut s = String::from(
-        "noise,epsilon,anova_f,anova_p,method_i,method_j,mean_i,mean_j,mean_diff,q,p,reject\n",
+/// The CSV of every test: one row per (noise, ε, pair), with the ANOVA of the setting, Tukey's
+/// HSD (method §7) and the paired statistics of method §9 (`paired`, see
+/// [`super::paired::CSV_COLUMNS`]).
+pub fn csv(r: &ResultSet, tests: &[SettingTests], paired: &[super::paired::CellTests]) -> String {
+    let mut s = format!(
+        "noise,epsilon,anova_f,anova_p,method_i,method_j,mean_i,mean_j,mean_diff,q,p,reject,{}\n",
+        super::paired::CSV_COLUMNS
     );
     let num = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
     for t in tests {
@@ -237,7 +243,7 @@ pub fn csv(r: &ResultSet, tests: &[SettingTests]) -> String {
             };
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 super::table::quote(&n.label),
                 n.rates[t.rate],
                 num(t.anova.f),
@@ -249,7 +255,8 @@ pub fn csv(r: &ResultSet, tests: &[SettingTests]) -> String {
                 num(p.mean_diff),
                 num(p.q),
                 num(p.p),
-                p.reject
+                p.reject,
+                super::paired::csv_fields(paired, t.noise, t.rate, p.i, p.j)
             );
         }
     }
@@ -287,10 +294,15 @@ mod tests {
                 curves: vec![vec![Default::default(); 3]; returns.len()],
                 learner_curves: vec![vec![Default::default(); 3]; returns.len()],
                 last_epochs: vec![Vec::new(); returns.len()],
+                seeds: returns
+                    .iter()
+                    .map(|per| per.iter().map(|v| (0..v.len() as u64).collect()).collect())
+                    .collect(),
                 returns,
             }],
             failed: 0,
             errors: Vec::new(),
+            master_seed: None,
         }
     }
 
@@ -372,7 +384,7 @@ mod tests {
             vec![2.0, 3.0, 4.0],
         ]]);
         r.methods[1].name = "suspected ECE, observed".into();
-        let csv = csv(&r, &tests(&r));
+        let csv = csv(&r, &tests(&r), &crate::report::paired::tests(&r, None));
         let row = csv.lines().nth(1).unwrap();
         assert!(row.contains(",BC,\"suspected ECE, observed\","), "{row}");
         assert!(csv

@@ -225,7 +225,8 @@ pub fn merge(out: &Path, dirs: &[PathBuf], recipe: &Recipe) -> anyhow::Result<Me
         Some((_, _, meta)) => header(&recipe.name, meta, &recipe.metric, recipe.eval_seeds.len()),
         None => format!("# {}\n\n", usn_core::text::printable(&recipe.name)),
     };
-    let results = ResultSet::from_records(&merged);
+    let mut results = ResultSet::from_records(&merged);
+    results.master_seed = Some(recipe.master_seed);
 
     // Everything is read and checked: only now is anything written.
     if lock.is_none() {

@@ -217,7 +217,8 @@ pub fn report(out: &std::path::Path, recipe: Option<&Recipe>) -> anyhow::Result<
             ""
         }
     );
-    let results = ResultSet::from_records(&records);
+    let mut results = ResultSet::from_records(&records);
+    results.master_seed = recipe.map(|r| r.master_seed);
     let header = match read_demos_meta(&out.join("demonstrations.json")).ok() {
         Some((_, meta)) => header(
             &results.title,
@@ -406,9 +407,11 @@ pub fn run(recipe: &Recipe, opts: &RunOptions) -> anyhow::Result<RunReport> {
     let keys: BTreeSet<&str> = trials.iter().map(|t| t.key.as_str()).collect();
     records.retain(|r| keys.contains(r.key.as_str()));
     trial::restamp(recipe, &trials, &mut records);
+    let mut results = ResultSet::from_records(&records);
+    results.master_seed = Some(recipe.master_seed);
     let md = crate::report::write(
         out,
-        &ResultSet::from_records(&records),
+        &results,
         &header(
             &recipe.name,
             &demos.meta,
