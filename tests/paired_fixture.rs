@@ -143,7 +143,10 @@ fn wilcoxon_matches_scipy_defaults() {
          {worst_p:e} (smallest p {smallest:e})",
         seen[0], seen[1], seen[2]
     );
-    assert!(seen.iter().all(|&k| k >= 8), "every branch checked: {seen:?}");
+    assert!(
+        seen.iter().all(|&k| k >= 8),
+        "every branch checked: {seen:?}"
+    );
 }
 
 #[test]
@@ -155,7 +158,12 @@ fn holm_matches_statsmodels() {
         let want = floats(&case["holm"]);
         let got = holm(&p);
         for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-            worst = worst.max(assert_rel(&format!("family {c}, p {k}"), g.unwrap(), *w, 1e-15));
+            worst = worst.max(assert_rel(
+                &format!("family {c}, p {k}"),
+                g.unwrap(),
+                *w,
+                1e-15,
+            ));
         }
     }
     println!("Holm: worst rel {worst:e}");
@@ -181,12 +189,8 @@ fn power_and_minimum_detectable_effect_match_statsmodels() {
         let n = m["n"].as_u64().unwrap() as usize;
         let got = min_detectable_effect(n, 0.05, 0.8).unwrap();
         let what = format!("MDE n {n}");
-        worst_precise = worst_precise.max(assert_rel(
-            &what,
-            got,
-            m["precise"].as_f64().unwrap(),
-            1e-9,
-        ));
+        worst_precise =
+            worst_precise.max(assert_rel(&what, got, m["precise"].as_f64().unwrap(), 1e-9));
         worst_sp = worst_sp.max(assert_rel(
             &what,
             got,
@@ -203,7 +207,12 @@ fn power_and_minimum_detectable_effect_match_statsmodels() {
 #[test]
 fn bootstrap_intervals_agree_with_scipy_within_monte_carlo_error() {
     let fx = fixture();
-    for (c, case) in fx["bootstrap_intervals"].as_array().unwrap().iter().enumerate() {
+    for (c, case) in fx["bootstrap_intervals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
         let d = floats(&case["d"]);
         let got = mean_interval(&d, 1000 + c as u64, RESAMPLES, 0.95).unwrap();
         // Standard error of a 2.5 % quantile of B resample means ≈ √(q(1−q)/B) / φ(z_q)

@@ -150,8 +150,7 @@ pub fn improvements(
                 ties: 0,
             };
             for c in cells.iter().filter(|c| noise.is_none_or(|n| n == c.noise)) {
-                let Some(pair) = c.pairs.iter().find(|p| (p.i, p.j) == (u.min(b), u.max(b)))
-                else {
+                let Some(pair) = c.pairs.iter().find(|p| (p.i, p.j) == (u.min(b), u.max(b))) else {
                     continue;
                 };
                 let diff = pair.cmp.t.diff;
@@ -270,8 +269,10 @@ pub fn cell_words(cell: &CellTests) -> String {
             parts.push(format!(
                 "no headroom (the noise does not measurably hurt the baseline here{}): \
                  no method can show a gain",
-                h.value
-                    .map_or(String::new(), |v| format!("; clean − baseline = {}", signed(v)))
+                h.value.map_or(String::new(), |v| format!(
+                    "; clean − baseline = {}",
+                    signed(v)
+                ))
             ));
         }
     }
@@ -336,7 +337,8 @@ pub fn cell_words(cell: &CellTests) -> String {
 const LISTED: usize = 3;
 
 /// The section "Can this table tell?" (method §9): one table per noise entry, one row per
-/// rate, with what the paired comparisons of that cell resolve, their typical minimum
+/// rate, with what the paired comparisons of that cell resolve (the most significant few by
+/// name, the better method first), their typical minimum
 /// detectable difference and the verdict in words; every comparison is in
 /// `significance.csv`. Empty with fewer than two methods.
 pub fn markdown(r: &ResultSet, cells: &[CellTests]) -> String {
@@ -394,11 +396,16 @@ pub fn markdown(r: &ResultSet, cells: &[CellTests]) -> String {
                 });
                 let _ = write!(s, " {h} |");
             }
-            let resolved: Vec<&PairTests> = c
+            // The most significant first (ties in recipe order).
+            let mut resolved: Vec<&PairTests> = c
                 .pairs
                 .iter()
                 .filter(|p| matches!(p.verdict, Verdict::Resolved { .. }))
                 .collect();
+            resolved.sort_by(|a, b| {
+                let key = |p: &PairTests| p.t_holm.unwrap_or(0.0);
+                key(a).total_cmp(&key(b))
+            });
             let mut listed = format!("{} of {}", resolved.len(), c.pairs.len());
             for (k, p) in resolved.iter().enumerate() {
                 if k == LISTED {
@@ -539,10 +546,18 @@ mod tests {
         assert_eq!((p.i, p.j), (0, 1));
         // d = BC − USN = −20 ∓ 1.
         assert!((p.cmp.t.diff.mean.unwrap() + 20.0).abs() < 1e-12);
-        assert!(matches!(p.verdict, Verdict::Resolved { .. }), "{:?}", p.verdict);
+        assert!(
+            matches!(p.verdict, Verdict::Resolved { .. }),
+            "{:?}",
+            p.verdict
+        );
         assert_eq!(p.cmp.wilcoxon.p, Some(2.0 / 256.0));
         let q = &cells[1].pairs[0];
-        assert!(matches!(q.verdict, Verdict::NotResolved { .. }), "{:?}", q.verdict);
+        assert!(
+            matches!(q.verdict, Verdict::NotResolved { .. }),
+            "{:?}",
+            q.verdict
+        );
         assert_eq!(cell_words(&cells[0]), "differences resolved");
         assert!(cell_words(&cells[1]).starts_with("not resolved: ≈ "));
 
@@ -562,7 +577,10 @@ mod tests {
             (1, 2, 0)
         );
         let t = markdown_improvements(&r, &cells);
-        assert!(t.contains("| BC-USN | BC | 1/2 (0.50) | 1/2 (0.50) |"), "{t}");
+        assert!(
+            t.contains("| BC-USN | BC | 1/2 (0.50) | 1/2 (0.50) |"),
+            "{t}"
+        );
     }
 
     /// With a clean reference (method 2) supplied by the test: at ε = 0.1 the reference is
@@ -571,7 +589,11 @@ mod tests {
     #[test]
     fn headroom_verdicts_with_a_reference() {
         let b = base();
-        let level: Vec<f64> = b.iter().enumerate().map(|(k, x)| x + [0.5, -0.5][k % 2]).collect();
+        let level: Vec<f64> = b
+            .iter()
+            .enumerate()
+            .map(|(k, x)| x + [0.5, -0.5][k % 2])
+            .collect();
         let above: Vec<f64> = b.iter().map(|x| x + 30.0).collect();
         let wide: Vec<f64> = b
             .iter()
@@ -593,7 +615,10 @@ mod tests {
         assert!(cells.iter().all(|c| c.pairs.len() == 1));
         let h0 = cells[0].headroom.as_ref().unwrap();
         assert!(!h0.resolved);
-        assert!(matches!(cells[0].pairs[0].verdict, Verdict::NoHeadroom { .. }));
+        assert!(matches!(
+            cells[0].pairs[0].verdict,
+            Verdict::NoHeadroom { .. }
+        ));
         assert!(cell_words(&cells[0]).starts_with("no headroom"));
         let h1 = cells[1].headroom.as_ref().unwrap();
         assert!(h1.resolved && h1.value == Some(30.0));
@@ -609,8 +634,14 @@ mod tests {
             Verdict::NoDifferenceAboveMdd { .. }
         ));
         let md = markdown(&r, &cells);
-        assert!(md.contains("| ε | seeds | headroom | resolved | MDD | verdict |"), "{md}");
-        assert!(md.contains("| 0.1 | 8 | 0 (not resolved) | 0 of 1 |"), "{md}");
+        assert!(
+            md.contains("| ε | seeds | headroom | resolved | MDD | verdict |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| 0.1 | 8 | 0 (not resolved) | 0 of 1 |"),
+            "{md}"
+        );
         assert!(!md.contains("no clean-label reference"), "{md}");
     }
 

@@ -35,7 +35,10 @@ pub struct Resamples {
 impl Resamples {
     /// Draw `rows` resamples of `n` indices from `seed` (`n ≥ 1`, `n < 2³²`).
     pub fn draw(seed: u64, n: usize, rows: usize) -> Self {
-        assert!(n >= 1 && u32::try_from(n).is_ok(), "bootstrap of {n} values");
+        assert!(
+            n >= 1 && u32::try_from(n).is_ok(),
+            "bootstrap of {n} values"
+        );
         let mut rng = rng_from(seed);
         let bound = n as u32;
         let idx = (0..n * rows).map(|_| rng.gen_range(0..bound)).collect();
@@ -109,7 +112,10 @@ mod tests {
         let d = [3.0, -1.0, 4.0, 1.0, 5.0, 9.0, 2.0, 6.0];
         let a = mean_interval(&d, 42, RESAMPLES, 0.95).unwrap();
         let b = mean_interval(&d, 42, RESAMPLES, 0.95).unwrap();
-        assert_eq!((a.lo.to_bits(), a.hi.to_bits()), (b.lo.to_bits(), b.hi.to_bits()));
+        assert_eq!(
+            (a.lo.to_bits(), a.hi.to_bits()),
+            (b.lo.to_bits(), b.hi.to_bits())
+        );
         assert!(a.lo < 3.625 && 3.625 < a.hi);
         assert_ne!(mean_interval(&d, 43, RESAMPLES, 0.95), Some(a));
         assert_eq!(mean_interval(&[], 1, 10, 0.95), None);

@@ -84,7 +84,10 @@ impl CellContext {
                 .or_insert_with(|| Resamples::draw(seed, d.len(), RESAMPLES))
                 .mean_interval(d, LEVEL)
         });
-        let mdd = t.diff.sd.and_then(|sd| self.effects.difference(t.diff.n, sd));
+        let mdd = t
+            .diff
+            .sd
+            .and_then(|sd| self.effects.difference(t.diff.n, sd));
         Comparison {
             wilcoxon: wilcoxon(d),
             t,
@@ -121,7 +124,11 @@ mod tests {
         let mdd = c.mdd.unwrap();
         // statsmodels: TTestPower().solve_power(nobs=3, alpha=0.05, power=0.8) = 3.26404…
         // (to its root finder's precision; tests/paired_fixture.rs checks the exact root).
-        assert!((mdd / sd / 3.264_043_552_819_638 - 1.0).abs() < 1e-5, "{}", mdd / sd);
+        assert!(
+            (mdd / sd / 3.264_043_552_819_638 - 1.0).abs() < 1e-5,
+            "{}",
+            mdd / sd
+        );
         let i = c.interval.unwrap();
         assert!(i.lo >= 1.0 && i.hi <= 4.0 && i.lo < i.hi);
     }

@@ -108,7 +108,11 @@ mod tests {
         assert_eq!(r.df, 4);
         let u = t / (t * t + 4.0).sqrt();
         let p = 2.0 * (0.5 - 0.75 * u * (1.0 - u * u / 3.0));
-        assert!((r.p.unwrap() - p).abs() < 1e-15 * 10.0, "{} vs {p}", r.p.unwrap());
+        assert!(
+            (r.p.unwrap() - p).abs() < 1e-15 * 10.0,
+            "{} vs {p}",
+            r.p.unwrap()
+        );
         // scipy.stats.ttest_rel([1, 2, 3, 4, 5], [0] * 5).pvalue = 0.01323559956368269.
         assert!((r.p.unwrap() - 0.013_235_599_563_682_69).abs() < 1e-15);
     }

@@ -289,7 +289,11 @@ mod tests {
         let clear = cell.compare(&paired_differences(scores(&SEEDS, &a), scores(&SEEDS, &b)));
         let v = verdict(&clear, clear.t.p, None, &mut fx);
         assert!(matches!(v, Verdict::Resolved { diff, .. } if (diff - 9.7).abs() < 1e-12));
-        assert!(v.words().starts_with("resolved: +9.70 (95 % CI "), "{}", v.words());
+        assert!(
+            v.words().starts_with("resolved: +9.70 (95 % CI "),
+            "{}",
+            v.words()
+        );
 
         let noisy = cell.compare(&[3.0, -4.0, 5.0, -2.0, 1.0]);
         let v = verdict(&noisy, noisy.t.p, None, &mut fx);
@@ -299,7 +303,11 @@ mod tests {
         let sd = noisy.t.diff.sd.unwrap();
         // statsmodels: solve_power(nobs=5, alpha=0.05, power=0.8) = 1.6819970833 (its root
         // finder stops early; tests/paired_fixture.rs checks the exact root to 1e-9).
-        assert!((mdd / sd / 1.681_997_083_323_267_4 - 1.0).abs() < 1e-5, "{:.17}", mdd / sd);
+        assert!(
+            (mdd / sd / 1.681_997_083_323_267_4 - 1.0).abs() < 1e-5,
+            "{:.17}",
+            mdd / sd
+        );
         let n = needed.unwrap().unwrap();
         assert!(fx.difference(n, sd).unwrap() <= 0.6 && fx.difference(n - 1, sd).unwrap() > 0.6);
         assert!(v.words().contains("would need ≈ "), "{}", v.words());
@@ -312,7 +320,10 @@ mod tests {
             Verdict::ConstantDifference { diff: 2.0 }
         );
         let one = cell.compare(&[2.0]);
-        assert_eq!(verdict(&one, None, None, &mut fx), Verdict::TooFewPairs { n: 1 });
+        assert_eq!(
+            verdict(&one, None, None, &mut fx),
+            Verdict::TooFewPairs { n: 1 }
+        );
         // Resolved before Holm's adjustment, not after: not resolved.
         let p = clear.t.p.unwrap();
         let v = verdict(&clear, Some((p * 1e6).min(1.0)), None, &mut fx);
@@ -357,7 +368,9 @@ mod tests {
         let sd = wide.t.diff.sd.unwrap();
         assert!(fx.difference(n, sd).unwrap() <= 10.0);
         assert!(fx.difference(n - 1, sd).unwrap() > 10.0);
-        assert!(v.words().starts_with(&format!("too few seeds (need ≈ {n} seeds")));
+        assert!(v
+            .words()
+            .starts_with(&format!("too few seeds (need ≈ {n} seeds")));
         // A resolved comparison stays resolved whatever the headroom.
         let clear = cell.compare(&[9.0, 9.5, 10.0, 10.5, 11.0]);
         let v = verdict(&clear, clear.t.p, Some(&flat), &mut fx);

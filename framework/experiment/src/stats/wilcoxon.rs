@@ -262,7 +262,10 @@ mod tests {
     #[test]
     fn subset_counts_are_the_known_distribution() {
         // n = 3: sums 0..6 with counts 1 1 1 2 1 1 1.
-        assert_eq!(subset_sum_counts(3), vec![1.0, 1.0, 1.0, 2.0, 1.0, 1.0, 1.0]);
+        assert_eq!(
+            subset_sum_counts(3),
+            vec![1.0, 1.0, 1.0, 2.0, 1.0, 1.0, 1.0]
+        );
         assert_eq!(subset_sum_counts(50).iter().sum::<f64>(), 2f64.powi(50));
     }
 }
