@@ -49,15 +49,19 @@ impl Resamples {
     /// (`d.len()` must be the `n` these resamples were drawn for).
     pub fn mean_interval(&self, d: &[f64], level: f64) -> Interval {
         assert_eq!(d.len(), self.n, "resamples drawn for another n");
+        // Sums of values scaled by a power of two (exact): no overflow near ±f64::MAX, and the
+        // same bits as plain sums for any other data.
+        let scale = super::paired_t::pow2_scale(d);
+        let scaled: Vec<f64> = d.iter().map(|x| x / scale).collect();
         let mut means: Vec<f64> = self
             .idx
             .chunks_exact(self.n)
-            .map(|row| row.iter().map(|&i| d[i as usize]).sum::<f64>() / self.n as f64)
+            .map(|row| row.iter().map(|&i| scaled[i as usize]).sum::<f64>() / self.n as f64)
             .collect();
         let alpha = 1.0 - level;
         Interval {
-            lo: quantile(&mut means, 0.5 * alpha),
-            hi: quantile(&mut means, 1.0 - 0.5 * alpha),
+            lo: quantile(&mut means, 0.5 * alpha) * scale,
+            hi: quantile(&mut means, 1.0 - 0.5 * alpha) * scale,
         }
     }
 
@@ -119,6 +123,19 @@ mod tests {
         assert!(a.lo < 3.625 && 3.625 < a.hi);
         assert_ne!(mean_interval(&d, 43, RESAMPLES, 0.95), Some(a));
         assert_eq!(mean_interval(&[], 1, 10, 0.95), None);
+    }
+
+    /// Scaling the data by a power of two scales the interval exactly, even where plain sums
+    /// would overflow.
+    #[test]
+    fn scale_does_not_matter() {
+        let d = [3.0, -1.0, 4.0, 1.0, 5.0, 9.0, 2.0, 6.0];
+        let i = mean_interval(&d, 4, 2000, 0.95).unwrap();
+        let a = 2f64.powi(1020);
+        let big: Vec<f64> = d.iter().map(|x| a * x).collect();
+        let j = mean_interval(&big, 4, 2000, 0.95).unwrap();
+        assert_eq!((j.lo / a, j.hi / a), (i.lo, i.hi));
+        assert!(j.hi.is_finite());
     }
 
     /// Two values: each resample mean is 0, 1/2 or 1 with probabilities 1/4, 1/2, 1/4, so the

@@ -22,14 +22,17 @@ pub struct Scores<'a> {
 /// `d_s = a_s − b_s` over the seeds both `a` and `b` finished with a finite score, in the
 /// order of `a`'s seeds (method §9). A seed listed twice counts once (its first score).
 pub fn paired_differences(a: Scores, b: Scores) -> Vec<f64> {
+    let mut of_b = std::collections::BTreeMap::new();
+    for (s, &y) in b.seeds.iter().zip(b.values) {
+        of_b.entry(*s).or_insert(y);
+    }
     let mut seen = std::collections::BTreeSet::new();
     let mut out = Vec::new();
     for (s, &x) in a.seeds.iter().zip(a.values) {
         if !seen.insert(*s) {
             continue;
         }
-        if let Some(k) = b.seeds.iter().position(|t| t == s) {
-            let y = b.values[k];
+        if let Some(&y) = of_b.get(s) {
             if x.is_finite() && y.is_finite() {
                 out.push(x - y);
             }
@@ -117,6 +120,13 @@ mod tests {
             values: &[1.0, f64::NAN, 3.0, 4.0],
         };
         assert_eq!(paired_differences(a, b), vec![10.0, 10.0]);
+        // A seed listed twice counts once, with its first score.
+        let twice = Scores {
+            seeds: &[1, 1],
+            values: &[5.0, 9.0],
+        };
+        assert_eq!(paired_differences(twice, b), vec![4.0]);
+        assert_eq!(paired_differences(b, twice), vec![-4.0]);
         let mut cell = CellContext::new(3, Effects::default());
         let c = cell.compare(&[1.0, 2.0, 4.0]);
         assert_eq!(c.t.diff.n, 3);

@@ -16,6 +16,10 @@ pub struct Differences {
 
 /// `d̄`, `s_d` and `n` of `d` (two passes: the mean, then the centred sum of squares, as
 /// numpy's `mean` and `var(ddof=1)`). Every value must be finite.
+///
+/// The sums are formed on `d` divided by a power of two near its largest magnitude and scaled
+/// back, so values near 1e±200 neither overflow nor underflow the sum of squares; for any other
+/// data this gives the same bits as the plain sums (scaling by a power of two is exact).
 pub fn differences(d: &[f64]) -> Differences {
     let n = d.len();
     if n == 0 {
@@ -25,15 +29,29 @@ pub fn differences(d: &[f64]) -> Differences {
             sd: None,
         };
     }
-    let mean = d.iter().sum::<f64>() / n as f64;
+    let scale = pow2_scale(d);
+    let mean_s = d.iter().map(|x| x / scale).sum::<f64>() / n as f64;
     let sd = (n >= 2).then(|| {
-        let ss: f64 = d.iter().map(|x| (x - mean) * (x - mean)).sum();
-        (ss / (n - 1) as f64).sqrt()
+        let ss: f64 = d
+            .iter()
+            .map(|x| (x / scale - mean_s) * (x / scale - mean_s))
+            .sum();
+        (ss / (n - 1) as f64).sqrt() * scale
     });
     Differences {
         n,
-        mean: Some(mean),
+        mean: Some(mean_s * scale),
         sd,
+    }
+}
+
+/// The power of two `2^⌊log₂ max|d|⌋` (1 when every value is 0 or one is not finite).
+pub(crate) fn pow2_scale(d: &[f64]) -> f64 {
+    let max = d.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if max > 0.0 && max.is_finite() {
+        2f64.powi(max.log2().floor() as i32)
+    } else {
+        1.0
     }
 }
 
@@ -83,7 +101,9 @@ pub fn paired_t(d: &[f64]) -> PairedT {
             format!("every paired difference is {mean}: no spread, the paired t-test is undefined")
         });
     }
-    let t = mean / (sd / (diff.n as f64).sqrt());
+    // t from the scaled mean and deviation: no overflow or underflow in sd / √n either.
+    let scale = pow2_scale(d);
+    let t = (mean / scale) / ((sd / scale) / (diff.n as f64).sqrt());
     PairedT {
         diff,
         t: Some(t),
@@ -115,6 +135,27 @@ mod tests {
         );
         // scipy.stats.ttest_rel([1, 2, 3, 4, 5], [0] * 5).pvalue = 0.01323559956368269.
         assert!((r.p.unwrap() - 0.013_235_599_563_682_69).abs() < 1e-15);
+    }
+
+    /// The test does not depend on the scale of the data: at ×1e200 and ×1e-200 (whose
+    /// squares overflow and underflow) t and p are those of the unscaled data.
+    #[test]
+    fn scale_does_not_matter() {
+        let d = [3.0, -1.0, 4.0, 1.5, 9.0, 2.6];
+        let r = paired_t(&d);
+        for a in [1e200, 1e-200, -1e150, 2f64.powi(1000), 1e-300] {
+            let scaled: Vec<f64> = d.iter().map(|x| a * x).collect();
+            let s = paired_t(&scaled);
+            let t = s.t.unwrap();
+            let what = format!("×{a:e}");
+            assert!(
+                (t - r.t.unwrap() * a.signum()).abs() <= 1e-14 * t.abs(),
+                "{what}"
+            );
+            assert!((s.p.unwrap() - r.p.unwrap()).abs() <= 1e-14, "{what}");
+            let mean = s.diff.mean.unwrap();
+            assert!((mean / a - r.diff.mean.unwrap()).abs() <= 1e-12, "{what}");
+        }
     }
 
     #[test]

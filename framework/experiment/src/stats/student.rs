@@ -283,4 +283,17 @@ mod tests {
         }
         assert!(nct_sf(2.0, 10.0, 8.0) > 0.999);
     }
+
+    /// With a huge df the noncentral t is N(δ, 1): P(T' ≤ t) → Φ(t − δ).
+    #[test]
+    fn noncentral_t_tends_to_the_shifted_normal() {
+        use super::super::distributions::normal_cdf;
+        for (t, delta) in [(0.5, 1.0), (2.0, 2.8), (4.0, 2.0), (-1.0, 0.5)] {
+            let want = normal_cdf(t - delta);
+            assert!(
+                (nct_cdf(t, 1e8, delta) - want).abs() < 1e-6,
+                "t {t} δ {delta}"
+            );
+        }
+    }
 }
