@@ -50,6 +50,8 @@ pub struct CellTests {
     pub pairs: Vec<PairTests>,
     /// The cell's headroom, when the recipe has a clean-label reference and a baseline.
     pub headroom: Option<Headroom>,
+    /// The (reference, baseline) methods of the headroom, when it is defined.
+    pub headroom_of: Option<(usize, usize)>,
 }
 
 /// The baseline of the headroom (method §9: CE): the first method with loss `ce` that is not
@@ -122,6 +124,7 @@ pub fn tests(r: &ResultSet, reference: Option<usize>) -> Vec<CellTests> {
                 rate: ri,
                 pairs,
                 headroom,
+                headroom_of: reference.zip(base),
             });
         }
     }
@@ -306,6 +309,13 @@ pub fn cell_words(cell: &CellTests) -> String {
         }
     }
     let flat = count(&|v| matches!(v, Verdict::NoDifferenceAboveMdd { .. }));
+    if flat + resolved == m {
+        let mut mdds: Vec<f64> = cell.pairs.iter().filter_map(|p| p.cmp.mdd).collect();
+        return format!(
+            "no difference larger than the MDD{} (the test could see half the headroom)",
+            median_f(&mut mdds).map_or(String::new(), |x| format!(" ({})", num(x)))
+        );
+    }
     if flat > 0 {
         parts.push(format!(
             "{flat} comparison{} with no difference larger than the MDD",
@@ -356,6 +366,16 @@ pub fn markdown(r: &ResultSet, cells: &[CellTests]) -> String {
          Wilcoxon p-value and verdict, is in `significance.csv`.\n\n",
         r.metric_name()
     );
+    if let Some((c, b)) = cells.iter().find_map(|c| c.headroom_of) {
+        let _ = writeln!(
+            s,
+            "*Headroom*: the clean-label reference `{}` minus the baseline `{}` (its mean over \
+             seeds); a comparison is worth resolving when it exceeds half the headroom. *No \
+             headroom*: the reference is not resolved above the baseline, so the noise does not \
+             measurably hurt it and no method can show a gain.\n",
+            r.methods[c].name, r.methods[b].name
+        );
+    }
     if !with_reference {
         s.push_str(
             "This recipe has no clean-label reference, so the report cannot tell *no headroom* \
@@ -633,6 +653,11 @@ mod tests {
             cells[2].pairs[0].verdict,
             Verdict::NoDifferenceAboveMdd { .. }
         ));
+        assert!(
+            cell_words(&cells[2]).starts_with("no difference larger than the MDD ("),
+            "{}",
+            cell_words(&cells[2])
+        );
         let md = markdown(&r, &cells);
         assert!(
             md.contains("| ε | seeds | headroom | resolved | MDD | verdict |"),
@@ -643,6 +668,10 @@ mod tests {
             "{md}"
         );
         assert!(!md.contains("no clean-label reference"), "{md}");
+        assert!(
+            md.contains("the clean-label reference `clean` minus the baseline `BC`"),
+            "{md}"
+        );
     }
 
     /// Only the seeds both methods finished are paired; too few of them is said in words;
