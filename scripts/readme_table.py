@@ -11,8 +11,11 @@ README.md marks each generated table with two HTML comments (invisible on GitHub
 marker may name another folder with `run=DIR`, relative to the repository root) and writes,
 for the noise entry `noise=LABEL` (default: the first in the file), one row per method and
 one column per noise rate: `mean ± std` over seeds as summary.md rounds them (one decimal;
-the mean alone for one seed, `—` for no finished trial). Everything between the markers is
-replaced; nothing else in the README changes.
+the mean alone for one seed, `—` for no finished trial). With `part=tell` the marker copies
+instead that noise entry's table of the section "Can this table tell?" from the run's
+`summary.md` (per ε: seeds, headroom, comparisons resolved, MDD and the verdict, as the report
+computed them). Everything between the markers is replaced; nothing else in the README
+changes.
 
 Usage:
     python3 scripts/readme_table.py            # rewrite README.md from the runs
@@ -79,6 +82,36 @@ def table(csv_path: Path, noise: str | None) -> list[str]:
     return out
 
 
+def tell(md_path: Path, noise: str | None) -> list[str]:
+    try:
+        lines = md_path.read_text(encoding="utf-8").split("\n")
+    except OSError as e:
+        raise Missing(f"{md_path}: {e.strerror}; run the recipe first (usn run …)") from e
+    try:
+        start = next(i for i, l in enumerate(lines) if l.startswith("## Can this table tell?"))
+    except StopIteration:
+        raise Missing(f"{md_path}: no section \"Can this table tell?\" (report it with this usn)") from None
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+    section = lines[start:end]
+    heads = [i for i, l in enumerate(section) if l.startswith("### ")]
+    if not heads:
+        raise Missing(f"{md_path}: \"Can this table tell?\" has no noise entries")
+    labels = [section[i][4:].strip() for i in heads]
+    label = noise or labels[0]
+    if label not in labels:
+        raise Missing(f"{md_path}: no noise entry `{label}` in \"Can this table tell?\" (it has {', '.join(labels)})")
+    i = heads[labels.index(label)] + 1
+    while i < len(section) and not section[i].startswith("|"):
+        i += 1
+    out = []
+    while i < len(section) and section[i].startswith("|"):
+        out.append(section[i])
+        i += 1
+    if not out:
+        raise Missing(f"{md_path}: no table for `{label}` in \"Can this table tell?\"")
+    return out
+
+
 def render(text: str, root: Path) -> str:
     lines = text.split("\n")
     out: list[str] = []
@@ -90,7 +123,7 @@ def render(text: str, root: Path) -> str:
             i += 1
             continue
         opts = dict(o.split("=", 1) for o in m.group("opts").split())
-        unknown = set(opts) - {"noise", "run"}
+        unknown = set(opts) - {"noise", "run", "part"}
         if unknown:
             raise Missing(f"marker `{lines[i]}`: unknown option(s) {sorted(unknown)}")
         try:
@@ -99,7 +132,13 @@ def render(text: str, root: Path) -> str:
             raise Missing(f"marker `{lines[i]}` has no closing `{END}`") from None
         run = root / opts.get("run", f"runs/{m.group('name')}")
         out.append(lines[i])
-        out += table(run / "summary.csv", opts.get("noise"))
+        part = opts.get("part", "table")
+        if part == "table":
+            out += table(run / "summary.csv", opts.get("noise"))
+        elif part == "tell":
+            out += tell(run / "summary.md", opts.get("noise"))
+        else:
+            raise Missing(f"marker `{lines[i]}`: part must be `table` or `tell`, got `{part}`")
         out.append(END)
         i = end + 1
     return "\n".join(out)

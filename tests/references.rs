@@ -135,7 +135,10 @@ fn references_train_on_the_clean_labels_or_without_the_flips() {
     for r in &recs {
         // The cell's noise diagnostics (method §9), whatever the method trains on: symmetric
         // noise over 2 actions below ε = 1/2 never corrupts the argmax, exactly.
-        assert_eq!((r.argmax_corrupted, r.argmax_corrupted_se), (Some(0.0), None));
+        assert_eq!(
+            (r.argmax_corrupted, r.argmax_corrupted_se),
+            (Some(0.0), None)
+        );
         let counts: u64 = r.noise_counts.iter().flatten().sum();
         let flipped = r.noise_counts[0][1] + r.noise_counts[1][0];
         assert_eq!((counts, flipped as f64 / 2000.0), (2000, r.flip_rate));
@@ -164,7 +167,8 @@ fn references_train_on_the_clean_labels_or_without_the_flips() {
             other => panic!("{other}"),
         }
     }
-    // The report shows the references in their own rows and keeps them out of the ratio.
+    // The report shows the references in their own rows (the ratios leave them out:
+    // `report::significance` tests `references_are_not_contenders`).
     let summary = std::fs::read_to_string(recipe.output.join("summary.md")).unwrap();
     assert!(
         summary.contains("| clean *(reference: clean labels)* |"),
@@ -174,10 +178,11 @@ fn references_train_on_the_clean_labels_or_without_the_flips() {
         summary.contains("| drop *(reference: oracle-drop labels)* |"),
         "{summary}"
     );
-    let ratio = &summary[summary
-        .find("## Ratio of significant improvements")
-        .unwrap_or(0)..];
-    assert!(!ratio.contains("| drop |"), "{ratio}");
+    // The clean reference gives the headroom of "Can this table tell?" over the CE baseline.
+    assert!(
+        summary.contains("the clean-label reference `clean` minus the baseline `noisy`"),
+        "{summary}"
+    );
 }
 
 /// `labels = "noisy"` is the default and keeps the method's trial keys; a reference is another

@@ -31,6 +31,16 @@ pub struct MethodInfo {
     pub labels: Option<String>,
 }
 
+impl ResultSet {
+    /// The method whose scores are each cell's clean-label reference (method §9): the first
+    /// trained on the clean labels (`labels = "clean"`).
+    pub fn clean_reference(&self) -> Option<usize> {
+        self.methods
+            .iter()
+            .position(|m| m.labels.as_deref() == Some("clean"))
+    }
+}
+
 impl MethodInfo {
     /// A method on the noisy labels.
     pub fn new(name: impl Into<String>, loss: impl Into<String>) -> Self {
@@ -78,6 +88,10 @@ pub struct NoiseResults {
     pub seeds: Vec<Vec<Vec<u64>>>,
     /// Mean realised flip rate per rate.
     pub flip_rates: Vec<f64>,
+    /// Per rate, the mean argmax-corrupted share (method §9) over the records that carry it,
+    /// with the mean standard error of the estimates (plugins; `None` when exact); `None`
+    /// where no record carries it.
+    pub argmax_corrupted: Vec<Option<(f64, Option<f64>)>>,
     /// The learning curves (`[rate][method][metric]`, see [`curves::METRICS`]): mean ± std
     /// over seeds of each epoch's training metrics.
     pub curves: curves::Curves,
@@ -197,6 +211,7 @@ impl ResultSet {
                 let mut returns = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut seeds = vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut flips = vec![Vec::new(); rates.len()];
+                let mut argmax: Vec<Vec<(f64, Option<f64>)>> = vec![Vec::new(); rates.len()];
                 let mut trained: Vec<Vec<Vec<&TrialRecord>>> =
                     vec![vec![Vec::new(); methods.len()]; rates.len()];
                 let mut last_epochs = vec![vec![Vec::new(); methods.len()]; rates.len()];
@@ -220,6 +235,9 @@ impl ResultSet {
                         last_epochs[ri][mi].push(last.clone());
                     }
                     flips[ri].push(r.flip_rate);
+                    if let Some(a) = r.argmax_corrupted {
+                        argmax[ri].push((a, r.argmax_corrupted_se));
+                    }
                     trained[ri][mi].push(r);
                 }
                 let curves_of = |set: curves::CurveSet| -> curves::Curves {
@@ -251,12 +269,25 @@ impl ResultSet {
                         }
                     })
                     .collect();
+                let argmax_corrupted = argmax
+                    .iter()
+                    .map(|a| {
+                        (!a.is_empty()).then(|| {
+                            let share = a.iter().map(|x| x.0).sum::<f64>() / a.len() as f64;
+                            let ses: Vec<f64> = a.iter().filter_map(|x| x.1).collect();
+                            let se = (!ses.is_empty())
+                                .then(|| ses.iter().sum::<f64>() / ses.len() as f64);
+                            (share, se)
+                        })
+                    })
+                    .collect();
                 NoiseResults {
                     label,
                     rates,
                     returns,
                     seeds,
                     flip_rates,
+                    argmax_corrupted,
                     curves,
                     learner_curves,
                     last_epochs,
@@ -301,9 +332,9 @@ pub fn write(dir: &Path, results: &ResultSet, header: &str) -> anyhow::Result<St
         .with_context(|| format!("creating {}", figures_dir.display()))?;
     let figures = figures::write_all(&figures_dir, results)?;
     let tests = significance::tests(results);
-    // The clean-label reference of each cell (method §9's headroom): none until records can
-    // mark one; `paired::tests` takes its method index.
-    let paired = paired::tests(results, None);
+    // The clean-label reference of each cell (method §9's headroom): the first method trained
+    // on the clean labels, if any.
+    let paired = paired::tests(results, results.clean_reference());
     let mut md = table::markdown(results, header);
     md.push_str(&significance::markdown_improvements(results, &tests));
     md.push_str(&paired::markdown_improvements(results, &paired));

@@ -57,7 +57,9 @@ pub struct CellTests {
 /// The baseline of the headroom (method §9: CE): the first method with loss `ce` that is not
 /// the reference.
 fn baseline(r: &ResultSet, reference: Option<usize>) -> Option<usize> {
-    (0..r.methods.len()).find(|&m| Some(m) != reference && r.methods[m].loss == "ce")
+    (0..r.methods.len()).find(|&m| {
+        Some(m) != reference && r.methods[m].loss == "ce" && !r.methods[m].is_reference()
+    })
 }
 
 fn scores(r: &ResultSet, noise: usize, rate: usize, m: usize) -> Scores<'_> {
@@ -143,8 +145,10 @@ pub fn improvements(
     noise: Option<usize>,
 ) -> Vec<SettingImprovement> {
     let mut out = Vec::new();
-    for u in (0..r.methods.len()).filter(|&m| r.methods[m].is_usn()) {
-        for b in (0..r.methods.len()).filter(|&m| !r.methods[m].is_usn()) {
+    // References (clean labels, the exact oracle) are never contenders.
+    let contenders = || (0..r.methods.len()).filter(|&m| !r.methods[m].is_reference());
+    for u in contenders().filter(|&m| r.methods[m].is_usn()) {
+        for b in contenders().filter(|&m| !r.methods[m].is_usn()) {
             let mut imp = SettingImprovement {
                 usn: u,
                 baseline: b,
@@ -512,15 +516,13 @@ mod tests {
             metric: "return".into(),
             methods: names[..m]
                 .iter()
-                .map(|(n, l)| MethodInfo {
-                    name: (*n).into(),
-                    loss: (*l).into(),
-                })
+                .map(|(n, l)| MethodInfo::new(*n, *l))
                 .collect(),
             noise: vec![NoiseResults {
                 label: "symmetric".into(),
                 rates,
                 flip_rates: vec![0.0; returns.len()],
+                argmax_corrupted: vec![None; returns.len()],
                 curves: vec![vec![Default::default(); m]; returns.len()],
                 learner_curves: vec![vec![Default::default(); m]; returns.len()],
                 last_epochs: vec![Vec::new(); returns.len()],

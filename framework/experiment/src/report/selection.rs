@@ -95,6 +95,7 @@ mod tests {
                 returns: vec![vec![vec![1.0], vec![1.0, 2.0]]],
                 seeds: vec![vec![vec![0], vec![0, 1]]],
                 flip_rates: vec![0.2],
+                argmax_corrupted: vec![None; 1],
                 curves: vec![vec![Default::default(); 2]],
                 learner_curves: vec![vec![Default::default(); 2]],
                 last_epochs: vec![vec![

@@ -289,6 +289,7 @@ mod tests {
                 label: "symmetric".into(),
                 rates,
                 flip_rates: vec![0.0; returns.len()],
+                argmax_corrupted: vec![None; returns.len()],
                 curves: vec![vec![Default::default(); 3]; returns.len()],
                 learner_curves: vec![vec![Default::default(); 3]; returns.len()],
                 last_epochs: vec![Vec::new(); returns.len()],

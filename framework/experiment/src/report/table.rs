@@ -70,7 +70,25 @@ pub fn markdown(r: &ResultSet, header: &str) -> String {
                 let _ = write!(s, " {f:.3} |");
             }
         }
-        s.push_str("\n\n");
+        s.push('\n');
+        // Method §9: the share of samples whose most likely noisy label is wrong — what a
+        // learner converging to each state's most frequent label cannot undo.
+        if n.argmax_corrupted.iter().any(Option::is_some) {
+            let _ = write!(s, "| *argmax-corrupted share* |");
+            for a in &n.argmax_corrupted {
+                match a {
+                    None => s.push_str(" — |"),
+                    Some((share, None)) => {
+                        let _ = write!(s, " {share:.3} |");
+                    }
+                    Some((share, Some(se))) => {
+                        let _ = write!(s, " {share:.3} ± {se:.3} |");
+                    }
+                }
+            }
+            s.push('\n');
+        }
+        s.push('\n');
     }
     s
 }
