@@ -393,9 +393,14 @@ impl Critic {
                         },
                         clean_labels: None,
                     };
-                    let (ua, diag_a) =
-                        ctx.loss
-                            .batch_loss(aux_a, &agent_batch, &head, &mut draws.loss);
+                    // The agent's pairs carry its own actions: clean labels (forward
+                    // correction's T is the demonstrations' noise, so CE there).
+                    let (ua, diag_a) = ctx.loss.on_clean_labels().batch_loss(
+                        aux_a,
+                        &agent_batch,
+                        &head,
+                        &mut draws.loss,
+                    );
                     acc.add(&diag);
                     total += p.aux_weight * (diag.loss + diag_a.loss);
                     loss = loss + (p.aux_weight as f32) * (ue + ua);

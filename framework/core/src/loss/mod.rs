@@ -1,13 +1,24 @@
-//! Action losses (method §4–§5): CE, GCE and USN, as one [`ActionLoss`] a learner applies to
-//! its target model's logits without knowing how the loss is made.
+//! Action losses (method §4–§5, §10): CE, GCE, USN and the noisy-label baselines (SCE,
+//! bootstrapping, label smoothing, forward correction), as one [`ActionLoss`] a learner
+//! applies to its target model's logits without knowing how the loss is made.
 
+pub mod baseline;
+pub mod bootstrap;
 mod exclude;
+pub mod forward;
+pub mod label_smoothing;
 pub mod positive;
+pub mod sce;
 pub mod selection;
 mod session;
 pub mod usn;
 
 pub use crate::nn::PositiveKind;
+pub use baseline::BaselineLoss;
+pub use bootstrap::{Bootstrap, BootstrapMode};
+pub use forward::{Forward, Transition, TransitionMatrix};
+pub use label_smoothing::LabelSmoothing;
+pub use sce::Sce;
 pub use selection::{NegativeLabel, Selection};
 pub use session::LossSession;
 pub use usn::UsnConfig;
@@ -15,12 +26,13 @@ pub use usn::UsnConfig;
 use crate::batch::Labelled;
 use crate::model::TargetModel;
 use crate::nn::{Logits, Loss, LossGraph};
+use crate::noise::NoiseModel;
 use crate::rng::Rng;
 use crate::uncertainty::UncertaintyEstimator;
 use std::sync::Arc;
 
-/// The losses a recipe's method can name (`loss = "ce" | "gce" | "usn"`): the one place that
-/// owns their names.
+/// The losses a recipe's method can name (`loss = "ce" | "gce" | "usn" | "sce" | "bootstrap" |
+/// "label-smoothing" | "forward"`): the one place that owns their names.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum LossKind {
     /// Softmax cross-entropy (method §5).
@@ -29,11 +41,34 @@ pub enum LossKind {
     Gce,
     /// USN (method §4): a positive loss plus soft negative learning.
     Usn,
+    /// Symmetric cross-entropy (method §10).
+    Sce,
+    /// Soft or hard bootstrapping (method §10).
+    Bootstrap,
+    /// Label smoothing (method §10).
+    LabelSmoothing,
+    /// Forward loss correction (method §10).
+    Forward,
 }
 
 impl LossKind {
     /// Every kind, in the order `usn list` shows them.
-    pub const ALL: [LossKind; 3] = [Self::Ce, Self::Gce, Self::Usn];
+    pub const ALL: [LossKind; 7] = [
+        Self::Ce,
+        Self::Gce,
+        Self::Usn,
+        Self::Sce,
+        Self::Bootstrap,
+        Self::LabelSmoothing,
+        Self::Forward,
+    ];
+    /// The noisy-label baselines of method §10 ([`ActionLoss::Baseline`]).
+    pub const BASELINES: [LossKind; 4] = [
+        Self::Sce,
+        Self::Bootstrap,
+        Self::LabelSmoothing,
+        Self::Forward,
+    ];
     /// The positive losses USN can be built on (`positive = ...`).
     pub const POSITIVE: [LossKind; 2] = [Self::Ce, Self::Gce];
 
@@ -43,6 +78,10 @@ impl LossKind {
             Self::Ce => "ce",
             Self::Gce => "gce",
             Self::Usn => "usn",
+            Self::Sce => "sce",
+            Self::Bootstrap => "bootstrap",
+            Self::LabelSmoothing => "label-smoothing",
+            Self::Forward => "forward",
         }
     }
 
@@ -58,6 +97,14 @@ impl LossKind {
             Self::Gce => "generalised cross-entropy (1 − p_a^q)/q, q = 0.7 (method §5)",
             Self::Usn => {
                 "USN: positive loss + soft negative learning on the B·(1−U) largest losses (method §4)"
+            }
+            Self::Sce => "symmetric cross-entropy α·CE + β·RCE, ln 0 clipped to A (method §10)",
+            Self::Bootstrap => {
+                "bootstrapping: CE against β·label + (1−β)·prediction, soft or hard (method §10)"
+            }
+            Self::LabelSmoothing => "CE against (1 − ε_ls)·label + ε_ls/|A| (method §10)",
+            Self::Forward => {
+                "forward correction: CE of Tᵀp against the noisy label, T the noise model's (method §10)"
             }
         }
     }
@@ -93,6 +140,9 @@ pub enum ActionLoss {
         /// The uncertainty estimator giving `U`.
         estimator: Arc<dyn UncertaintyEstimator>,
     },
+    /// A noisy-label baseline (method §10): SCE, bootstrapping, label smoothing or forward
+    /// correction, on the noisy labels.
+    Baseline(BaselineLoss),
 }
 
 impl std::fmt::Debug for ActionLoss {
@@ -100,6 +150,7 @@ impl std::fmt::Debug for ActionLoss {
         match self {
             Self::Positive(k) => write!(f, "Positive({k:?})"),
             Self::Usn { config, estimator } => write!(f, "Usn({config:?}, {})", estimator.name()),
+            Self::Baseline(b) => write!(f, "Baseline({b:?})"),
         }
     }
 }
@@ -126,20 +177,80 @@ pub struct StepDiagnostics {
 }
 
 impl ActionLoss {
-    /// The positive loss part.
+    /// The positive loss part: CE or GCE, USN's positive loss, and CE for a noisy-label
+    /// baseline (which has no positive part of its own; CE is what it departs from).
     pub fn positive(&self) -> PositiveKind {
         match self {
             Self::Positive(k) => *k,
             Self::Usn { config, .. } => config.positive,
+            Self::Baseline(_) => PositiveKind::Ce,
         }
     }
 
     /// The estimator, for USN.
     pub fn estimator(&self) -> Option<&dyn UncertaintyEstimator> {
         match self {
-            Self::Positive(_) => None,
+            Self::Positive(_) | Self::Baseline(_) => None,
             Self::Usn { estimator, .. } => Some(estimator.as_ref()),
         }
+    }
+
+    /// Whether the loss needs the trial's noise model to be complete: forward correction
+    /// with `transition = "noise-model"` ([`ActionLoss::with_noise_model`]).
+    pub fn needs_noise_model(&self) -> bool {
+        matches!(
+            self,
+            Self::Baseline(BaselineLoss::Forward(Forward {
+                transition: Transition::NoiseModel
+            }))
+        )
+    }
+
+    /// The loss for labels known to be clean, such as GAIL's agent pairs (labelled by the
+    /// agent's own actions, method §6): forward correction models the demonstrations' label
+    /// noise, so on clean labels it is CE (`T = I`); every other loss is itself.
+    pub fn on_clean_labels(&self) -> std::borrow::Cow<'_, ActionLoss> {
+        match self {
+            Self::Baseline(BaselineLoss::Forward(_)) => {
+                std::borrow::Cow::Owned(Self::Positive(PositiveKind::Ce))
+            }
+            _ => std::borrow::Cow::Borrowed(self),
+        }
+    }
+
+    /// The loss one trial trains with, given the trial's noise model, its ε and `|A|`: forward
+    /// correction with `transition = "noise-model"` gets the model's own matrix
+    /// ([`NoiseModel::expected_transition`]); every other loss is returned as it is.
+    ///
+    /// # Errors
+    /// If the loss needs the matrix and the model states none (state-dependent noise,
+    /// WebAssembly plugins, inverse-dynamics commands), or states an invalid one.
+    pub fn with_noise_model(
+        &self,
+        model: &dyn NoiseModel,
+        epsilon: f64,
+        num_classes: usize,
+    ) -> anyhow::Result<ActionLoss> {
+        if !self.needs_noise_model() {
+            return Ok(self.clone());
+        }
+        let rows = model
+            .expected_transition(num_classes, epsilon)
+            .ok_or_else(|| {
+                anyhow::anyhow!(
+                    "forward correction with `transition = \"noise-model\"` needs the noise \
+                     model's transition matrix, and noise model `{}` states none (its flips \
+                     are not one state-independent matrix)",
+                    model.name()
+                )
+            })?;
+        let t = TransitionMatrix::new(&rows).map_err(|e| {
+            e.context(format!(
+                "noise model `{}`'s transition matrix at ε = {epsilon}",
+                model.name()
+            ))
+        })?;
+        Ok(Self::Baseline(BaselineLoss::Forward(Forward::known(t))))
     }
 
     /// The loss of one mini-batch from the target model's logits, and its diagnostics.
@@ -156,6 +267,20 @@ impl ActionLoss {
         rng: &mut Rng,
     ) -> (Loss, StepDiagnostics) {
         self.transient().batch_loss(logits, batch, model, rng)
+    }
+
+    /// A noisy-label baseline's step (method §10): `mean_l_pos` is the mean of its own
+    /// per-sample loss.
+    fn baseline_step(
+        &self,
+        loss: &BaselineLoss,
+        logits: Logits,
+        batch: &LossBatch<'_>,
+    ) -> (Loss, StepDiagnostics) {
+        let (loss, per_sample) = loss.batch(logits, batch.samples.labels);
+        let mean_l_pos = per_sample.iter().sum::<f64>() / per_sample.len().max(1) as f64;
+        let diag = loss_with(&loss, mean_l_pos, None);
+        (loss, diag)
     }
 
     /// CE or GCE alone.

@@ -17,7 +17,8 @@
 //! }
 //! ```
 //!
-//! For a loss that needs no session ([`ActionLoss::needs_session`] false: CE, GCE, USN with
+//! For a loss that needs no session ([`ActionLoss::needs_session`] false: CE, GCE, the
+//! noisy-label baselines of method §10, USN with
 //! the paper's, or the suspected-noisy, rule and a batch-scoped estimator) the session's
 //! `batch_loss` is [`ActionLoss::batch_loss`], bit for bit. [`ActionLoss::batch_loss`] itself
 //! runs a throw-away session without a training set or epoch: a window holds the current
@@ -68,7 +69,7 @@ impl ActionLoss {
     /// its selection rule needs the epoch or the training set.
     pub fn needs_session(&self) -> bool {
         match self {
-            Self::Positive(_) => false,
+            Self::Positive(_) | Self::Baseline(_) => false,
             Self::Usn { config, estimator } => {
                 estimator.scope() != Scope::Batch || config.selection.needs_session()
             }
@@ -149,8 +150,10 @@ impl LossSession<'_> {
         rng: &mut Rng,
     ) -> (crate::nn::Loss, StepDiagnostics) {
         let loss = self.loss;
-        let ActionLoss::Usn { config, estimator } = loss else {
-            return loss.positive_step(logits, batch);
+        let (config, estimator) = match loss {
+            ActionLoss::Usn { config, estimator } => (config, estimator),
+            ActionLoss::Baseline(b) => return loss.baseline_step(b, logits, batch),
+            ActionLoss::Positive(_) => return loss.positive_step(logits, batch),
         };
         let (graph, fork) =
             loss.positive_graph(logits, batch, config.selection.excludes_positive());

@@ -4,6 +4,7 @@
 //! problem is reported at once with the file, line and key ([`RecipeError`]). Every key is
 //! documented in `examples/recipes/README.md`.
 
+mod baselines;
 mod error;
 pub mod raw;
 mod validate;

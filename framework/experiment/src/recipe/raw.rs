@@ -114,6 +114,11 @@ pub struct RawMethod {
     pub selection: Option<Spanned<String>>,
     pub negative: Option<Spanned<String>>,
     pub forget_epochs: Option<Spanned<u64>>,
+    pub beta: Option<Spanned<f64>>,
+    pub clip: Option<Spanned<f64>>,
+    pub mode: Option<Spanned<String>>,
+    pub smoothing: Option<Spanned<f64>>,
+    pub transition: Option<Spanned<String>>,
     pub params: Option<Spanned<toml::Table>>,
     /// A key was given but unreadable (reported): the method is not built.
     pub broken: bool,
@@ -754,6 +759,11 @@ impl Reader<'_, '_> {
                 "selection",
                 "negative",
                 "forget_epochs",
+                "beta",
+                "clip",
+                "mode",
+                "smoothing",
+                "transition",
                 "params",
             ],
         );
@@ -762,7 +772,11 @@ impl Reader<'_, '_> {
         for (key, what) in [
             ("name", "the method's row label"),
             ("learner", "a registered learner, e.g. `\"bc\"`"),
-            ("loss", "`\"ce\"`, `\"gce\"` or `\"usn\"`"),
+            (
+                "loss",
+                "`\"ce\"`, `\"gce\"`, `\"usn\"`, `\"sce\"`, `\"bootstrap\"`, \
+                 `\"label-smoothing\"` or `\"forward\"`",
+            ),
         ] {
             if t.get(key).is_none() {
                 self.missing(t, key, what);
@@ -783,6 +797,11 @@ impl Reader<'_, '_> {
             selection: self.string(t, "selection", &mut broken),
             negative: self.string(t, "negative", &mut broken),
             forget_epochs: self.uint(t, "forget_epochs", &mut broken),
+            beta: self.float(t, "beta", &mut broken),
+            clip: self.float(t, "clip", &mut broken),
+            mode: self.string(t, "mode", &mut broken),
+            smoothing: self.float(t, "smoothing", &mut broken),
+            transition: self.string(t, "transition", &mut broken),
             params: self.params(t, "params", &mut broken),
             broken,
         }

@@ -709,6 +709,37 @@ pub(super) fn validate(
                     ),
                 );
             }
+            // Forward correction with the noise model's own T: every noise entry must state
+            // one at every rate (method §10).
+            if spec.loss.needs_noise_model() {
+                let classes = sizes.map_or(2, |(c, _)| c);
+                let at = m
+                    .transition
+                    .as_ref()
+                    .or(m.loss.as_ref())
+                    .map_or(m.span.clone(), |s| s.span());
+                for (j, n) in noise.iter().enumerate() {
+                    let Some(eps) = n.rates.iter().find(|&&e| {
+                        spec.loss
+                            .with_noise_model(n.model.as_ref(), e, classes)
+                            .is_err()
+                    }) else {
+                        continue;
+                    };
+                    v.at(
+                        &at,
+                        format!("methods[{i}].transition"),
+                        format!(
+                            "`loss = \"forward\"` with `transition = \"noise-model\"` trains with the \
+                             noise model's own transition matrix T, and `noise[{j}]` (`{}`) has \
+                             none at ε = {eps}: {}; use this method only with symmetric or \
+                             pair-flip noise",
+                            clip(&n.kind),
+                            super::baselines::why_no_matrix(&n.kind)
+                        ),
+                    );
+                }
+            }
             let metrics = spec.learner.metrics();
             if !metrics.contains(&metric) {
                 v.at(
@@ -1188,7 +1219,6 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             m.estimator_params.as_ref().map(|s| s.span()),
         ),
         ("lambda_neg", m.lambda_neg.as_ref().map(|s| s.span())),
-        ("alpha", m.alpha.as_ref().map(|s| s.span())),
         ("selection", m.selection.as_ref().map(|s| s.span())),
         ("negative", m.negative.as_ref().map(|s| s.span())),
         ("forget_epochs", m.forget_epochs.as_ref().map(|s| s.span())),
@@ -1204,6 +1234,15 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             );
         }
     }
+    // `alpha` (USN's and SCE's) and the noisy-label baselines' keys (method §10).
+    super::baselines::refuse_foreign_keys(v, m, loss_kind, loss_name, &key);
+    let (baseline, baseline_keys) = match loss_kind
+        .filter(|k| LossKind::BASELINES.contains(k))
+        .and_then(|k| super::baselines::baseline_of(v, m, k, &loss_at.span(), &key))
+    {
+        Some((b, keys)) => (Some(b), keys),
+        None => (None, Vec::new()),
+    };
     let positive_name = m
         .positive
         .as_ref()
@@ -1254,7 +1293,7 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         }
         x
     });
-    let alpha = m.alpha.as_ref().map_or(0.01, |a| {
+    let alpha = m.alpha.as_ref().filter(|_| is_usn).map_or(0.01, |a| {
         let x = *a.get_ref();
         if !(0.0..1.0).contains(&x) {
             v.at(
@@ -1403,7 +1442,10 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             },
             estimator,
         },
-        None => ActionLoss::Positive(positive),
+        None => match baseline {
+            Some(b) => ActionLoss::Baseline(b),
+            None => ActionLoss::Positive(positive),
+        },
     };
     let mut description = serde_json::json!({
         "learner": learner_name,
@@ -1425,6 +1467,10 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     }
     if let Some(t) = &m.forget_epochs {
         description["forget_epochs"] = (*t.get_ref()).into();
+    }
+    // The baselines' parameters, with their defaults: only these new losses have them.
+    for (k, value) in baseline_keys {
+        description[k] = value;
     }
     Some(MethodSpec {
         name,

@@ -226,9 +226,16 @@ fn train_and_evaluate(
     record.flip_rate = report.flip_rate;
     let set = demos.training_set(&noisy, Some(&demos.actions));
     let method = &recipe.methods[t.method];
+    // Forward correction with the noise model's own T takes it at this trial's ε (method
+    // §10); every other loss is the method's as it is.
+    let loss = method.loss.with_noise_model(
+        recipe.noise[t.noise].model.as_ref(),
+        t.epsilon,
+        demos.meta.num_actions,
+    )?;
     let ctx = TrainContext {
         data: &set,
-        loss: &method.loss,
+        loss: &loss,
         seed: train_seed(recipe, t),
         env: method
             .learner

@@ -1,0 +1,238 @@
+//! Forward loss correction (Patrini et al. 2017; method §10): cross-entropy of `Tᵀp`, the
+//! model's predicted distribution of the *noisy* label, against the noisy label `ỹ`, where
+//! `T_ij = P(ỹ = j | y = i)`:
+//!
+//! ```text
+//! u_j      = Σ_i T_ij p_i             ((Tᵀp)_j)
+//! ℓ        = −ln u_ỹ
+//! ∂ℓ/∂z_j  = p_j · (1 − T_jỹ / u_ỹ)   (∂u_ỹ/∂z_j = p_j (T_jỹ − u_ỹ))
+//! ```
+//!
+//! `u_ỹ` is floored at [`U_FLOOR`] (a label `T` says the noise never produces; the gradient is
+//! then zero, as a `max` gives). `T` is either the recipe's noise model's own matrix at the
+//! trial's ε ([`Transition::NoiseModel`], resolved per trial by
+//! [`super::ActionLoss::with_noise_model`]) or a known matrix ([`Transition::Known`]).
+
+use super::baseline::RowSoftmax;
+use crate::nn::arith::ln;
+use std::sync::Arc;
+
+/// The floor of `u_ỹ = (Tᵀp)_ỹ` inside the logarithm.
+pub const U_FLOOR: f64 = 1e-12;
+
+/// A `K × K` row-stochastic matrix `T_ij = P(ỹ = j | y = i)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransitionMatrix {
+    k: usize,
+    t: Arc<[f64]>,
+}
+
+impl TransitionMatrix {
+    /// The matrix of `rows`, checked: square, at least 2 × 2, entries in `[0, 1]` and every row
+    /// summing to 1 (to 1e-9).
+    pub fn new(rows: &[Vec<f64>]) -> anyhow::Result<Self> {
+        let k = rows.len();
+        anyhow::ensure!(
+            k >= 2,
+            "a transition matrix needs at least 2 classes, got {k}"
+        );
+        let mut t = Vec::with_capacity(k * k);
+        for (i, row) in rows.iter().enumerate() {
+            anyhow::ensure!(
+                row.len() == k,
+                "row {i} of a {k} × {k} transition matrix has {} entries",
+                row.len()
+            );
+            anyhow::ensure!(
+                row.iter().all(|x| (0.0..=1.0).contains(x)),
+                "row {i} of the transition matrix has an entry outside [0, 1]: {row:?}"
+            );
+            let sum: f64 = row.iter().sum();
+            anyhow::ensure!(
+                (sum - 1.0).abs() < 1e-9,
+                "row {i} of the transition matrix sums to {sum}, not 1"
+            );
+            t.extend_from_slice(row);
+        }
+        Ok(Self { k, t: t.into() })
+    }
+
+    /// Symmetric noise's matrix (method §2): `1 − ε` on the diagonal, `ε/(K − 1)` elsewhere.
+    pub fn symmetric(k: usize, epsilon: f64) -> Self {
+        let off = epsilon / (k - 1) as f64;
+        let rows: Vec<Vec<f64>> = (0..k)
+            .map(|i| {
+                (0..k)
+                    .map(|j| if i == j { 1.0 - epsilon } else { off })
+                    .collect()
+            })
+            .collect();
+        Self::new(&rows).expect("a stochastic matrix")
+    }
+
+    /// Pair-flip noise's matrix (method §2): `1 − ε` on the diagonal, `ε` at `(i, i + 1 mod K)`.
+    pub fn pair_flip(k: usize, epsilon: f64) -> Self {
+        let rows: Vec<Vec<f64>> = (0..k)
+            .map(|i| {
+                let mut row = vec![0.0; k];
+                row[i] = 1.0 - epsilon;
+                row[(i + 1) % k] += epsilon;
+                row
+            })
+            .collect();
+        Self::new(&rows).expect("a stochastic matrix")
+    }
+
+    /// The number of classes `K`.
+    pub fn classes(&self) -> usize {
+        self.k
+    }
+
+    /// `T_ij`.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.t[i * self.k + j]
+    }
+}
+
+/// Where forward correction's `T` comes from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Transition {
+    /// The recipe's noise model's own matrix at the trial's ε (`transition = "noise-model"`):
+    /// resolved per trial into [`Transition::Known`]; exact for symmetric and pair-flip noise.
+    NoiseModel,
+    /// A known matrix.
+    Known(TransitionMatrix),
+}
+
+/// Forward correction's parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Forward {
+    /// The transition matrix `T`.
+    pub transition: Transition,
+}
+
+impl Forward {
+    /// Forward correction with the known matrix `t`.
+    pub fn known(t: TransitionMatrix) -> Self {
+        Self {
+            transition: Transition::Known(t),
+        }
+    }
+
+    /// The resolved matrix.
+    ///
+    /// # Panics
+    /// If `T` is still [`Transition::NoiseModel`] (a learner handed an unresolved loss).
+    fn matrix(&self) -> &TransitionMatrix {
+        match &self.transition {
+            Transition::Known(t) => t,
+            Transition::NoiseModel => panic!(
+                "forward correction with `transition = \"noise-model\"` has no matrix yet: \
+                 the trial resolves it from its noise model (ActionLoss::with_noise_model)"
+            ),
+        }
+    }
+
+    /// Panics unless `T` is resolved and `K × K`.
+    pub(crate) fn check_classes(&self, k: usize) {
+        let t = self.matrix();
+        assert_eq!(
+            t.classes(),
+            k,
+            "a {0} × {0} transition matrix for {k} outputs",
+            t.classes()
+        );
+    }
+
+    /// One row's value, its gradient written into `grad`.
+    pub(crate) fn row(&self, s: &RowSoftmax, label: usize, grad: &mut [f64]) -> f64 {
+        let t = self.matrix();
+        let k = s.p.len();
+        let mut u = 0.0;
+        for i in 0..k {
+            u += t.get(i, label) * s.p[i];
+        }
+        if u <= U_FLOOR {
+            grad.iter_mut().for_each(|g| *g = 0.0);
+            return -ln(U_FLOOR);
+        }
+        for (j, (g, &p)) in grad.iter_mut().zip(&s.p).enumerate() {
+            *g = p * (1.0 - t.get(j, label) / u);
+        }
+        -ln(u)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::baseline::tests::check_gradient;
+    use super::super::baseline::BaselineLoss;
+    use super::*;
+
+    /// p = (1/8, 2/8, 5/8).
+    fn z() -> [f32; 3] {
+        [0.0, 2f32.ln(), 5f32.ln()]
+    }
+
+    #[test]
+    fn known_answers() {
+        // Pair-flip ε = 0.2, K = 3: (Tᵀp)_0 = 0.8·p_0 + 0.2·p_2 = 0.1 + 0.125 = 0.225.
+        let f = Forward::known(TransitionMatrix::pair_flip(3, 0.2));
+        let loss = BaselineLoss::Forward(f.clone());
+        assert!((loss.value(&z(), 0) + 0.225f64.ln()).abs() < 1e-6);
+        // Gradient p_j (1 − T_j0/u): (0.125·(1 − 0.8/0.225), 0.25, 0.625·(1 − 0.2/0.225)).
+        let mut g = [0.0; 3];
+        f.row(&RowSoftmax::new(&z()), 0, &mut g);
+        let want = [
+            0.125 * (1.0 - 0.8 / 0.225),
+            0.25,
+            0.625 * (1.0 - 0.2 / 0.225),
+        ];
+        for (a, b) in g.iter().zip(want) {
+            assert!((a - b).abs() < 1e-6, "{g:?}");
+        }
+        // Symmetric ε = 0.3, K = 3: u_1 = 0.7·0.25 + 0.15·0.75 = 0.2875.
+        let sym = BaselineLoss::Forward(Forward::known(TransitionMatrix::symmetric(3, 0.3)));
+        assert!((sym.value(&z(), 1) + 0.2875f64.ln()).abs() < 1e-6);
+        // T = I is CE.
+        let id = BaselineLoss::Forward(Forward::known(TransitionMatrix::symmetric(3, 0.0)));
+        assert!((id.value(&z(), 2) + 0.625f64.ln()).abs() < 1e-6);
+        // A label T never produces: the floor, no gradient.
+        let never =
+            Forward::known(TransitionMatrix::new(&[vec![1.0, 0.0], vec![1.0, 0.0]]).unwrap());
+        let mut g = [1.0; 2];
+        let v = never.row(&RowSoftmax::new(&[0.3, -0.2]), 1, &mut g);
+        assert_eq!(g, [0.0, 0.0]);
+        assert!((v + U_FLOOR.ln()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        for t in [
+            TransitionMatrix::pair_flip(3, 0.2),
+            TransitionMatrix::pair_flip(3, 0.55),
+            TransitionMatrix::symmetric(3, 0.4),
+            TransitionMatrix::new(&[
+                vec![0.6, 0.3, 0.1],
+                vec![0.05, 0.9, 0.05],
+                vec![0.2, 0.2, 0.6],
+            ])
+            .unwrap(),
+        ] {
+            let loss = BaselineLoss::Forward(Forward::known(t));
+            for z in [z(), [1.5, -0.3, 0.2], [-2.0, 3.0, 0.0]] {
+                for label in 0..3 {
+                    check_gradient(&loss, &z, label, 1e-6);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_matrices_are_refused() {
+        assert!(TransitionMatrix::new(&[vec![1.0]]).is_err());
+        assert!(TransitionMatrix::new(&[vec![0.5, 0.5], vec![0.5]]).is_err());
+        assert!(TransitionMatrix::new(&[vec![0.5, 0.6], vec![0.5, 0.5]]).is_err());
+        assert!(TransitionMatrix::new(&[vec![1.5, -0.5], vec![0.5, 0.5]]).is_err());
+    }
+}
