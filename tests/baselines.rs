@@ -448,3 +448,108 @@ fn baseline_methods_describe_their_parameters_and_leave_other_keys_alone() {
     }
     assert_eq!(after.len(), before.len() * 3 / 2);
 }
+
+/// A shipped recipe (`examples/recipes/<name>`) shrunk to tiny settings: one seed, the first
+/// rate of each noise entry, few demonstrations, one evaluation episode, and `params` of each
+/// method overridden by `params` (the learner's smallest sensible run), writing into `dir`.
+fn tiny(name: &str, dir: &std::path::Path, params: &str) -> String {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("examples/recipes")
+        .join(name);
+    let mut t: toml::Table = std::fs::read_to_string(path).unwrap().parse().unwrap();
+    let ex = t["experiment"].as_table_mut().unwrap();
+    ex.insert("seeds".into(), toml::Value::Array(vec![0.into()]));
+    ex.insert(
+        "output".into(),
+        dir.join("out").display().to_string().into(),
+    );
+    ex.insert(
+        "cache_dir".into(),
+        dir.join("cache").display().to_string().into(),
+    );
+    let demos = t["demonstrations"].as_table_mut().unwrap();
+    if demos.contains_key("steps") {
+        demos.insert("steps".into(), 400.into());
+    }
+    if let Some(p) = demos.get_mut("params").and_then(|p| p.as_table_mut()) {
+        p.insert("steps".into(), 500.into());
+    }
+    for n in t["noise"].as_array_mut().unwrap() {
+        let n = n.as_table_mut().unwrap();
+        let first = n["rates"].as_array().unwrap()[0].clone();
+        n.insert("rates".into(), toml::Value::Array(vec![first]));
+    }
+    let overrides: toml::Table = params.parse().unwrap();
+    for m in t["methods"].as_array_mut().unwrap() {
+        let m = m.as_table_mut().unwrap();
+        let p = m
+            .entry("params")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .unwrap();
+        for (k, v) in &overrides {
+            p.insert(k.clone(), v.clone());
+        }
+    }
+    if let Some(e) = t.get_mut("evaluation").and_then(|e| e.as_table_mut()) {
+        if !e.contains_key("metric") {
+            e.insert("episodes".into(), 1.into());
+        }
+    }
+    toml::to_string(&t).unwrap()
+}
+
+/// Every new loss in the shipped recipe of each family (BC, BCQ's G, GAIL's auxiliary head,
+/// CIL's C_ω), validated and run end to end at tiny settings: every trial finishes with a
+/// finite score, and every baseline method of the recipe ran.
+#[test]
+fn the_shipped_baseline_recipes_run_end_to_end_for_every_family() {
+    use usn_experiment::runner::{self, RunOptions};
+    let families = [
+        ("cartpole-bc-baselines.toml", "epochs = 1\nhidden = [8]"),
+        ("cartpole-bcq-baselines.toml", "updates = 20\nhidden = [16]"),
+        (
+            "cartpole-gail-baselines.toml",
+            "steps = 512\nppo_epochs = 2\nbc_epochs = 1",
+        ),
+        (
+            "driving-cil-baselines.toml",
+            "epochs = 1\nimage_features = 16\nbranch_hidden = [16]\ncommand_hidden = [16]",
+        ),
+    ];
+    let registry = usn::registry();
+    for (name, params) in families {
+        let dir = tempfile::tempdir().unwrap();
+        let text = tiny(name, dir.path(), params);
+        let recipe = Recipe::load(&write_recipe(dir.path(), &text), &registry)
+            .unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        let losses: std::collections::BTreeSet<&str> =
+            recipe.methods.iter().map(|m| m.loss_kind.name()).collect();
+        for baseline in ["sce", "bootstrap", "label-smoothing", "forward"] {
+            assert!(losses.contains(baseline), "{name} lacks `{baseline}`");
+        }
+        runner::run(
+            &recipe,
+            &RunOptions {
+                threads: Some(1),
+                ..RunOptions::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("{name}: {e:#}"));
+        let records = common::records(&dir.path().join("out"));
+        assert_eq!(
+            records.len(),
+            usn_experiment::runner::trial::expand(&recipe).len()
+        );
+        for r in &records {
+            assert!(r.error.is_none(), "{name} {}: {:?}", r.method, r.error);
+            assert!(
+                r.score.is_some_and(f64::is_finite),
+                "{name} {}: {:?}",
+                r.method,
+                r.score
+            );
+        }
+        eprintln!("{name}: {} trials ran", records.len());
+    }
+}
