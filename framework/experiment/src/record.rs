@@ -38,7 +38,8 @@ pub struct TrialRecord {
     /// Position of the method in the recipe (orders reports).
     #[serde(default)]
     pub method_index: usize,
-    /// The method's loss: `ce`, `gce` or `usn` (reports compare USN methods with the others).
+    /// The method's loss: `ce`, `gce`, `usn` or a noisy-label baseline (`sce`, `bootstrap`,
+    /// `label-smoothing`, `forward`); reports compare USN methods with the others.
     #[serde(default)]
     pub loss: String,
     /// The trial seed.
