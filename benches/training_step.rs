@@ -1,5 +1,11 @@
 //! One BC training step (batch 64, the paper's 3×32 MLP, |S| = 8, |A| = 4) with CE and with
-//! USN (ECE estimator): forward, loss, backward, Adam. Target: USN ≤ 1.3× CE.
+//! USN (ECE estimator): forward, loss, backward, Adam. Target: USN ≤ 1.3× CE. The same step
+//! with each noisy-label baseline of method §10 (`sce`, `bootstrap_soft`, `bootstrap_hard`,
+//! `label_smoothing`, `forward`, the last with pair-flip ε = 0.3's matrix): target ≤ 1.2× CE.
+//! Those run in the MLP group only, e.g.
+//!
+//!     cargo bench --bench training_step -- 'bc_training_step/(ce|sce|bootstrap_.*|label_smoothing|forward)$' --warm-up-time 1 --measurement-time 3
+//!
 //! Also the Atari-sized step: batch 32 of 4 × 84 × 84 frames through the Nature-DQN torso
 //! and its 512-unit layer, |A| = 6 (`bc_cnn_training_step`). That group states its steps in
 //! floating-point operations per second (the products' multiply-adds; criterion's
@@ -19,7 +25,10 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughpu
 use rand::Rng;
 use std::sync::Arc;
 use usn_core::batch::Labelled;
-use usn_core::loss::{ActionLoss, LossBatch, PositiveKind, UsnConfig};
+use usn_core::loss::{
+    ActionLoss, BaselineLoss, Bootstrap, Forward, LabelSmoothing, LossBatch, PositiveKind, Sce,
+    TransitionMatrix, UsnConfig,
+};
 use usn_core::nn::{
     with_arithmetic, Adam, AdamConfig, Architecture, Arithmetic, Network, NATURE_CNN,
 };
@@ -37,7 +46,9 @@ fn step(c: &mut Criterion) {
 
 fn step_all(c: &mut Criterion) {
     let model = Network::new(&[8, 32, 32, 32, 4], 0.0, 1);
-    bench_steps(c, "bc_training_step", model, 64, None);
+    let mut losses = paper_losses();
+    losses.extend(baseline_losses(4));
+    bench_steps(c, "bc_training_step", model, 64, None, &losses);
     let cnn = Architecture {
         input_shape: vec![4, 84, 84],
         conv: NATURE_CNN.to_vec(),
@@ -52,7 +63,48 @@ fn step_all(c: &mut Criterion) {
         model,
         32,
         Some(nature_cnn_step_flop(32)),
+        &paper_losses(),
     );
+}
+
+/// CE and USN (ECE estimator).
+fn paper_losses() -> Vec<(&'static str, ActionLoss)> {
+    vec![
+        ("ce", ActionLoss::Positive(PositiveKind::Ce)),
+        (
+            "usn_ece",
+            ActionLoss::Usn {
+                config: UsnConfig::default(),
+                estimator: Arc::new(Ece::default()),
+            },
+        ),
+    ]
+}
+
+/// The noisy-label baselines (method §10) with their defaults, for `k` actions.
+fn baseline_losses(k: usize) -> Vec<(&'static str, ActionLoss)> {
+    let b = ActionLoss::Baseline;
+    vec![
+        ("sce", b(BaselineLoss::Sce(Sce::default()))),
+        (
+            "bootstrap_soft",
+            b(BaselineLoss::Bootstrap(Bootstrap::soft())),
+        ),
+        (
+            "bootstrap_hard",
+            b(BaselineLoss::Bootstrap(Bootstrap::hard())),
+        ),
+        (
+            "label_smoothing",
+            b(BaselineLoss::LabelSmoothing(LabelSmoothing::default())),
+        ),
+        (
+            "forward",
+            b(BaselineLoss::Forward(Forward::known(
+                TransitionMatrix::pair_flip(k, 0.3),
+            ))),
+        ),
+    ]
 }
 
 /// Floating-point operations of the matrix products of one Nature-CNN training step on `b`
@@ -75,7 +127,14 @@ fn nature_cnn_step_flop(b: u64) -> u64 {
     2 * b * (conv + dense)
 }
 
-fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize, flop: Option<u64>) {
+fn bench_steps(
+    c: &mut Criterion,
+    group: &str,
+    model: Network,
+    b: usize,
+    flop: Option<u64>,
+    losses: &[(&str, ActionLoss)],
+) {
     let (d, k) = (model.input_dim(), model.output_dim());
     let mut rng = rng_from(0);
     let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(0.0..1.0)).collect();
@@ -89,22 +148,12 @@ fn bench_steps(c: &mut Criterion, group: &str, model: Network, b: usize, flop: O
         clean_labels: None,
     };
     let adam = Adam::new(&model, AdamConfig::default());
-    let losses = [
-        ("ce", ActionLoss::Positive(PositiveKind::Ce)),
-        (
-            "usn_ece",
-            ActionLoss::Usn {
-                config: UsnConfig::default(),
-                estimator: Arc::new(Ece::default()),
-            },
-        ),
-    ];
     let mut group = c.benchmark_group(group);
     if let Some(flop) = flop {
         group.throughput(Throughput::Elements(flop));
     }
     // Each loss in native arithmetic, then in portable arithmetic (`…_portable`).
-    for (name, loss) in &losses {
+    for (name, loss) in losses {
         for arithmetic in Arithmetic::ALL {
             let mut loss_rng = rng_from(2);
             let id = match arithmetic {

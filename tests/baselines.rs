@@ -2,6 +2,9 @@
 //! `tests/learning.rs` runs for USN) against each loss's closed-form optimum, their recipe keys
 //! refused or range-checked at validation, and methods without them keeping their trial keys.
 
+// Index loops over the K entries of a distribution read as the formulas do.
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::{small_recipe, write_recipe};

@@ -132,7 +132,9 @@ impl BaselineLoss {
     }
 }
 
+// Index loops over the K entries of a row read as the formulas do.
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)]
 pub(crate) mod tests {
     use super::*;
 

@@ -98,7 +98,9 @@ impl Bootstrap {
     }
 }
 
+// Index loops over the K entries of a row read as the formulas do.
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::super::baseline::tests::check_gradient;
     use super::super::baseline::BaselineLoss;

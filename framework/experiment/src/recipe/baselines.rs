@@ -11,6 +11,9 @@ use usn_core::loss::{
 };
 use usn_core::params::clip;
 
+/// A key's name, where it was given (if it was) and the losses that take it.
+type KeyUse<'a> = (&'a str, Option<std::ops::Range<usize>>, &'a [LossKind]);
+
 /// Report every baseline key given to a loss that does not take it (`alpha` is also USN's,
 /// and is checked there for USN).
 pub(crate) fn refuse_foreign_keys(
@@ -23,7 +26,7 @@ pub(crate) fn refuse_foreign_keys(
     use LossKind::*;
     let span = |s: &Option<Spanned<f64>>| s.as_ref().map(|s| s.span());
     let text = |s: &Option<Spanned<String>>| s.as_ref().map(|s| s.span());
-    let keys: [(&str, Option<std::ops::Range<usize>>, &[LossKind]); 6] = [
+    let keys: [KeyUse<'_>; 6] = [
         ("alpha", span(&m.alpha), &[Usn, Sce]),
         ("beta", span(&m.beta), &[Sce, Bootstrap]),
         ("clip", span(&m.clip), &[Sce]),
