@@ -344,7 +344,9 @@ fn baseline_keys_are_range_checked_naming_file_line_and_key() {
         ("loss = \"bootstrap\"\nbeta = 1.5", "`methods[1].beta`: expected bootstrapping's β (the label's weight in the target) in [0, 1], got 1.5"),
         ("loss = \"label-smoothing\"\nsmoothing = 1.0", "`methods[1].smoothing`: expected the label smoothing ε_ls in [0, 1), got 1"),
         ("loss = \"forward\"\ntransition = \"guess\"", "`methods[1].transition`: unknown transition matrix source `guess`"),
-        ("loss = \"forward\"\ntransition = \"anchors\"", "`transition = \"anchors\"` (T estimated from a first CE model's anchor points, method §10) is not implemented in this version"),
+        ("loss = \"forward\"\ntransition = \"anchors\"\nanchor_epochs = 0", "`methods[1].anchor_epochs`: expected `anchor_epochs` in 1..=100000, got 0"),
+        ("loss = \"forward\"\nanchor_epochs = 3", "`methods[1].anchor_epochs`: `anchor_epochs` applies only to `transition = \"anchors\"`"),
+        ("loss = \"sce\"\nanchor_epochs = 3", "`anchor_epochs` applies only to `loss = \"forward\"`"),
         ("loss = \"ce\"\nbeta = 0.5", "`methods[1].beta`: `beta` applies only to `loss = \"sce\"` or `loss = \"bootstrap\"`, this method has `loss = \"ce\"`"),
         ("loss = \"sce\"\nsmoothing = 0.1", "`smoothing` applies only to `loss = \"label-smoothing\"`, this method has `loss = \"sce\"`"),
         ("loss = \"gce\"\nalpha = 0.1", "`alpha` applies only to `loss = \"usn\"` or `loss = \"sce\"`, this method has `loss = \"gce\"`"),
@@ -419,12 +421,28 @@ fn baseline_methods_describe_their_parameters_and_leave_other_keys_alone() {
         matches!(&r.methods[1].loss, ActionLoss::Baseline(BaselineLoss::LabelSmoothing(l))
         if l.smoothing == 0.2)
     );
+    let r = accepted("loss = \"forward\"\ntransition = \"anchors\"\nanchor_epochs = 4");
+    assert!(matches!(
+        &r.methods[1].loss,
+        ActionLoss::Baseline(BaselineLoss::Forward(Forward {
+            transition: Transition::Anchors { warmup_epochs: 4 }
+        }))
+    ));
+    assert!(r.methods[1].loss.needs_session() && !r.methods[1].loss.needs_noise_model());
+    assert_eq!(r.methods[1].description["anchor_epochs"], 4);
     let r = accepted("loss = \"forward\"");
     assert!(r.methods[1].loss.needs_noise_model());
     assert_eq!(r.methods[1].description["transition"], "noise-model");
     // The CE method beside them has none of the new entries.
     let ce = r.methods[0].description.as_object().unwrap();
-    for k in ["beta", "clip", "mode", "smoothing", "transition"] {
+    for k in [
+        "beta",
+        "clip",
+        "mode",
+        "smoothing",
+        "transition",
+        "anchor_epochs",
+    ] {
         assert!(!ce.contains_key(k), "{k} in {ce:?}");
     }
 
@@ -454,7 +472,8 @@ fn baseline_methods_describe_their_parameters_and_leave_other_keys_alone() {
 
 /// A shipped recipe (`examples/recipes/<name>`) shrunk to tiny settings: one seed, the first
 /// rate of each noise entry, few demonstrations, one evaluation episode, and `params` of each
-/// method overridden by `params` (the learner's smallest sensible run), writing into `dir`.
+/// method overridden by `params` (the learner's smallest sensible run), `anchor_epochs` = 1,
+/// writing into `dir`.
 fn tiny(name: &str, dir: &std::path::Path, params: &str) -> String {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("examples/recipes")
@@ -485,6 +504,10 @@ fn tiny(name: &str, dir: &std::path::Path, params: &str) -> String {
     let overrides: toml::Table = params.parse().unwrap();
     for m in t["methods"].as_array_mut().unwrap() {
         let m = m.as_table_mut().unwrap();
+        // T estimated after the first epoch, so that the tiny run reaches the estimate.
+        if m.contains_key("anchor_epochs") {
+            m.insert("anchor_epochs".into(), 1.into());
+        }
         let p = m
             .entry("params")
             .or_insert_with(|| toml::Value::Table(toml::Table::new()))
@@ -509,7 +532,7 @@ fn tiny(name: &str, dir: &std::path::Path, params: &str) -> String {
 fn the_shipped_baseline_recipes_run_end_to_end_for_every_family() {
     use usn_experiment::runner::{self, RunOptions};
     let families = [
-        ("cartpole-bc-baselines.toml", "epochs = 1\nhidden = [8]"),
+        ("cartpole-bc-baselines.toml", "epochs = 2\nhidden = [8]"),
         ("cartpole-bcq-baselines.toml", "updates = 20\nhidden = [16]"),
         (
             "cartpole-gail-baselines.toml",
@@ -517,7 +540,7 @@ fn the_shipped_baseline_recipes_run_end_to_end_for_every_family() {
         ),
         (
             "driving-cil-baselines.toml",
-            "epochs = 1\nimage_features = 16\nbranch_hidden = [16]\ncommand_hidden = [16]",
+            "epochs = 2\nimage_features = 16\nbranch_hidden = [16]\ncommand_hidden = [16]",
         ),
     ];
     let registry = usn::registry();
@@ -531,6 +554,10 @@ fn the_shipped_baseline_recipes_run_end_to_end_for_every_family() {
         for baseline in ["sce", "bootstrap", "label-smoothing", "forward"] {
             assert!(losses.contains(baseline), "{name} lacks `{baseline}`");
         }
+        assert!(
+            recipe.methods.iter().any(|m| m.loss.needs_session()),
+            "{name} lacks forward correction with anchors"
+        );
         runner::run(
             &recipe,
             &RunOptions {
@@ -554,5 +581,99 @@ fn the_shipped_baseline_recipes_run_end_to_end_for_every_family() {
             );
         }
         eprintln!("{name}: {} trials ran", records.len());
+    }
+}
+
+/// Forward correction with `T` estimated from anchors (method §10) on four states (one-hot
+/// features), 1 000 copies each, state `i`'s expert action `i`, pair-flip ε = 0.4. CE alone
+/// converges to `p(· | s_i)` = the realised row `i` of the noise's matrix, so the anchors
+/// (the 97th percentile of `p_i` over the set falls among state `i`'s samples) recover `T` to
+/// within the label counts' noise; trained with `anchor_epochs` of CE and then forward
+/// correction with that estimate, π(true | s_i) goes from CE's ≈ 0.6 to near 1 for every state.
+#[test]
+fn anchors_estimate_the_transition_matrix_and_correct_the_policy() {
+    let (n, k, epsilon) = (1000usize, 4usize, 0.4);
+    let mut states = Vec::with_capacity(n * k * k);
+    let mut clean = Vec::with_capacity(n * k);
+    for i in 0..k {
+        for _ in 0..n {
+            states.extend((0..k).map(|j| if i == j { 1.0f32 } else { 0.0 }));
+            clean.push(i as u32);
+        }
+    }
+    let (noisy, report) = corrupt(
+        &PairFlip,
+        &NoiseInput {
+            samples: Labelled {
+                states: ObsSlice::f32(&states, k),
+                labels: &clean,
+                num_classes: k,
+            },
+            epsilon,
+            seed: 11,
+        },
+    )
+    .unwrap();
+    let shape = [k];
+    let set = TrainingSet::labelled(&states, &shape, k, &noisy, Some(&clean));
+    let learner = |epochs| {
+        BcParams {
+            epochs,
+            batch_size: n * k,
+            lr: 0.02,
+            hidden: Some(vec![8]),
+            ..BcParams::default()
+        }
+        .check()
+        .unwrap()
+    };
+    let warmup = 600;
+    let anchored = ActionLoss::Baseline(BaselineLoss::Forward(Forward {
+        transition: Transition::Anchors {
+            warmup_epochs: warmup,
+        },
+    }));
+    // The estimate, as the session makes it after the warm-up (the warm-up is CE).
+    let ce = ActionLoss::Positive(PositiveKind::Ce);
+    let model = learner(warmup)
+        .train(&TrainContext::new(&set, &ce, 2))
+        .unwrap();
+    let model = model.target.unwrap();
+    let mut session = anchored.session(&set);
+    session.start_epoch(warmup, model.as_ref());
+    assert!(
+        session.estimated_transition().is_none(),
+        "estimated during the warm-up"
+    );
+    session.start_epoch(warmup + 1, model.as_ref());
+    let t = session
+        .estimated_transition()
+        .expect("estimated after the warm-up")
+        .clone();
+    for i in 0..k {
+        for j in 0..k {
+            let want = report.transition[i][j];
+            assert!(
+                (t.get(i, j) - want).abs() < 0.01,
+                "T[{i}][{j}] = {} vs the realised {want}",
+                t.get(i, j)
+            );
+        }
+    }
+    // The whole run: CE for the warm-up, then forward correction with the estimate.
+    let trained = learner(2 * warmup)
+        .train(&TrainContext::new(&set, &anchored, 2))
+        .unwrap();
+    let model = trained.target.unwrap();
+    let mut ce_model = learner(2 * warmup)
+        .train(&TrainContext::new(&set, &ce, 2))
+        .unwrap();
+    let ce_model = ce_model.target.take().unwrap();
+    for i in 0..k {
+        let s: Vec<f32> = (0..k).map(|j| if i == j { 1.0 } else { 0.0 }).collect();
+        let (p, p_ce) = (model.probs(&s, 1)[i], ce_model.probs(&s, 1)[i]);
+        eprintln!("state {i}: π(true) anchors {p:.4}, CE {p_ce:.4}");
+        assert!(p > 0.95, "state {i}: π(true) = {p} with the anchors' T");
+        assert!((f64::from(p_ce) - report.transition[i][i]).abs() < 0.01);
     }
 }

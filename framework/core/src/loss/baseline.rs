@@ -76,6 +76,16 @@ impl RowSoftmax {
 }
 
 impl BaselineLoss {
+    /// Forward correction with `transition = "anchors"`: its CE warm-up epochs.
+    pub fn anchor_warmup(&self) -> Option<usize> {
+        match self {
+            Self::Forward(Forward {
+                transition: super::forward::Transition::Anchors { warmup_epochs },
+            }) => Some(*warmup_epochs),
+            _ => None,
+        }
+    }
+
     /// The loss of one row: its value, with `∂ℓ/∂z_j` written into `grad` (one entry per
     /// logit). `label < K`.
     pub fn row(&self, s: &RowSoftmax, label: usize, grad: &mut [f64]) -> f64 {

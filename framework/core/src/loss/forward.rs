@@ -9,9 +9,11 @@
 //! ```
 //!
 //! `u_ỹ` is floored at [`U_FLOOR`] (a label `T` says the noise never produces; the gradient is
-//! then zero, as a `max` gives). `T` is either the recipe's noise model's own matrix at the
-//! trial's ε ([`Transition::NoiseModel`], resolved per trial by
-//! [`super::ActionLoss::with_noise_model`]) or a known matrix ([`Transition::Known`]).
+//! then zero, as a `max` gives). `T` is the recipe's noise model's own matrix at the trial's ε
+//! ([`Transition::NoiseModel`], resolved per trial by [`super::ActionLoss::with_noise_model`]),
+//! a known matrix ([`Transition::Known`]), or estimated from anchor points
+//! ([`Transition::Anchors`]: the [`super::LossSession`] trains with CE for the first epochs,
+//! then estimates `T` with [`TransitionMatrix::from_anchors`] on the whole training set).
 
 use super::baseline::RowSoftmax;
 use crate::nn::arith::ln;
@@ -94,12 +96,69 @@ impl TransitionMatrix {
     }
 }
 
+/// The percentile of `p_i` at which [`TransitionMatrix::from_anchors`] takes class `i`'s
+/// anchor (Patrini et al. 2017: the 97th).
+pub const ANCHOR_PERCENTILE: f64 = 0.97;
+
+impl TransitionMatrix {
+    /// `T` estimated from anchor points (method §10, Patrini et al. 2017): `probs` holds a
+    /// CE-trained model's class probabilities for every sample of the training set (row-major
+    /// `n × k`); for each class `i`, the anchor is the sample whose `p_i` is the
+    /// [`ANCHOR_PERCENTILE`] percentile of `p_i` over the set — the order statistic at
+    /// position `⌈0.97·(n − 1)⌉` of the ascending `p_i` (numpy's `interpolation = "higher"`),
+    /// ties going to the lowest sample index — and row `i` of `T` is that sample's `p`
+    /// (renormalised in `f64` to sum to 1 exactly).
+    ///
+    /// # Errors
+    /// If `probs` is empty, not a whole number of rows of `k`, or has a row that is not a
+    /// distribution (a negative or non-finite entry, or a zero sum).
+    pub fn from_anchors(probs: &[f32], k: usize) -> anyhow::Result<Self> {
+        anyhow::ensure!(k >= 2, "anchors need at least 2 classes, got {k}");
+        anyhow::ensure!(
+            !probs.is_empty() && probs.len().is_multiple_of(k),
+            "anchors need n × {k} probabilities, got {} values",
+            probs.len()
+        );
+        let n = probs.len() / k;
+        let position = (ANCHOR_PERCENTILE * (n - 1) as f64).ceil() as usize;
+        let mut rows = Vec::with_capacity(k);
+        let mut order: Vec<usize> = (0..n).collect();
+        for i in 0..k {
+            // Stable: equal p_i keep the sample order, so ties go to the lowest index.
+            order.sort_by(|&a, &b| probs[a * k + i].total_cmp(&probs[b * k + i]));
+            let anchor = order[position.min(n - 1)];
+            let p = &probs[anchor * k..(anchor + 1) * k];
+            anyhow::ensure!(
+                p.iter().all(|x| x.is_finite() && *x >= 0.0),
+                "the anchor of class {i} (sample {anchor}) has probabilities {p:?}"
+            );
+            let sum: f64 = p.iter().map(|&x| f64::from(x)).sum();
+            anyhow::ensure!(
+                sum > 0.0,
+                "the anchor of class {i} (sample {anchor}) sums to 0"
+            );
+            rows.push(p.iter().map(|&x| f64::from(x) / sum).collect::<Vec<f64>>());
+            order.sort_unstable();
+        }
+        Self::new(&rows)
+    }
+}
+
 /// Where forward correction's `T` comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Transition {
     /// The recipe's noise model's own matrix at the trial's ε (`transition = "noise-model"`):
     /// resolved per trial into [`Transition::Known`]; exact for symmetric and pair-flip noise.
     NoiseModel,
+    /// Estimated from anchor points (`transition = "anchors"`): the loss session trains with
+    /// CE for the first `warmup_epochs` epochs, then, at the start of the next, estimates `T`
+    /// from the model's probabilities on the whole training set
+    /// ([`TransitionMatrix::from_anchors`]) and trains with forward correction from there on.
+    /// A run of no more epochs than that trains with CE throughout.
+    Anchors {
+        /// Epochs of CE before `T` is estimated (≥ 1).
+        warmup_epochs: usize,
+    },
     /// A known matrix.
     Known(TransitionMatrix),
 }
@@ -129,6 +188,10 @@ impl Forward {
             Transition::NoiseModel => panic!(
                 "forward correction with `transition = \"noise-model\"` has no matrix yet: \
                  the trial resolves it from its noise model (ActionLoss::with_noise_model)"
+            ),
+            Transition::Anchors { .. } => panic!(
+                "forward correction with `transition = \"anchors\"` estimates its matrix in a \
+                 loss session (LossSession::batch_loss)"
             ),
         }
     }
@@ -228,6 +291,32 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The anchor of class i is the sample at position ⌈0.97·(n − 1)⌉ of the ascending p_i.
+    #[test]
+    fn anchors_known_answer() {
+        // 101 samples of 2 classes: sample j has p_0 = j/100. Position ⌈0.97·100⌉ = 97: class
+        // 0's anchor is sample 97 (p = (0.97, 0.03)), class 1's the sample with the 98th
+        // smallest p_1 = 1 − j/100, i.e. sample 3 (p = (0.03, 0.97)).
+        let probs: Vec<f32> = (0..101)
+            .flat_map(|j| {
+                let p0 = j as f32 / 100.0;
+                [p0, 1.0 - p0]
+            })
+            .collect();
+        let t = TransitionMatrix::from_anchors(&probs, 2).unwrap();
+        assert!((t.get(0, 0) - 0.97).abs() < 1e-6 && (t.get(0, 1) - 0.03).abs() < 1e-6);
+        assert!((t.get(1, 0) - 0.03).abs() < 1e-6 && (t.get(1, 1) - 0.97).abs() < 1e-6);
+        // Ties go to the lowest index; one sample is its own anchor.
+        let t = TransitionMatrix::from_anchors(&[0.5, 0.5, 0.5, 0.5, 0.2, 0.8], 2).unwrap();
+        assert_eq!(t.get(0, 0), 0.5);
+        assert!((t.get(1, 1) - 0.8).abs() < 1e-6);
+        let t = TransitionMatrix::from_anchors(&[0.25, 0.75], 2).unwrap();
+        assert_eq!((t.get(0, 0), t.get(1, 0)), (0.25, 0.25));
+        assert!(TransitionMatrix::from_anchors(&[], 2).is_err());
+        assert!(TransitionMatrix::from_anchors(&[0.5, 0.5, 0.1], 2).is_err());
+        assert!(TransitionMatrix::from_anchors(&[f32::NAN, 0.5], 2).is_err());
     }
 
     #[test]

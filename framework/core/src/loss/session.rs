@@ -17,8 +17,13 @@
 //! }
 //! ```
 //!
+//! Forward correction with `transition = "anchors"` (method §10) trains with CE for its
+//! warm-up epochs, then estimates `T` at the start of the next epoch from the model's
+//! probabilities on the whole training set; without a training set (the stateless call) it
+//! stays CE.
+//!
 //! For a loss that needs no session ([`ActionLoss::needs_session`] false: CE, GCE, the
-//! noisy-label baselines of method §10, USN with
+//! noisy-label baselines of method §10 but anchored forward correction, USN with
 //! the paper's, or the suspected-noisy, rule and a batch-scoped estimator) the session's
 //! `batch_loss` is [`ActionLoss::batch_loss`], bit for bit. [`ActionLoss::batch_loss`] itself
 //! runs a throw-away session without a training set or epoch: a window holds the current
@@ -47,6 +52,9 @@ pub struct LossSession<'a> {
     epoch_u: Option<f64>,
     window: VecDeque<(Vec<f32>, Vec<u32>)>,
     flip_rate: Option<f64>,
+    /// Forward correction with `transition = "anchors"`: the loss with the estimated `T`,
+    /// once estimated.
+    anchored: Option<ActionLoss>,
 }
 
 impl ActionLoss {
@@ -62,6 +70,7 @@ impl ActionLoss {
             epoch_u: None,
             window: VecDeque::new(),
             flip_rate,
+            anchored: None,
         }
     }
 
@@ -69,7 +78,8 @@ impl ActionLoss {
     /// its selection rule needs the epoch or the training set.
     pub fn needs_session(&self) -> bool {
         match self {
-            Self::Positive(_) | Self::Baseline(_) => false,
+            Self::Baseline(b) => b.anchor_warmup().is_some(),
+            Self::Positive(_) => false,
             Self::Usn { config, estimator } => {
                 estimator.scope() != Scope::Batch || config.selection.needs_session()
             }
@@ -85,6 +95,7 @@ impl ActionLoss {
             epoch_u: None,
             window: VecDeque::new(),
             flip_rate: None,
+            anchored: None,
         }
     }
 }
@@ -111,10 +122,49 @@ impl LossSession<'_> {
     pub fn start_epoch(&mut self, epoch: usize, model: &dyn TargetModel) {
         self.epoch = Some(epoch);
         self.epoch_u = None;
+        if let ActionLoss::Baseline(b) = self.loss {
+            if let (Some(warmup), None) = (b.anchor_warmup(), &self.anchored) {
+                if epoch > warmup {
+                    self.anchored = self.anchor_estimate(model);
+                }
+            }
+        }
         if let ActionLoss::Usn { estimator, .. } = self.loss {
             if estimator.scope() == Scope::Epoch {
                 self.epoch_u = self.whole_set_estimate(model);
             }
+        }
+    }
+
+    /// The transition matrix estimated from anchors with `model` on the whole training set
+    /// (dropout off), as forward correction with it; `None` without a training set.
+    ///
+    /// # Panics
+    /// If the model's probabilities give no valid matrix (non-finite values: training
+    /// diverged).
+    fn anchor_estimate(&self, model: &dyn TargetModel) -> Option<ActionLoss> {
+        let data = self.data.filter(|d| !d.is_empty())?;
+        let s = data.samples;
+        let mut probs = Vec::with_capacity(s.len() * s.num_classes);
+        for start in (0..s.len()).step_by(EPOCH_CHUNK) {
+            let n = EPOCH_CHUNK.min(s.len() - start);
+            probs.extend(model.probs(&s.states.rows(start..start + n), n));
+        }
+        let t = super::TransitionMatrix::from_anchors(&probs, s.num_classes)
+            .unwrap_or_else(|e| panic!("forward correction's anchors: {e:#}"));
+        Some(ActionLoss::Baseline(super::BaselineLoss::Forward(
+            super::Forward::known(t),
+        )))
+    }
+
+    /// The transition matrix forward correction with `transition = "anchors"` estimated, once
+    /// it has (a diagnostic).
+    pub fn estimated_transition(&self) -> Option<&super::TransitionMatrix> {
+        match &self.anchored {
+            Some(ActionLoss::Baseline(super::BaselineLoss::Forward(super::Forward {
+                transition: super::Transition::Known(t),
+            }))) => Some(t),
+            _ => None,
         }
     }
 
@@ -152,7 +202,16 @@ impl LossSession<'_> {
         let loss = self.loss;
         let (config, estimator) = match loss {
             ActionLoss::Usn { config, estimator } => (config, estimator),
-            ActionLoss::Baseline(b) => return loss.baseline_step(b, logits, batch),
+            ActionLoss::Baseline(b) => {
+                return match (b.anchor_warmup(), &self.anchored) {
+                    // Before the anchors' estimate (or without a training set): CE.
+                    (Some(_), None) => loss.positive_step(logits, batch),
+                    (Some(_), Some(anchored @ ActionLoss::Baseline(fwd))) => {
+                        anchored.baseline_step(fwd, logits, batch)
+                    }
+                    _ => loss.baseline_step(b, logits, batch),
+                };
+            }
             ActionLoss::Positive(_) => return loss.positive_step(logits, batch),
         };
         let (graph, fork) =

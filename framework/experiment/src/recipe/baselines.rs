@@ -1,6 +1,6 @@
 //! Validation of the noisy-label baselines' keys (method §10) in a `[[methods]]` entry:
 //! `alpha`, `beta`, `clip` (SCE), `mode`, `beta` (bootstrapping), `smoothing` (label
-//! smoothing) and `transition` (forward correction); each range-checked, each refused on a
+//! smoothing), `transition` and `anchor_epochs` (forward correction); each range-checked, each refused on a
 //! loss that does not take it.
 
 use super::error::Issues;
@@ -10,6 +10,12 @@ use usn_core::loss::{
     BaselineLoss, Bootstrap, BootstrapMode, Forward, LabelSmoothing, LossKind, Sce, Transition,
 };
 use usn_core::params::clip;
+
+/// Forward correction's CE epochs before `T` is estimated from anchors, by default.
+pub(crate) const DEFAULT_ANCHOR_EPOCHS: usize = 10;
+
+/// The most `anchor_epochs` a recipe may ask for.
+pub(crate) const MAX_ANCHOR_EPOCHS: usize = 100_000;
 
 /// A key's name, where it was given (if it was) and the losses that take it.
 type KeyUse<'a> = (&'a str, Option<std::ops::Range<usize>>, &'a [LossKind]);
@@ -26,13 +32,18 @@ pub(crate) fn refuse_foreign_keys(
     use LossKind::*;
     let span = |s: &Option<Spanned<f64>>| s.as_ref().map(|s| s.span());
     let text = |s: &Option<Spanned<String>>| s.as_ref().map(|s| s.span());
-    let keys: [KeyUse<'_>; 6] = [
+    let keys: [KeyUse<'_>; 7] = [
         ("alpha", span(&m.alpha), &[Usn, Sce]),
         ("beta", span(&m.beta), &[Sce, Bootstrap]),
         ("clip", span(&m.clip), &[Sce]),
         ("mode", text(&m.mode), &[Bootstrap]),
         ("smoothing", span(&m.smoothing), &[LabelSmoothing]),
         ("transition", text(&m.transition), &[Forward]),
+        (
+            "anchor_epochs",
+            m.anchor_epochs.as_ref().map(|s| s.span()),
+            &[Forward],
+        ),
     ];
     for (name, at, takes) in keys {
         let (Some(at), false) = (at, loss.is_some_and(|l| takes.contains(&l))) else {
@@ -180,32 +191,45 @@ pub(crate) fn baseline_of(
                 .transition
                 .as_ref()
                 .map_or(loss_span.clone(), |t| t.span());
-            match name {
-                "noise-model" => {}
-                "anchors" => v.at(
-                    &at,
-                    key("transition"),
-                    "`transition = \"anchors\"` (T estimated from a first CE model's anchor \
-                     points, method §10) is not implemented in this version; use \
-                     `transition = \"noise-model\"` (the recipe's noise model's own matrix, \
-                     for symmetric and pair-flip noise)",
-                ),
-                other => v.at(
-                    &at,
-                    key("transition"),
-                    format!(
-                        "unknown transition matrix source `{}`; expected `noise-model` or \
-                         `anchors`",
-                        clip(other)
-                    ),
-                ),
+            if let (Some(e), false) = (&m.anchor_epochs, name == "anchors") {
+                v.at(
+                    &e.span(),
+                    key("anchor_epochs"),
+                    "`anchor_epochs` applies only to `transition = \"anchors\"`",
+                );
             }
-            (
-                BaselineLoss::Forward(Forward {
-                    transition: Transition::NoiseModel,
-                }),
-                vec![("transition", name.into())],
-            )
+            let warmup_epochs = m.anchor_epochs.as_ref().map_or(DEFAULT_ANCHOR_EPOCHS, |e| {
+                let x = *e.get_ref();
+                if name == "anchors" && !(1..=MAX_ANCHOR_EPOCHS as u64).contains(&x) {
+                    v.at(
+                        &e.span(),
+                        key("anchor_epochs"),
+                        format!("expected `anchor_epochs` in 1..={MAX_ANCHOR_EPOCHS}, got {x}"),
+                    );
+                }
+                x as usize
+            });
+            let transition = match name {
+                "noise-model" => Transition::NoiseModel,
+                "anchors" => Transition::Anchors { warmup_epochs },
+                other => {
+                    v.at(
+                        &at,
+                        key("transition"),
+                        format!(
+                            "unknown transition matrix source `{}`; expected `noise-model` or \
+                         `anchors`",
+                            clip(other)
+                        ),
+                    );
+                    Transition::NoiseModel
+                }
+            };
+            let mut description = vec![("transition", name.into())];
+            if let Transition::Anchors { warmup_epochs } = transition {
+                description.push(("anchor_epochs", warmup_epochs.into()));
+            }
+            (BaselineLoss::Forward(Forward { transition }), description)
         }
         LossKind::Ce | LossKind::Gce | LossKind::Usn => {
             unreachable!("`{kind}` is not a noisy-label baseline")

@@ -119,6 +119,7 @@ pub struct RawMethod {
     pub mode: Option<Spanned<String>>,
     pub smoothing: Option<Spanned<f64>>,
     pub transition: Option<Spanned<String>>,
+    pub anchor_epochs: Option<Spanned<u64>>,
     pub params: Option<Spanned<toml::Table>>,
     /// A key was given but unreadable (reported): the method is not built.
     pub broken: bool,
@@ -764,6 +765,7 @@ impl Reader<'_, '_> {
                 "mode",
                 "smoothing",
                 "transition",
+                "anchor_epochs",
                 "params",
             ],
         );
@@ -802,6 +804,7 @@ impl Reader<'_, '_> {
             mode: self.string(t, "mode", &mut broken),
             smoothing: self.float(t, "smoothing", &mut broken),
             transition: self.string(t, "transition", &mut broken),
+            anchor_epochs: self.uint(t, "anchor_epochs", &mut broken),
             params: self.params(t, "params", &mut broken),
             broken,
         }

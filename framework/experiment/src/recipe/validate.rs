@@ -1353,6 +1353,20 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         },
     };
 
+    // Forward correction estimating T from anchors does so in the loss session.
+    if let (Some(b), Some(l)) = (&baseline, &learner) {
+        if b.anchor_warmup().is_some() && !l.uses_loss_session() {
+            v.at(
+                &m.transition.as_ref().map_or(loss_at.span(), |t| t.span()),
+                key("transition"),
+                format!(
+                    "learner `{learner_name}` computes its loss batch by batch (it keeps no loss \
+                     session), so it cannot estimate T from anchors; use \
+                     `transition = \"noise-model\"`"
+                ),
+            );
+        }
+    }
     let estimator_name = m
         .estimator
         .as_ref()
