@@ -527,7 +527,8 @@ fn tiny(name: &str, dir: &std::path::Path, params: &str) -> String {
 
 /// Every new loss in the shipped recipe of each family (BC, BCQ's G, GAIL's auxiliary head,
 /// CIL's C_ω), validated and run end to end at tiny settings: every trial finishes with a
-/// finite score, and every baseline method of the recipe ran.
+/// finite score, and every baseline method of the recipe ran; the BC recipe's records are the
+/// same on one thread and on two.
 #[test]
 fn the_shipped_baseline_recipes_run_end_to_end_for_every_family() {
     use usn_experiment::runner::{self, RunOptions};
@@ -581,6 +582,25 @@ fn the_shipped_baseline_recipes_run_end_to_end_for_every_family() {
             );
         }
         eprintln!("{name}: {} trials ran", records.len());
+        // Deterministic: the BC family again, on two threads, in another folder, gives the
+        // same records.
+        if name.starts_with("cartpole-bc-") {
+            let again = tempfile::tempdir().unwrap();
+            let text = tiny(name, again.path(), params);
+            let recipe = Recipe::load(&write_recipe(again.path(), &text), &registry).unwrap();
+            runner::run(
+                &recipe,
+                &RunOptions {
+                    threads: Some(2),
+                    ..RunOptions::default()
+                },
+            )
+            .unwrap();
+            assert_eq!(
+                common::sorted_records(&again.path().join("out")),
+                common::comparable(records)
+            );
+        }
     }
 }
 
