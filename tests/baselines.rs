@@ -697,3 +697,116 @@ fn anchors_estimate_the_transition_matrix_and_correct_the_policy() {
         assert!((f64::from(p_ce) - report.transition[i][i]).abs() < 0.01);
     }
 }
+
+/// The cost of one BC training step (batch 64, the paper's 3×32 MLP, |S| = 8, |A| = 4:
+/// forward, loss, backward, Adam, as `benches/training_step.rs`'s `bc_training_step`) with
+/// each baseline loss against CE, in **thread CPU time** and interleaved: 40 rounds, each
+/// timing 200 steps of every loss in turn (the order rotating), each step from a fresh copy of
+/// the same model and optimiser; the ratio to CE per round, then the median over rounds. On a
+/// machine shared with other work, wall-clock benches swing by tens of per cent from one run to
+/// the next; this measure does not count the time the thread waits for a core. Ignored (a
+/// measurement, not a check):
+///
+///     cargo test --release --test baselines step_cost -- --ignored --nocapture
+#[test]
+#[ignore]
+fn step_cost_of_each_baseline_against_ce() {
+    use rand::Rng;
+    use usn_core::loss::{LossBatch, TransitionMatrix};
+    use usn_core::nn::{Adam, AdamConfig, Network};
+    fn cpu_seconds() -> f64 {
+        let mut t = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: a valid out-pointer to a timespec.
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    }
+    usn_core::nn::with_subnormals_flushed(|| {
+        let (b, d, k) = (64usize, 8usize, 4usize);
+        let model = Network::new(&[d, 32, 32, 32, k], 0.0, 1);
+        let mut rng = usn_core::rng::rng_from(0);
+        let states: Vec<f32> = (0..b * d).map(|_| rng.gen_range(0.0..1.0)).collect();
+        let labels: Vec<u32> = (0..b).map(|_| rng.gen_range(0..k as u32)).collect();
+        let batch = LossBatch {
+            samples: Labelled {
+                states: ObsSlice::f32(&states, d),
+                labels: &labels,
+                num_classes: k,
+            },
+            clean_labels: None,
+        };
+        let adam = Adam::new(&model, AdamConfig::default());
+        let base = ActionLoss::Baseline;
+        let losses = [
+            ("ce", ActionLoss::Positive(PositiveKind::Ce)),
+            ("sce", base(BaselineLoss::Sce(Sce::default()))),
+            (
+                "bootstrap_soft",
+                base(BaselineLoss::Bootstrap(Bootstrap::soft())),
+            ),
+            (
+                "bootstrap_hard",
+                base(BaselineLoss::Bootstrap(Bootstrap::hard())),
+            ),
+            (
+                "label_smoothing",
+                base(BaselineLoss::LabelSmoothing(LabelSmoothing::default())),
+            ),
+            (
+                "forward",
+                base(BaselineLoss::Forward(Forward::known(
+                    TransitionMatrix::pair_flip(k, 0.3),
+                ))),
+            ),
+        ];
+        let owned = |m: &Network| {
+            let mut c = m.clone();
+            c.set_parameters(
+                m.named_parameters()
+                    .into_iter()
+                    .map(|(_, _, v)| v)
+                    .collect(),
+            );
+            c
+        };
+        let (rounds, steps) = (40, 200);
+        let mut ratios = vec![Vec::new(); losses.len()];
+        let mut per_step = vec![Vec::new(); losses.len()];
+        let mut loss_rng = usn_core::rng::rng_from(2);
+        for round in 0..rounds {
+            let mut seconds = vec![0.0; losses.len()];
+            for offset in 0..losses.len() {
+                let li = (round + offset) % losses.len();
+                let loss = &losses[li].1;
+                for _ in 0..steps {
+                    let (mut m, mut a) = (owned(&model), adam.clone());
+                    let start = cpu_seconds();
+                    let logits = m.forward_taped(&states, b, true);
+                    let (value, _) = loss.batch_loss(logits, &batch, &m, &mut loss_rng);
+                    let grads = value.backward();
+                    a.step(&mut m, &grads);
+                    seconds[li] += cpu_seconds() - start;
+                    std::hint::black_box(&m);
+                }
+            }
+            for li in 0..losses.len() {
+                ratios[li].push(seconds[li] / seconds[0]);
+                per_step[li].push(seconds[li] / steps as f64);
+            }
+        }
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        for (li, (name, _)) in losses.iter().enumerate() {
+            let r = median(&mut ratios[li]);
+            let t = median(&mut per_step[li]);
+            eprintln!(
+                "{name:<16} {:6.1} µs per step (thread CPU, median of {rounds} rounds), {r:.3}× CE",
+                t * 1e6
+            );
+        }
+    });
+}
