@@ -707,7 +707,7 @@ fn anchors_estimate_the_transition_matrix_and_correct_the_policy() {
 /// the next; this measure does not count the time the thread waits for a core. Ignored (a
 /// measurement, not a check):
 ///
-///     cargo test --release --test baselines step_cost -- --ignored --nocapture
+///     RAYON_NUM_THREADS=1 cargo test --release --test baselines step_cost -- --ignored --nocapture
 #[test]
 #[ignore]
 fn step_cost_of_each_baseline_against_ce() {

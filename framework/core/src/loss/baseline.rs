@@ -172,6 +172,51 @@ pub(crate) mod tests {
         }
     }
 
+    /// Forward correction with `transition = "noise-model"` takes the noise model's own
+    /// matrix at the trial's ε, or fails naming a model without one; other losses pass as
+    /// they are; on clean labels forward correction is CE.
+    #[test]
+    fn the_noise_models_matrix_is_resolved_per_trial() {
+        use crate::loss::{ActionLoss, Forward, Sce, Transition, TransitionMatrix};
+        use crate::noise::{PairFlip, StateDependent, Symmetric};
+        let forward = ActionLoss::Baseline(BaselineLoss::Forward(Forward {
+            transition: Transition::NoiseModel,
+        }));
+        assert!(forward.needs_noise_model());
+        let known = |l: ActionLoss| match l {
+            ActionLoss::Baseline(BaselineLoss::Forward(Forward {
+                transition: Transition::Known(t),
+            })) => t,
+            other => panic!("{other:?}"),
+        };
+        let t = known(forward.with_noise_model(&Symmetric, 0.3, 4).unwrap());
+        assert_eq!(t, TransitionMatrix::symmetric(4, 0.3));
+        let t = known(forward.with_noise_model(&PairFlip, 0.45, 3).unwrap());
+        assert_eq!(t, TransitionMatrix::pair_flip(3, 0.45));
+        assert!((t.get(2, 0) - 0.45).abs() < 1e-15 && t.get(2, 1) == 0.0);
+        let e = forward
+            .with_noise_model(&StateDependent::default(), 0.3, 4)
+            .unwrap_err();
+        assert!(
+            format!("{e:#}").contains("`state-dependent` states none"),
+            "{e:#}"
+        );
+        let sce = ActionLoss::Baseline(BaselineLoss::Sce(Sce::default()));
+        assert!(!sce.needs_noise_model());
+        assert!(matches!(
+            sce.with_noise_model(&StateDependent::default(), 0.3, 4).unwrap(),
+            ActionLoss::Baseline(BaselineLoss::Sce(s)) if s == Sce::default()
+        ));
+        assert!(matches!(
+            *forward.on_clean_labels(),
+            ActionLoss::Positive(crate::nn::PositiveKind::Ce)
+        ));
+        assert!(matches!(
+            *sce.on_clean_labels(),
+            ActionLoss::Baseline(BaselineLoss::Sce(_))
+        ));
+    }
+
     #[test]
     fn row_softmax_matches_the_definition() {
         let s = RowSoftmax::new(&[1.0, 2.0, 3.0, 3.0]);
