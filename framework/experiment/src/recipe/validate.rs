@@ -733,7 +733,7 @@ pub(super) fn validate(
                             "`loss = \"forward\"` with `transition = \"noise-model\"` trains with the \
                              noise model's own transition matrix T, and `noise[{j}]` (`{}`) has \
                              none at ε = {eps}: {}; use this method only with symmetric or \
-                             pair-flip noise",
+                             pair-flip noise, or estimate T with `transition = \"anchors\"`",
                             clip(&n.kind),
                             super::baselines::why_no_matrix(&n.kind)
                         ),
