@@ -115,6 +115,12 @@ pub struct RawMethod {
     pub negative: Option<Spanned<String>>,
     pub forget_epochs: Option<Spanned<u64>>,
     pub labels: Option<Spanned<String>>,
+    pub beta: Option<Spanned<f64>>,
+    pub clip: Option<Spanned<f64>>,
+    pub mode: Option<Spanned<String>>,
+    pub smoothing: Option<Spanned<f64>>,
+    pub transition: Option<Spanned<String>>,
+    pub anchor_epochs: Option<Spanned<u64>>,
     pub params: Option<Spanned<toml::Table>>,
     /// A key was given but unreadable (reported): the method is not built.
     pub broken: bool,
@@ -756,6 +762,12 @@ impl Reader<'_, '_> {
                 "negative",
                 "forget_epochs",
                 "labels",
+                "beta",
+                "clip",
+                "mode",
+                "smoothing",
+                "transition",
+                "anchor_epochs",
                 "params",
             ],
         );
@@ -764,7 +776,11 @@ impl Reader<'_, '_> {
         for (key, what) in [
             ("name", "the method's row label"),
             ("learner", "a registered learner, e.g. `\"bc\"`"),
-            ("loss", "`\"ce\"`, `\"gce\"` or `\"usn\"`"),
+            (
+                "loss",
+                "`\"ce\"`, `\"gce\"`, `\"usn\"`, `\"sce\"`, `\"bootstrap\"`, \
+                 `\"label-smoothing\"` or `\"forward\"`",
+            ),
         ] {
             if t.get(key).is_none() {
                 self.missing(t, key, what);
@@ -786,6 +802,12 @@ impl Reader<'_, '_> {
             negative: self.string(t, "negative", &mut broken),
             forget_epochs: self.uint(t, "forget_epochs", &mut broken),
             labels: self.string(t, "labels", &mut broken),
+            beta: self.float(t, "beta", &mut broken),
+            clip: self.float(t, "clip", &mut broken),
+            mode: self.string(t, "mode", &mut broken),
+            smoothing: self.float(t, "smoothing", &mut broken),
+            transition: self.string(t, "transition", &mut broken),
+            anchor_epochs: self.uint(t, "anchor_epochs", &mut broken),
             params: self.params(t, "params", &mut broken),
             broken,
         }

@@ -713,6 +713,37 @@ pub(super) fn validate(
                     ),
                 );
             }
+            // Forward correction with the noise model's own T: every noise entry must state
+            // one at every rate (method §10).
+            if spec.loss.needs_noise_model() {
+                let classes = sizes.map_or(2, |(c, _)| c);
+                let at = m
+                    .transition
+                    .as_ref()
+                    .or(m.loss.as_ref())
+                    .map_or(m.span.clone(), |s| s.span());
+                for (j, n) in noise.iter().enumerate() {
+                    let Some(eps) = n.rates.iter().find(|&&e| {
+                        spec.loss
+                            .with_noise_model(n.model.as_ref(), e, classes)
+                            .is_err()
+                    }) else {
+                        continue;
+                    };
+                    v.at(
+                        &at,
+                        format!("methods[{i}].transition"),
+                        format!(
+                            "`loss = \"forward\"` with `transition = \"noise-model\"` trains with the \
+                             noise model's own transition matrix T, and `noise[{j}]` (`{}`) has \
+                             none at ε = {eps}: {}; use this method only with symmetric or \
+                             pair-flip noise, or estimate T with `transition = \"anchors\"`",
+                            clip(&n.kind),
+                            super::baselines::why_no_matrix(&n.kind)
+                        ),
+                    );
+                }
+            }
             let metrics = spec.learner.metrics();
             if !metrics.contains(&metric) {
                 v.at(
@@ -1208,7 +1239,6 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             m.estimator_params.as_ref().map(|s| s.span()),
         ),
         ("lambda_neg", m.lambda_neg.as_ref().map(|s| s.span())),
-        ("alpha", m.alpha.as_ref().map(|s| s.span())),
         ("selection", m.selection.as_ref().map(|s| s.span())),
         ("negative", m.negative.as_ref().map(|s| s.span())),
         ("forget_epochs", m.forget_epochs.as_ref().map(|s| s.span())),
@@ -1224,6 +1254,15 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             );
         }
     }
+    // `alpha` (USN's and SCE's) and the noisy-label baselines' keys (method §10).
+    super::baselines::refuse_foreign_keys(v, m, loss_kind, loss_name, &key);
+    let (baseline, baseline_keys) = match loss_kind
+        .filter(|k| LossKind::BASELINES.contains(k))
+        .and_then(|k| super::baselines::baseline_of(v, m, k, &loss_at.span(), &key))
+    {
+        Some((b, keys)) => (Some(b), keys),
+        None => (None, Vec::new()),
+    };
     let positive_name = m
         .positive
         .as_ref()
@@ -1274,7 +1313,7 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         }
         x
     });
-    let alpha = m.alpha.as_ref().map_or(0.01, |a| {
+    let alpha = m.alpha.as_ref().filter(|_| is_usn).map_or(0.01, |a| {
         let x = *a.get_ref();
         if !(0.0..1.0).contains(&x) {
             v.at(
@@ -1334,6 +1373,20 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
         },
     };
 
+    // Forward correction estimating T from anchors does so in the loss session.
+    if let (Some(b), Some(l)) = (&baseline, &learner) {
+        if b.anchor_warmup().is_some() && !l.uses_loss_session() {
+            v.at(
+                &m.transition.as_ref().map_or(loss_at.span(), |t| t.span()),
+                key("transition"),
+                format!(
+                    "learner `{learner_name}` computes its loss batch by batch (it keeps no loss \
+                     session), so it cannot estimate T from anchors; use \
+                     `transition = \"noise-model\"`"
+                ),
+            );
+        }
+    }
     let estimator_name = m
         .estimator
         .as_ref()
@@ -1423,7 +1476,10 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
             },
             estimator,
         },
-        None => ActionLoss::Positive(positive),
+        None => match baseline {
+            Some(b) => ActionLoss::Baseline(b),
+            None => ActionLoss::Positive(positive),
+        },
     };
     let mut description = serde_json::json!({
         "learner": learner_name,
@@ -1445,6 +1501,10 @@ fn method(v: &mut Issues<'_>, i: usize, m: &RawMethod, registry: &Registry) -> O
     }
     if let Some(t) = &m.forget_epochs {
         description["forget_epochs"] = (*t.get_ref()).into();
+    }
+    // The baselines' parameters, with their defaults: only these new losses have them.
+    for (k, value) in baseline_keys {
+        description[k] = value;
     }
     // Added only for a reference, so that `labels = "noisy"` keeps the method's keys.
     if labels.is_reference() {
