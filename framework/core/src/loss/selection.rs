@@ -12,6 +12,7 @@
 //! | `suspected` | `⌊B·U⌋` (the suspected-noisy samples) | the others, `M \ I_N` |
 //! | `small-loss` | `B − ⌊B·(1 − R(e))⌋`, `R(e) = U·min(e/T_k, 1)` | the `⌊B(1 − R(e))⌋` smallest |
 //! | `oracle` | `⌊B·ε̂⌋`, `ε̂` the realised flip rate of the training set | the others |
+//! | `oracle-exact` | the batch's flipped samples themselves (from the clean labels) | the others |
 //!
 //! `small-loss` is the single-network form of co-teaching's small-loss trick (Han et al.
 //! 2018): keep the `1 − R(e)` smallest losses for the positive term, with their forget-rate
@@ -77,6 +78,10 @@ pub enum Selection {
     /// `⌊B·ε̂⌋` largest losses (`ε̂` the training set's realised flip rate), out of the
     /// positive term; reference only.
     Oracle,
+    /// The batch's flipped samples themselves (noisy label ≠ clean label), out of the positive
+    /// term: the exact oracle of method §9, reference only. Without clean labels it selects
+    /// nothing.
+    OracleExact,
 }
 
 /// `T_k` when `forget_epochs` is not given (Han et al. 2018).
@@ -87,7 +92,8 @@ pub const MAX_FORGET_EPOCHS: usize = 100_000;
 
 impl Selection {
     /// Every rule's name, as recipes write it.
-    pub const NAMES: [&'static str; 4] = ["paper", "suspected", "small-loss", "oracle"];
+    pub const NAMES: [&'static str; 5] =
+        ["paper", "suspected", "small-loss", "oracle", "oracle-exact"];
 
     /// The name recipes use.
     pub fn name(self) -> &'static str {
@@ -96,6 +102,7 @@ impl Selection {
             Self::Suspected => "suspected",
             Self::SmallLoss { .. } => "small-loss",
             Self::Oracle => "oracle",
+            Self::OracleExact => "oracle-exact",
         }
     }
 
@@ -122,6 +129,8 @@ impl Selection {
                 b - floor(bf * (1.0 - u * ramp))
             }
             Self::Oracle => oracle.map_or(0, |eps| floor(bf * eps)),
+            // Not a count of largest losses: the batch's flips (`usn::negative_targets`).
+            Self::OracleExact => 0,
         }
     }
 }

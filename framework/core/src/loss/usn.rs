@@ -112,7 +112,14 @@ pub(crate) fn negative_targets(
     rng: &mut Rng,
 ) -> (Vec<usize>, Vec<f32>, UsnDiagnostics) {
     let (b, k) = (graph.batch_size(), graph.num_actions());
-    let selected = select_largest(graph.per_sample_positive(), count);
+    let selected = match (config.selection, batch.clean_labels) {
+        // The exact oracle: the flipped samples themselves, in batch order.
+        (Selection::OracleExact, Some(clean)) => (0..b)
+            .filter(|&i| clean[i] != batch.samples.labels[i])
+            .collect(),
+        (Selection::OracleExact, None) => Vec::new(),
+        _ => select_largest(graph.per_sample_positive(), count),
+    };
     let mut targets = vec![0.0f32; b * k];
     for &i in &selected {
         let label = batch.samples.labels[i];
@@ -250,6 +257,53 @@ mod tests {
         let noisy = (0..8).filter(|&i| clean[i] != labels[i]).count() as f64;
         assert_eq!(d.recall, Some(noisy_selected / noisy));
         drop(value);
+    }
+
+    /// The exact oracle selects the batch's flipped samples themselves — samples 3 and 5 here,
+    /// whatever the losses — so its precision and recall are 1; without clean labels nothing.
+    #[test]
+    fn the_exact_oracle_selects_the_flips() {
+        let mlp = Network::new(&[3, 8, 4], 0.0, 5);
+        let states: Vec<f32> = (0..24).map(|i| (i as f32 * 0.37).sin()).collect();
+        let labels = [0u32, 1, 2, 3, 1, 1, 0, 2];
+        let clean = [0u32, 1, 2, 0, 1, 3, 0, 2];
+        let loss = ActionLoss::Usn {
+            config: UsnConfig {
+                selection: Selection::OracleExact,
+                ..UsnConfig::default()
+            },
+            estimator: Arc::new(MaxProb),
+        };
+        let batch = |clean_labels| LossBatch {
+            samples: Labelled {
+                states: ObsSlice::f32(&states, 3),
+                labels: &labels,
+                num_classes: 4,
+            },
+            clean_labels,
+        };
+        let mut rng = crate::rng::rng_from(1);
+        let (_, diag) = loss.batch_loss(
+            mlp.forward_taped(&states, 8, false),
+            &batch(Some(&clean)),
+            &mlp,
+            &mut rng,
+        );
+        let d = diag.usn.unwrap();
+        assert_eq!(
+            (d.selected, d.precision, d.recall),
+            (2, Some(1.0), Some(1.0))
+        );
+        let (_, diag) = loss.batch_loss(
+            mlp.forward_taped(&states, 8, false),
+            &batch(None),
+            &mlp,
+            &mut rng,
+        );
+        assert_eq!(diag.usn.unwrap().selected, 0);
+        assert!(
+            Selection::OracleExact.excludes_positive() && !Selection::OracleExact.needs_session()
+        );
     }
 
     /// GCE's gradient stays finite when the label's probability underflows to 0.

@@ -1557,6 +1557,7 @@ fn selection_of(
             forget_epochs: forget_epochs.unwrap_or(DEFAULT_FORGET_EPOCHS),
         },
         "oracle" => Selection::Oracle,
+        "oracle-exact" => Selection::OracleExact,
         other => {
             let span = m
                 .selection

@@ -213,6 +213,20 @@ pub fn noisy_labels(
     with_arithmetic(recipe.arithmetic, || noisy_labels_in_mode(recipe, demos, t))
 }
 
+/// What trial `t`'s noise model is given: the demonstrations' states and clean labels, its ε
+/// and its [`noise_seed`].
+fn noise_input<'a>(recipe: &Recipe, demos: &'a Demonstrations, t: &Trial) -> NoiseInput<'a> {
+    NoiseInput {
+        samples: Labelled {
+            states: demos.states.view(),
+            labels: &demos.actions,
+            num_classes: demos.meta.num_actions,
+        },
+        epsilon: t.epsilon,
+        seed: noise_seed(recipe, t),
+    }
+}
+
 /// The argmax-corrupted samples of trial `t`'s noise instance (method §9): exact for the
 /// built-in models, estimated from draws for a plugin; `None` for a model that reads
 /// transitions.
@@ -222,15 +236,7 @@ pub fn argmax_corrupted(
     t: &Trial,
 ) -> anyhow::Result<Option<ArgmaxCorrupted>> {
     let noise = &recipe.noise[t.noise];
-    let input = NoiseInput {
-        samples: Labelled {
-            states: demos.states.view(),
-            labels: &demos.actions,
-            num_classes: demos.meta.num_actions,
-        },
-        epsilon: t.epsilon,
-        seed: noise_seed(recipe, t),
-    };
+    let input = noise_input(recipe, demos, t);
     with_arithmetic(recipe.arithmetic, || {
         usn_core::noise::diagnostics::argmax_corrupted(noise.model.as_ref(), &input)
     })
@@ -248,15 +254,7 @@ fn noisy_labels_in_mode(
     t: &Trial,
 ) -> anyhow::Result<(Vec<u32>, NoiseReport)> {
     let noise = &recipe.noise[t.noise];
-    let input = NoiseInput {
-        samples: Labelled {
-            states: demos.states.view(),
-            labels: &demos.actions,
-            num_classes: demos.meta.num_actions,
-        },
-        epsilon: t.epsilon,
-        seed: noise_seed(recipe, t),
-    };
+    let input = noise_input(recipe, demos, t);
     let transitions = (!demos.next_states.is_empty()
         && demos.next_states.len() == demos.states.len())
     .then(|| Transitions {
