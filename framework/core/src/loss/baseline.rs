@@ -148,6 +148,11 @@ impl BaselineLoss {
 pub(crate) mod tests {
     use super::*;
 
+    /// The logits `[0, ln 2, ln 5]` of the losses' known-answer tests: `p = (1/8, 2/8, 5/8)`.
+    pub(crate) fn eighths() -> [f32; 3] {
+        [0.0, 2f32.ln(), 5f32.ln()]
+    }
+
     /// The gradient of `loss.row` at `logits` against central differences of its value
     /// (in `f64`, step 1e-4 on the `f32` logits promoted exactly), to `tol`.
     pub(crate) fn check_gradient(loss: &BaselineLoss, logits: &[f32], label: u32, tol: f64) {

@@ -102,14 +102,9 @@ impl Bootstrap {
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 mod tests {
-    use super::super::baseline::tests::check_gradient;
+    use super::super::baseline::tests::{check_gradient, eighths};
     use super::super::baseline::BaselineLoss;
     use super::*;
-
-    /// p = (1/8, 2/8, 5/8).
-    fn z() -> [f32; 3] {
-        [0.0, 2f32.ln(), 5f32.ln()]
-    }
 
     #[test]
     fn known_answers() {
@@ -119,10 +114,10 @@ mod tests {
         let soft = BaselineLoss::Bootstrap(Bootstrap::soft());
         let want = 0.95625 * 8f64.ln() + 0.0125 * 4f64.ln() - 0.03125 * 0.625f64.ln();
         assert!((want - 2.020_482_3).abs() < 1e-6, "{want}");
-        assert!((soft.value(&z(), 0) - want).abs() < 1e-6);
+        assert!((soft.value(&eighths(), 0) - want).abs() < 1e-6);
         // Its gradient is β·(p − onehot(0)): (−0.831 25, 0.2375, 0.593 75).
         let mut g = [0.0; 3];
-        Bootstrap::soft().row(&RowSoftmax::new(&z()), 0, &mut g);
+        Bootstrap::soft().row(&RowSoftmax::new(&eighths()), 0, &mut g);
         for (got, want) in g.iter().zip([0.95 * -0.875, 0.95 * 0.25, 0.95 * 0.625]) {
             assert!((got - want).abs() < 1e-6, "{g:?}");
         }
@@ -131,17 +126,17 @@ mod tests {
         let hard = BaselineLoss::Bootstrap(Bootstrap::hard());
         let want = 0.8 * 8f64.ln() - 0.2 * 0.625f64.ln();
         assert!((want - 1.757_554_0).abs() < 1e-7, "{want}");
-        assert!((hard.value(&z(), 0) - want).abs() < 1e-6);
-        Bootstrap::hard().row(&RowSoftmax::new(&z()), 0, &mut g);
+        assert!((hard.value(&eighths(), 0) - want).abs() < 1e-6);
+        Bootstrap::hard().row(&RowSoftmax::new(&eighths()), 0, &mut g);
         for (got, want) in g.iter().zip([-0.675, 0.25, 0.425]) {
             assert!((got - want).abs() < 1e-6, "{g:?}");
         }
         // Hard with the label on the argmax is CE: t = e_2.
-        assert!((hard.value(&z(), 2) + p[2].ln()).abs() < 1e-6);
+        assert!((hard.value(&eighths(), 2) + p[2].ln()).abs() < 1e-6);
         // β = 1 is CE for both.
         for mode in [BootstrapMode::Soft, BootstrapMode::Hard] {
             let ce = BaselineLoss::Bootstrap(Bootstrap { mode, beta: 1.0 });
-            assert!((ce.value(&z(), 1) - 4f64.ln()).abs() < 1e-6);
+            assert!((ce.value(&eighths(), 1) - 4f64.ln()).abs() < 1e-6);
         }
     }
 
@@ -150,7 +145,7 @@ mod tests {
     #[test]
     fn gradients_are_those_of_the_fixed_target() {
         for b in [Bootstrap::soft(), Bootstrap::hard()] {
-            for z in [z(), [1.5, -0.3, 0.2], [-2.0, 3.0, 0.0]] {
+            for z in [eighths(), [1.5, -0.3, 0.2], [-2.0, 3.0, 0.0]] {
                 for label in 0..3usize {
                     let s = RowSoftmax::new(&z);
                     let mut g = [0.0; 3];

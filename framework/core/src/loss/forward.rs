@@ -230,24 +230,19 @@ impl Forward {
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 mod tests {
-    use super::super::baseline::tests::check_gradient;
+    use super::super::baseline::tests::{check_gradient, eighths};
     use super::super::baseline::BaselineLoss;
     use super::*;
-
-    /// p = (1/8, 2/8, 5/8).
-    fn z() -> [f32; 3] {
-        [0.0, 2f32.ln(), 5f32.ln()]
-    }
 
     #[test]
     fn known_answers() {
         // Pair-flip ε = 0.2, K = 3: (Tᵀp)_0 = 0.8·p_0 + 0.2·p_2 = 0.1 + 0.125 = 0.225.
         let f = Forward::known(TransitionMatrix::pair_flip(3, 0.2));
         let loss = BaselineLoss::Forward(f.clone());
-        assert!((loss.value(&z(), 0) + 0.225f64.ln()).abs() < 1e-6);
+        assert!((loss.value(&eighths(), 0) + 0.225f64.ln()).abs() < 1e-6);
         // Gradient p_j (1 − T_j0/u): (0.125·(1 − 0.8/0.225), 0.25, 0.625·(1 − 0.2/0.225)).
         let mut g = [0.0; 3];
-        f.row(&RowSoftmax::new(&z()), 0, &mut g);
+        f.row(&RowSoftmax::new(&eighths()), 0, &mut g);
         let want = [
             0.125 * (1.0 - 0.8 / 0.225),
             0.25,
@@ -258,10 +253,10 @@ mod tests {
         }
         // Symmetric ε = 0.3, K = 3: u_1 = 0.7·0.25 + 0.15·0.75 = 0.2875.
         let sym = BaselineLoss::Forward(Forward::known(TransitionMatrix::symmetric(3, 0.3)));
-        assert!((sym.value(&z(), 1) + 0.2875f64.ln()).abs() < 1e-6);
+        assert!((sym.value(&eighths(), 1) + 0.2875f64.ln()).abs() < 1e-6);
         // T = I is CE.
         let id = BaselineLoss::Forward(Forward::known(TransitionMatrix::symmetric(3, 0.0)));
-        assert!((id.value(&z(), 2) + 0.625f64.ln()).abs() < 1e-6);
+        assert!((id.value(&eighths(), 2) + 0.625f64.ln()).abs() < 1e-6);
         // A label T never produces: the floor, no gradient.
         let never =
             Forward::known(TransitionMatrix::new(&[vec![1.0, 0.0], vec![1.0, 0.0]]).unwrap());
@@ -285,7 +280,7 @@ mod tests {
             .unwrap(),
         ] {
             let loss = BaselineLoss::Forward(Forward::known(t));
-            for z in [z(), [1.5, -0.3, 0.2], [-2.0, 3.0, 0.0]] {
+            for z in [eighths(), [1.5, -0.3, 0.2], [-2.0, 3.0, 0.0]] {
                 for label in 0..3 {
                     check_gradient(&loss, &z, label, 1e-6);
                 }

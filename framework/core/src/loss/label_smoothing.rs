@@ -45,14 +45,14 @@ impl LabelSmoothing {
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 mod tests {
-    use super::super::baseline::tests::check_gradient;
+    use super::super::baseline::tests::{check_gradient, eighths};
     use super::super::baseline::BaselineLoss;
     use super::*;
 
     #[test]
     fn known_answers() {
         // p = (1/8, 2/8, 5/8); ε_ls = 0.1, K = 3: t = (1/30, 1/30, 0.9 + 1/30) for label 2.
-        let z = [0.0, 2f32.ln(), 5f32.ln()];
+        let z = eighths();
         let ls = BaselineLoss::LabelSmoothing(LabelSmoothing::default());
         let t = [1.0 / 30.0, 1.0 / 30.0, 0.9 + 1.0 / 30.0];
         let want: f64 = -t

@@ -49,19 +49,14 @@ impl Sce {
 #[cfg(test)]
 #[allow(clippy::needless_range_loop)]
 mod tests {
-    use super::super::baseline::tests::check_gradient;
+    use super::super::baseline::tests::{check_gradient, eighths};
     use super::super::baseline::BaselineLoss;
     use super::*;
-
-    /// Logits [0, ln 2, ln 5] give p = (1/8, 2/8, 5/8).
-    fn logits() -> [f32; 3] {
-        [0.0, 2f32.ln(), 5f32.ln()]
-    }
 
     #[test]
     fn known_answers() {
         let sce = BaselineLoss::Sce(Sce::default());
-        let z = logits();
+        let z = eighths();
         // Label 2, p = 0.625 (to f32 rounding of the logits): 0.1·(−ln 0.625) + 4·0.375
         //   = 0.1·0.470 003 6… + 1.5 = 1.547 000 36…
         assert!((sce.value(&z, 2) - 1.547_000_36).abs() < 1e-6);
@@ -98,7 +93,7 @@ mod tests {
                 clip: -2.5,
             },
         ] {
-            for z in [logits(), [1.5, -0.3, 0.2], [-2.0, 3.0, 0.0]] {
+            for z in [eighths(), [1.5, -0.3, 0.2], [-2.0, 3.0, 0.0]] {
                 for label in 0..3 {
                     check_gradient(&BaselineLoss::Sce(sce), &z, label, 1e-6);
                 }

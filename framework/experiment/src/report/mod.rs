@@ -31,6 +31,29 @@ pub struct MethodInfo {
     pub labels: Option<String>,
 }
 
+#[cfg(test)]
+impl NoiseResults {
+    /// Test support: noise entry `label` with `returns[r][m]` (one score per seed, the seeds
+    /// numbered from 0), flip rate 0, no argmax-corrupted share, empty curves.
+    pub(crate) fn for_test(label: &str, rates: Vec<f64>, returns: Vec<Vec<Vec<f64>>>) -> Self {
+        let (n, m) = (returns.len(), returns.first().map_or(0, Vec::len));
+        Self {
+            label: label.into(),
+            rates,
+            flip_rates: vec![0.0; n],
+            argmax_corrupted: vec![None; n],
+            curves: vec![vec![Default::default(); m]; n],
+            learner_curves: vec![vec![Default::default(); m]; n],
+            last_epochs: vec![vec![Vec::new(); m]; n],
+            seeds: returns
+                .iter()
+                .map(|per| per.iter().map(|v| (0..v.len() as u64).collect()).collect())
+                .collect(),
+            returns,
+        }
+    }
+}
+
 impl ResultSet {
     /// The method whose scores are each cell's clean-label reference (method §9): the first
     /// trained on the clean labels (`labels = "clean"`).

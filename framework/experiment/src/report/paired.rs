@@ -518,20 +518,7 @@ mod tests {
                 .iter()
                 .map(|(n, l)| MethodInfo::new(*n, *l))
                 .collect(),
-            noise: vec![NoiseResults {
-                label: "symmetric".into(),
-                rates,
-                flip_rates: vec![0.0; returns.len()],
-                argmax_corrupted: vec![None; returns.len()],
-                curves: vec![vec![Default::default(); m]; returns.len()],
-                learner_curves: vec![vec![Default::default(); m]; returns.len()],
-                last_epochs: vec![Vec::new(); returns.len()],
-                seeds: returns
-                    .iter()
-                    .map(|per| per.iter().map(|v| (0..v.len() as u64).collect()).collect())
-                    .collect(),
-                returns,
-            }],
+            noise: vec![NoiseResults::for_test("symmetric", rates, returns)],
             failed: 0,
             errors: Vec::new(),
             master_seed: Some(7),

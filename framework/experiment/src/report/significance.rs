@@ -285,20 +285,7 @@ mod tests {
                 MethodInfo::new("BC-USN", "usn"),
                 MethodInfo::new("BC-GCE", "gce"),
             ],
-            noise: vec![NoiseResults {
-                label: "symmetric".into(),
-                rates,
-                flip_rates: vec![0.0; returns.len()],
-                argmax_corrupted: vec![None; returns.len()],
-                curves: vec![vec![Default::default(); 3]; returns.len()],
-                learner_curves: vec![vec![Default::default(); 3]; returns.len()],
-                last_epochs: vec![Vec::new(); returns.len()],
-                seeds: returns
-                    .iter()
-                    .map(|per| per.iter().map(|v| (0..v.len() as u64).collect()).collect())
-                    .collect(),
-                returns,
-            }],
+            noise: vec![NoiseResults::for_test("symmetric", rates, returns)],
             failed: 0,
             errors: Vec::new(),
             master_seed: None,
